@@ -1,0 +1,38 @@
+# The README's two commands: `make demo` and `make test`. Both create .venv when it is
+# missing and (re)install the project when pyproject.toml changed, then run.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+RUN_DIR ?= runs/demo
+
+.PHONY: demo test lint bench figures clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[plot,dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/python -m sim_bridge.demo --out $(RUN_DIR)
+
+test: $(STAMP)
+	$(BIN)/ruff check companion sim_bridge tests
+	$(BIN)/mypy
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check companion sim_bridge tests
+	$(BIN)/mypy
+
+bench: $(STAMP)
+	$(BIN)/python -m sim_bridge.bench --out runs/bench
+
+figures: $(STAMP)
+	$(BIN)/selos-bridge figures --out runs/figures
+
+clean:
+	rm -rf $(VENV) runs build *.egg-info

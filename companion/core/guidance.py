@@ -1,0 +1,541 @@
+"""One interface for every guidance law: waypoints -> legs -> course -> heading and surge.
+
+References
+----------
+- The paper: ELOS geometry (22)–(24), SELOS (29)–(30), sideslip compensation (32)–(33),
+  speed assignment (16)–(18); §6 for the zeroth waypoint.
+- MODEL.md §3 for the formulation implemented (and §6 for the errata).
+- Børhaug, Pavlov, Pettersen (2008): integral LOS (ILOS).
+- Fossen (2023), "An adaptive line-of-sight (ALOS) guidance law for path following of
+  aircraft and marine craft": ALOS.
+
+The step is a pure function of (parameters, path, state, sample): time comes in the
+sample, the new state goes out with the output. `Guidance` wraps it for callers that
+prefer an object. Nothing here touches a socket, clock or file.
+
+Inputs (`NavSample`):
+
+| field | unit | frame | note |
+|---|---|---|---|
+| t_s | s | vehicle clock | only differences are used |
+| north_m, east_m | m | local NED | position |
+| yaw_rad | rad | from north, clockwise | heading psi |
+| vel_north_m_s, vel_east_m_s | m/s | NED, over ground | ground velocity (DVL / EKF) |
+
+Outputs (`GuidanceOutput`): course command chi_d, heading command psi_cmd = chi_d - beta_f,
+surge command u_d (ground surge, paper (18)), and the setpoint ground velocity in NED whose
+body-x component at psi_cmd is u_d.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+from companion.core.angles import ssa
+from companion.core.geometry import MIN_LEG_LENGTH_M, Leg
+from companion.core.radius import (
+    course_offset_rad,
+    lookahead_from_radius,
+    radius_constant,
+    radius_exponential,
+    radius_linear,
+    radius_selos,
+    radius_selos_continuous,
+    selos_continuous_min_a,
+)
+
+#: Longest time step the filters and integrators integrate over at once. A longer gap
+#: (telemetry pause, autopilot restart) is treated as this long, so states cannot jump.
+MAX_GUIDANCE_DT_S = 0.5
+
+#: Largest crab angle fed back (rad). A ground velocity pointing backwards (current
+#: stronger than the vehicle) would otherwise turn the bow around; 90 degrees is the
+#: most that compensation can mean.
+MAX_CRAB_RAD = 0.5 * math.pi
+
+
+class Law(enum.Enum):
+    """Guidance law names, as in ARCHITECTURE.md."""
+
+    SELOS = "selos"  # paper (29)
+    SELOS_CONTINUOUS = "selos_continuous"  # paper (30)
+    ELOS = "elos"  # constant R
+    ELOS_LINEAR = "elos_linear"  # Moreira et al. 2007, corrected (25)
+    ELOS_EXPONENTIAL = "elos_exponential"  # Khaled & Chalhoub 2013, corrected (26)-(28)
+    LLOS = "llos"  # constant lookahead
+    ILOS = "ilos"  # Børhaug et al. 2008
+    ALOS = "alos"  # Fossen 2023
+
+    @property
+    def uses_ground_velocity(self) -> bool:
+        """ELOS family and LLOS feed back the measured crab angle; ILOS/ALOS use position only."""
+        return self not in (Law.ILOS, Law.ALOS)
+
+
+ELOS_FAMILY = (Law.SELOS, Law.SELOS_CONTINUOUS, Law.ELOS, Law.ELOS_LINEAR, Law.ELOS_EXPONENTIAL)
+
+
+class FirstLeg(enum.Enum):
+    """Where the first leg starts (ARCHITECTURE.md, `guidance.first_leg_from`)."""
+
+    VEHICLE = "vehicle"  # engagement position is the zeroth waypoint (paper §6)
+    FIRST_WAYPOINT = "first_waypoint"  # join leg wp1 -> wp2 directly (pure path following)
+
+
+class EndBehaviour(enum.Enum):
+    """What the guidance commands once the last waypoint is reached."""
+
+    STOP_HOLD_HEADING = "stop_hold_heading"  # surge 0, hold the heading at completion
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceParams:
+    """Guidance law and gains. Defaults are the paper's §6 values (MODEL.md §4).
+
+    | name | unit | meaning |
+    |---|---|---|
+    | speed_m_s | m/s | desired ground speed U_d (paper (16)) |
+    | r_min_m | m | R_min of the ELOS family (constant R for `elos`) |
+    | a | 1 | SELOS slope outside R_min, paper (29)–(30) |
+    | c | m | sigmoid width of paper (30) (slope 1/c) |
+    | d | 1/m | decay rate d of the exponential scheme |
+    | lookahead_m | m | constant Delta of LLOS / ILOS / ALOS |
+    | kappa_m_s | m/s | ILOS integral gain (None: U_d / 4, MODEL.md §3) |
+    | gamma_per_m_s | 1/(m s) | ALOS adaptation gain (None: U_d / (4 Delta^2)) |
+    | alos_beta_max_rad | rad | ALOS projection bound on beta_hat |
+    | acceptance_radius_m | m | default circle of acceptance R_k |
+    | sideslip | bool | crab-angle feedback, paper (33) (ELOS family, LLOS) |
+    | sideslip_tau_s | s | low-pass time constant of beta (MODEL.md §3) |
+    | sideslip_min_speed_m_s | m/s | below this ground speed beta is taken as 0 |
+    | steerage_speed_m_s | m/s | floor of the surge command (MODEL.md §3) |
+    """
+
+    law: Law = Law.SELOS_CONTINUOUS
+    speed_m_s: float = 1.0
+    r_min_m: float = 0.8
+    a: float = 1.001
+    c: float = 0.001
+    d: float = 0.05
+    lookahead_m: float = 2.0
+    kappa_m_s: float | None = None
+    gamma_per_m_s: float | None = None
+    alos_beta_max_rad: float = math.radians(60.0)
+    acceptance_radius_m: float = 0.8
+    sideslip: bool = True
+    sideslip_tau_s: float = 1.0
+    sideslip_min_speed_m_s: float = 0.05
+    steerage_speed_m_s: float = 0.2
+    first_leg_from: FirstLeg = FirstLeg.VEHICLE
+    end_behaviour: EndBehaviour = EndBehaviour.STOP_HOLD_HEADING
+
+    def __post_init__(self) -> None:
+        problems = admissibility_problems(self)
+        if problems:
+            raise ValueError("; ".join(problems))
+
+    @property
+    def sideslip_feedback(self) -> bool:
+        """Whether the heading command subtracts the measured crab angle."""
+        return self.sideslip and self.law.uses_ground_velocity
+
+
+def admissibility_problems(p: GuidanceParams) -> list[str]:
+    """Every violated gain condition, each naming the gains (empty when admissible)."""
+    problems: list[str] = []
+    positive = {
+        "speed_m_s": p.speed_m_s,
+        "r_min_m": p.r_min_m,
+        "c": p.c,
+        "d": p.d,
+        "lookahead_m": p.lookahead_m,
+        "acceptance_radius_m": p.acceptance_radius_m,
+        "sideslip_tau_s": p.sideslip_tau_s,
+    }
+    for name, value in positive.items():
+        if not (math.isfinite(value) and value > 0.0):
+            problems.append(f"{name} must be a finite number > 0, got {value!r}")
+    for name, value in {
+        "sideslip_min_speed_m_s": p.sideslip_min_speed_m_s,
+        "steerage_speed_m_s": p.steerage_speed_m_s,
+    }.items():
+        if not (math.isfinite(value) and value >= 0.0):
+            problems.append(f"{name} must be a finite number >= 0, got {value!r}")
+    if not (math.isfinite(p.a) and p.a >= 1.0):
+        problems.append(f"a must be >= 1 (paper (29): R >= |y_e|), got {p.a!r}")
+    elif p.law is Law.SELOS_CONTINUOUS and p.r_min_m > 0 and p.c > 0:
+        a_min = selos_continuous_min_a(p.r_min_m, p.c)
+        if p.a < a_min:
+            problems.append(
+                f"selos_continuous gains a={p.a:g}, c={p.c:g}, r_min_m={p.r_min_m:g} "
+                f"give R < |y_e| beyond R_min: need a >= 1 + c/(2 R_min) = {a_min:.6g} "
+                "(MODEL.md §3)"
+            )
+    if p.law is Law.ELOS_EXPONENTIAL and p.d > 0 and p.r_min_m > 0 and p.d * p.r_min_m > 100.0:
+        problems.append(
+            f"elos_exponential gains d={p.d:g}, r_min_m={p.r_min_m:g}: d * R_min must be <= 100"
+        )
+    for name, gain in (("kappa_m_s", p.kappa_m_s), ("gamma_per_m_s", p.gamma_per_m_s)):
+        if gain is not None and not (math.isfinite(gain) and gain >= 0.0):
+            problems.append(f"{name} must be a finite number >= 0, got {gain!r}")
+    if not (math.isfinite(p.alos_beta_max_rad) and 0.0 < p.alos_beta_max_rad <= 0.5 * math.pi):
+        problems.append(f"alos_beta_max_rad must be in (0, pi/2], got {p.alos_beta_max_rad!r}")
+    return problems
+
+
+@dataclass(frozen=True, slots=True)
+class Path:
+    """The polyline the guidance follows, zeroth waypoint first.
+
+    `acceptance_radii_m[i]` is the circle of acceptance of waypoint i (None: the default of
+    `GuidanceParams`); `speeds_m_s[i]` the speed on the leg that ends at waypoint i (None:
+    the default). Index 0 (the start) has no radius or speed of its own.
+    """
+
+    waypoints_ne_m: tuple[tuple[float, float], ...]
+    acceptance_radii_m: tuple[float | None, ...] = ()
+    speeds_m_s: tuple[float | None, ...] = ()
+    legs: tuple[Leg, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        pts = tuple((float(n), float(e)) for n, e in self.waypoints_ne_m)
+        if not pts:
+            raise ValueError("a path needs at least one waypoint")
+        for n, e in pts:
+            if not (math.isfinite(n) and math.isfinite(e)):
+                raise ValueError(f"waypoint ({n!r}, {e!r}) is not finite")
+        count = len(pts)
+        radii = self.acceptance_radii_m or (None,) * count
+        speeds = self.speeds_m_s or (None,) * count
+        if len(radii) != count or len(speeds) != count:
+            raise ValueError("acceptance_radii_m and speeds_m_s need one entry per waypoint")
+        for r in radii:
+            if r is not None and not (math.isfinite(r) and r > 0.0):
+                raise ValueError(f"acceptance radius {r!r} must be > 0")
+        for s in speeds:
+            if s is not None and not (math.isfinite(s) and s > 0.0):
+                raise ValueError(f"leg speed {s!r} must be > 0")
+        object.__setattr__(self, "waypoints_ne_m", pts)
+        object.__setattr__(self, "acceptance_radii_m", tuple(radii))
+        object.__setattr__(self, "speeds_m_s", tuple(speeds))
+        object.__setattr__(
+            self, "legs", tuple(Leg.between(pts[i], pts[i + 1]) for i in range(count - 1))
+        )
+
+
+def build_path(
+    waypoints_ne_m: list[tuple[float, float]] | tuple[tuple[float, float], ...],
+    *,
+    first_leg_from: FirstLeg,
+    vehicle_ne_m: tuple[float, float],
+    acceptance_radii_m: tuple[float | None, ...] = (),
+    speeds_m_s: tuple[float | None, ...] = (),
+) -> Path:
+    """The path to follow from the mission's waypoints (MODEL.md §3, ARCHITECTURE.md).
+
+    `VEHICLE`: the engagement position becomes waypoint 0 (the paper's convention);
+    `FIRST_WAYPOINT`: the path starts at the first waypoint and needs at least two.
+    """
+    wps = tuple((float(n), float(e)) for n, e in waypoints_ne_m)
+    if not wps:
+        raise ValueError("the mission has no waypoints")
+    radii = acceptance_radii_m or (None,) * len(wps)
+    speeds = speeds_m_s or (None,) * len(wps)
+    if first_leg_from is FirstLeg.VEHICLE:
+        return Path(
+            ((float(vehicle_ne_m[0]), float(vehicle_ne_m[1])), *wps),
+            (None, *radii),
+            (None, *speeds),
+        )
+    if len(wps) < 2:
+        raise ValueError("first_leg_from: first_waypoint needs at least two waypoints")
+    return Path(wps, (None, *radii[1:]), (None, *speeds[1:]))
+
+
+@dataclass(frozen=True, slots=True)
+class NavSample:
+    """One navigation measurement (see the module's table)."""
+
+    t_s: float
+    north_m: float
+    east_m: float
+    yaw_rad: float
+    vel_north_m_s: float
+    vel_east_m_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceState:
+    """Everything the guidance remembers between steps.
+
+    | field | unit | meaning |
+    |---|---|---|
+    | leg | 1 | active leg index (== number of legs when finished) |
+    | t_prev_s | s | time of the previous sample (None before the first) |
+    | beta_f_rad | rad | low-pass filtered crab angle |
+    | sway_f_m_s | m/s | low-pass filtered ground sway |
+    | y_int_s | s | ILOS integral state |
+    | beta_hat_rad | rad | ALOS crab-angle estimate |
+    | hold_yaw_rad | rad | heading held after the end of the mission |
+    """
+
+    leg: int = 0
+    t_prev_s: float | None = None
+    beta_f_rad: float = 0.0
+    sway_f_m_s: float = 0.0
+    y_int_s: float = 0.0
+    beta_hat_rad: float = 0.0
+    hold_yaw_rad: float = 0.0
+
+    def finished(self, path: Path) -> bool:
+        return self.leg >= len(path.legs)
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceOutput:
+    """The guidance's answer to one sample (the fields of `/guidance/state`)."""
+
+    t_s: float
+    leg: int
+    finished: bool
+    cross_track_m: float
+    along_track_m: float
+    radius_m: float
+    lookahead_m: float
+    course_cmd_rad: float
+    sideslip_rad: float
+    heading_cmd_rad: float
+    surge_cmd_m_s: float
+    vel_north_cmd_m_s: float
+    vel_east_cmd_m_s: float
+
+
+def _radius(p: GuidanceParams, abs_y_m: float) -> float:
+    law = p.law
+    if law is Law.SELOS_CONTINUOUS:
+        return radius_selos_continuous(abs_y_m, p.r_min_m, p.a, p.c)
+    if law is Law.SELOS:
+        return radius_selos(abs_y_m, p.r_min_m, p.a)
+    if law is Law.ELOS_LINEAR:
+        return radius_linear(abs_y_m, p.r_min_m)
+    if law is Law.ELOS_EXPONENTIAL:
+        return radius_exponential(abs_y_m, p.r_min_m, p.d)
+    return radius_constant(p.r_min_m)
+
+
+def _advance_leg(path: Path, p: GuidanceParams, leg: int, north_m: float, east_m: float) -> int:
+    """The waypoint manager (MODEL.md §3): skip zero-length legs; end leg k inside the
+    circle of acceptance of p_{k+1}, or once past the perpendicular through p_{k+1}
+    (a 0.8 m circle is missed in a 1 m/s crossflow)."""
+    legs = path.legs
+    radii = path.acceptance_radii_m
+    while leg < len(legs):
+        current = legs[leg]
+        if current.length_m < MIN_LEG_LENGTH_M:
+            leg += 1
+            continue
+        radius = radii[leg + 1]
+        r_k = p.acceptance_radius_m if radius is None else radius
+        dn = north_m - current.end_north_m
+        de = east_m - current.end_east_m
+        along, _ = current.track_errors(north_m, east_m)
+        if dn * dn + de * de <= r_k * r_k or along >= current.length_m:
+            leg += 1
+            continue
+        break
+    return leg
+
+
+def guidance_step(
+    p: GuidanceParams, path: Path, state: GuidanceState, sample: NavSample
+) -> tuple[GuidanceState, GuidanceOutput]:
+    """Advance the guidance by one sample. Pure: same inputs, same outputs.
+
+    Raises ValueError for a non-finite sample (the shell must not pass one on).
+    """
+    t = sample.t_s
+    north = sample.north_m
+    east = sample.east_m
+    yaw = sample.yaw_rad
+    vn = sample.vel_north_m_s
+    ve = sample.vel_east_m_s
+    if not math.isfinite(t + north + east + yaw + vn + ve):
+        raise ValueError(f"non-finite navigation sample: {sample!r}")
+
+    first = state.t_prev_s is None
+    dt = 0.0 if first else min(max(t - state.t_prev_s, 0.0), MAX_GUIDANCE_DT_S)  # type: ignore[operator]
+
+    # Ground velocity in body axes (MODEL.md §1): u, v over ground.
+    cos_yaw = math.cos(yaw)
+    sin_yaw = math.sin(yaw)
+    u_ground = vn * cos_yaw + ve * sin_yaw
+    v_ground = -vn * sin_yaw + ve * cos_yaw
+
+    # Crab angle, paper (32); 0 below the minimum ground speed (beta undefined at rest).
+    if math.hypot(u_ground, v_ground) >= p.sideslip_min_speed_m_s:
+        beta = math.atan2(v_ground, u_ground)
+        beta = min(max(beta, -MAX_CRAB_RAD), MAX_CRAB_RAD)
+    else:
+        beta = 0.0
+    # First-order low-pass, updated on the circle with ssa (MODEL.md §3); exact for ZOH
+    # input, stable for any dt. The first sample initialises the filter.
+    if first:
+        beta_f = beta
+        sway_f = v_ground
+    else:
+        gain = 1.0 - math.exp(-dt / p.sideslip_tau_s)
+        beta_f = ssa(state.beta_f_rad + gain * ssa(beta - state.beta_f_rad))
+        sway_f = state.sway_f_m_s + gain * (v_ground - state.sway_f_m_s)
+
+    leg_index = _advance_leg(path, p, state.leg, north, east)
+    legs = path.legs
+    if leg_index >= len(legs):
+        return _finished(p, path, state, sample, leg_index, beta_f, sway_f, first)
+
+    leg = legs[leg_index]
+    if leg_index != state.leg:
+        # A new leg starts from a clean integrator: its crab and offset differ.
+        y_int = 0.0
+        beta_hat = 0.0
+    else:
+        y_int = state.y_int_s
+        beta_hat = state.beta_hat_rad
+    along, cross = leg.track_errors(north, east)
+    alpha = leg.alpha_rad
+    law = p.law
+    speed = path.speeds_m_s[leg_index + 1]
+    speed_cmd = p.speed_m_s if speed is None else speed
+
+    if law is Law.LLOS:
+        lookahead = p.lookahead_m
+        radius = math.hypot(lookahead, cross)
+        course = ssa(alpha + course_offset_rad(cross, lookahead))
+    elif law is Law.ILOS:
+        # Børhaug et al. (2008): chi_d = alpha - atan((y + kappa y_int)/Delta).
+        lookahead = p.lookahead_m
+        kappa = p.kappa_m_s if p.kappa_m_s is not None else speed_cmd / 4.0
+        shifted = cross + kappa * y_int
+        course = ssa(alpha - math.atan(shifted / lookahead))
+        y_int += dt * lookahead * cross / (lookahead * lookahead + shifted * shifted)
+        radius = math.hypot(lookahead, cross)
+    elif law is Law.ALOS:
+        # Fossen (2023): psi_d = alpha - beta_hat - atan(y/Delta), beta_hat with projection.
+        lookahead = p.lookahead_m
+        if p.gamma_per_m_s is not None:
+            gamma = p.gamma_per_m_s
+        else:
+            gamma = speed_cmd / (4.0 * lookahead * lookahead)
+        course = ssa(alpha - math.atan(cross / lookahead))
+        beta_hat += dt * gamma * lookahead * cross / math.hypot(lookahead, cross)
+        bound = p.alos_beta_max_rad
+        beta_hat = min(max(beta_hat, -bound), bound)
+        radius = math.hypot(lookahead, cross)
+    else:
+        radius = _radius(p, abs(cross))
+        lookahead = lookahead_from_radius(radius, cross)
+        course = ssa(alpha + course_offset_rad(cross, lookahead))  # paper (24)
+
+    if law is Law.ALOS:
+        heading = ssa(course - beta_hat)
+        surge = speed_cmd
+        sway_cmd = 0.0
+    elif law is Law.ILOS:
+        heading = course
+        surge = speed_cmd
+        sway_cmd = 0.0
+    else:
+        heading = ssa(course - beta_f) if p.sideslip else course  # paper (33)
+        # Paper (16)-(18): u_d = sqrt(U_d^2 - v^2) with the measured ground sway for v_c,
+        # floored at steerage speed (MODEL.md §3: spurious drift equilibrium otherwise).
+        surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
+        sway_cmd = sway_f
+    surge = max(surge, min(p.steerage_speed_m_s, speed_cmd))
+    cos_h = math.cos(heading)
+    sin_h = math.sin(heading)
+    new_state = GuidanceState(
+        leg=leg_index,
+        t_prev_s=t,
+        beta_f_rad=beta_f,
+        sway_f_m_s=sway_f,
+        y_int_s=y_int,
+        beta_hat_rad=beta_hat,
+        hold_yaw_rad=yaw,
+    )
+    return new_state, GuidanceOutput(
+        t_s=t,
+        leg=leg_index,
+        finished=False,
+        cross_track_m=cross,
+        along_track_m=along,
+        radius_m=radius,
+        lookahead_m=lookahead,
+        course_cmd_rad=course,
+        sideslip_rad=beta_f if law.uses_ground_velocity else beta_hat,
+        heading_cmd_rad=heading,
+        surge_cmd_m_s=surge,
+        # Ground velocity (u_d, v) in the commanded heading's body axes, rotated to NED:
+        # its body-x component at psi_cmd is u_d (MAVLINK.md: velocity + yaw setpoint).
+        vel_north_cmd_m_s=surge * cos_h - sway_cmd * sin_h,
+        vel_east_cmd_m_s=surge * sin_h + sway_cmd * cos_h,
+    )
+
+
+def _finished(
+    p: GuidanceParams,
+    path: Path,
+    state: GuidanceState,
+    sample: NavSample,
+    leg_index: int,
+    beta_f: float,
+    sway_f: float,
+    first: bool,
+) -> tuple[GuidanceState, GuidanceOutput]:
+    """End of mission: stop and hold the heading the vehicle had on arrival."""
+    just_finished = first or state.leg < leg_index
+    hold = sample.yaw_rad if just_finished else state.hold_yaw_rad
+    if path.legs:
+        along, cross = path.legs[-1].track_errors(sample.north_m, sample.east_m)
+    else:
+        along, cross = 0.0, 0.0
+    new_state = GuidanceState(
+        leg=leg_index,
+        t_prev_s=sample.t_s,
+        beta_f_rad=beta_f,
+        sway_f_m_s=sway_f,
+        y_int_s=state.y_int_s,
+        beta_hat_rad=state.beta_hat_rad,
+        hold_yaw_rad=hold,
+    )
+    return new_state, GuidanceOutput(
+        t_s=sample.t_s,
+        leg=leg_index,
+        finished=True,
+        cross_track_m=cross,
+        along_track_m=along,
+        radius_m=0.0,
+        lookahead_m=0.0,
+        course_cmd_rad=hold,
+        sideslip_rad=beta_f,
+        heading_cmd_rad=hold,
+        surge_cmd_m_s=0.0,
+        vel_north_cmd_m_s=0.0,
+        vel_east_cmd_m_s=0.0,
+    )
+
+
+class Guidance:
+    """Convenience holder of (params, path, state) around `guidance_step`."""
+
+    def __init__(self, params: GuidanceParams, path: Path) -> None:
+        self.params = params
+        self.path = path
+        self.state = GuidanceState()
+
+    def update(self, sample: NavSample) -> GuidanceOutput:
+        self.state, out = guidance_step(self.params, self.path, self.state, sample)
+        return out
+
+    @property
+    def finished(self) -> bool:
+        return self.state.finished(self.path)

@@ -1,0 +1,23 @@
+"""The package's exception hierarchy (STYLE.md §8).
+
+Library code raises these; only the command-line entry points map them to exit codes
+(2 for bad input, 1 for runtime failures).
+"""
+
+from __future__ import annotations
+
+
+class SelosError(Exception):
+    """Base class of every error this project raises on purpose."""
+
+
+class ConfigError(SelosError, ValueError):
+    """A configuration or scenario value is missing, unknown, mistyped or out of range."""
+
+
+class MissionError(SelosError, ValueError):
+    """A mission (file or downloaded) cannot be read or cannot be followed."""
+
+
+class LinkError(SelosError, ConnectionError):
+    """A MAVLink peer cannot be reached, or stopped answering."""

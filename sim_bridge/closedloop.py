@@ -1,0 +1,251 @@
+"""The offline closed loop: guidance -> setpoint -> autopilot -> dynamics, in process.
+
+Pure: the run is a function of its configuration (no clock, no files). The guidance runs at
+its own rate with a zero-order hold, as the companion does over MAVLink, and its output
+passes through the same setpoint mapping the bridge applies to
+SET_POSITION_TARGET_LOCAL_NED (surge target = body-x component of the commanded ground
+velocity at the vehicle's heading, heading target = yaw; MAVLINK.md "Setpoints").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from companion.core.guidance import (
+    FirstLeg,
+    GuidanceOutput,
+    GuidanceParams,
+    GuidanceState,
+    NavSample,
+    Path,
+    build_path,
+    guidance_step,
+)
+from sim_bridge.autopilot import AutopilotGains
+from sim_bridge.current import CurrentModel
+from sim_bridge.plant import Setpoint, plant_step
+from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
+
+
+def nav_sample(t_s: float, s: VehicleState, current_ned_m_s: tuple[float, float]) -> NavSample:
+    """What a DVL/EKF reports: position, heading and ground velocity in NED."""
+    c = math.cos(s.yaw_rad)
+    sn = math.sin(s.yaw_rad)
+    return NavSample(
+        t_s=t_s,
+        north_m=s.north_m,
+        east_m=s.east_m,
+        yaw_rad=s.yaw_rad,
+        vel_north_m_s=s.u_r_m_s * c - s.v_r_m_s * sn + current_ned_m_s[0],
+        vel_east_m_s=s.u_r_m_s * sn + s.v_r_m_s * c + current_ned_m_s[1],
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class ClosedLoopConfig:
+    """Everything one offline run depends on."""
+
+    vehicle: VehicleParams
+    gains: AutopilotGains
+    current: CurrentModel
+    guidance: GuidanceParams
+    waypoints_ne_m: tuple[tuple[float, float], ...]
+    initial: VehicleState
+    acceptance_radii_m: tuple[float | None, ...] = ()
+    speeds_m_s: tuple[float | None, ...] = ()
+    duration_s: float = 200.0
+    step_s: float = 0.01
+    guidance_rate_hz: float = 20.0
+    stop_at_completion: bool = True
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.step_s <= MAX_STEP_S):
+            raise ValueError(f"step_s must be in (0, {MAX_STEP_S}] s, got {self.step_s!r}")
+        if not (self.duration_s > 0.0 and math.isfinite(self.duration_s)):
+            raise ValueError(f"duration_s must be > 0, got {self.duration_s!r}")
+        if not (0.0 < self.guidance_rate_hz <= 1.0 / self.step_s):
+            raise ValueError(
+                f"guidance_rate_hz must be in (0, {1.0 / self.step_s:g}] (the physics rate), "
+                f"got {self.guidance_rate_hz!r}"
+            )
+
+    @property
+    def steps_per_guidance(self) -> int:
+        return max(1, round(1.0 / (self.guidance_rate_hz * self.step_s)))
+
+
+@dataclass(slots=True)
+class SimTrace:
+    """Ground truth at every physics step (the fields of `/sim/state`), column-wise."""
+
+    t_s: list[float] = field(default_factory=list)
+    north_m: list[float] = field(default_factory=list)
+    east_m: list[float] = field(default_factory=list)
+    yaw_rad: list[float] = field(default_factory=list)
+    u_r_m_s: list[float] = field(default_factory=list)
+    v_r_m_s: list[float] = field(default_factory=list)
+    r_rad_s: list[float] = field(default_factory=list)
+    tau_x_n: list[float] = field(default_factory=list)
+    tau_n_nm: list[float] = field(default_factory=list)
+    current_north_m_s: list[float] = field(default_factory=list)
+    current_east_m_s: list[float] = field(default_factory=list)
+
+    def append(
+        self, t: float, s: VehicleState, tau_x: float, tau_n: float, cn: float, ce: float
+    ) -> None:
+        self.t_s.append(t)
+        self.north_m.append(s.north_m)
+        self.east_m.append(s.east_m)
+        self.yaw_rad.append(s.yaw_rad)
+        self.u_r_m_s.append(s.u_r_m_s)
+        self.v_r_m_s.append(s.v_r_m_s)
+        self.r_rad_s.append(s.r_rad_s)
+        self.tau_x_n.append(tau_x)
+        self.tau_n_nm.append(tau_n)
+        self.current_north_m_s.append(cn)
+        self.current_east_m_s.append(ce)
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    def row(self, i: int) -> dict[str, float]:
+        """Record i as a `/sim/state` message."""
+        return sim_state_message(
+            self.t_s[i],
+            VehicleState(
+                self.north_m[i],
+                self.east_m[i],
+                self.yaw_rad[i],
+                self.u_r_m_s[i],
+                self.v_r_m_s[i],
+                self.r_rad_s[i],
+            ),
+            self.tau_x_n[i],
+            self.tau_n_nm[i],
+            self.current_north_m_s[i],
+            self.current_east_m_s[i],
+        )
+
+
+def sim_state_message(
+    t_s: float,
+    s: VehicleState,
+    tau_x_n: float,
+    tau_n_nm: float,
+    current_north_m_s: float,
+    current_east_m_s: float,
+) -> dict[str, float]:
+    """A `/sim/state` message (ARCHITECTURE.md): ground truth, u and v over ground in
+    body axes, u_r and v_r through the water."""
+    c = math.cos(s.yaw_rad)
+    sn = math.sin(s.yaw_rad)
+    u_c = current_north_m_s * c + current_east_m_s * sn
+    v_c = -current_north_m_s * sn + current_east_m_s * c
+    return {
+        "t_s": t_s,
+        "north_m": s.north_m,
+        "east_m": s.east_m,
+        "yaw_rad": s.yaw_rad,
+        "u_m_s": s.u_r_m_s + u_c,
+        "v_m_s": s.v_r_m_s + v_c,
+        "r_rad_s": s.r_rad_s,
+        "u_r_m_s": s.u_r_m_s,
+        "v_r_m_s": s.v_r_m_s,
+        "tau_x_n": tau_x_n,
+        "tau_n_nm": tau_n_nm,
+        "current_north_m_s": current_north_m_s,
+        "current_east_m_s": current_east_m_s,
+    }
+
+
+@dataclass(slots=True)
+class ClosedLoopResult:
+    config: ClosedLoopConfig
+    path: Path
+    trace: SimTrace
+    guidance: list[GuidanceOutput]
+    t_engage_s: float
+    t_complete_s: float | None
+
+    @property
+    def completed(self) -> bool:
+        return self.t_complete_s is not None
+
+
+def run_closed_loop(
+    cfg: ClosedLoopConfig,
+    *,
+    on_guidance: Callable[[GuidanceOutput], None] | None = None,
+) -> ClosedLoopResult:
+    """Run the closed loop from t = 0 (engagement) until completion or `duration_s`.
+
+    Each physics step: `plant_step` integrates the vehicle and its (continuous) inner
+    loops with the setpoint and the current held over the step.
+    Every `steps_per_guidance` steps the guidance takes a sample (ground truth) and
+    produces a new setpoint. The trace records the state at the start of each step with
+    the inputs applied over it.
+    """
+    vp = cfg.vehicle
+    gains = cfg.gains
+    current = cfg.current
+    gp = cfg.guidance
+    h = cfg.step_s
+    s = cfg.initial
+    path = build_path(
+        cfg.waypoints_ne_m,
+        first_leg_from=gp.first_leg_from,
+        vehicle_ne_m=(s.north_m, s.east_m),
+        acceptance_radii_m=cfg.acceptance_radii_m,
+        speeds_m_s=cfg.speeds_m_s,
+    )
+    trace = SimTrace()
+    outputs: list[GuidanceOutput] = []
+    g_state = GuidanceState()
+    every = cfg.steps_per_guidance
+    n_steps = math.ceil(cfg.duration_s / h - 1e-9)
+    t_complete: float | None = None
+    setpoint = Setpoint(0.0, 0.0, s.yaw_rad)
+    cn, ce = current.ned_at(0.0)
+    for k in range(n_steps + 1):
+        t = k * h
+        if current.varies:
+            cn, ce = current.ned_at(t)
+        if k % every == 0:
+            g_state, out = guidance_step(gp, path, g_state, nav_sample(t, s, (cn, ce)))
+            outputs.append(out)
+            if on_guidance is not None:
+                on_guidance(out)
+            setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
+            if out.finished and t_complete is None:
+                t_complete = t
+                if cfg.stop_at_completion:
+                    trace.append(t, s, 0.0, 0.0, cn, ce)
+                    break
+        if k == n_steps:
+            trace.append(t, s, 0.0, 0.0, cn, ce)
+            break
+        s_next, tau_x, tau_n = plant_step(vp, gains, s, setpoint, cn, ce, h)
+        trace.append(t, s, tau_x, tau_n, cn, ce)
+        s = s_next
+    return ClosedLoopResult(
+        config=cfg,
+        path=path,
+        trace=trace,
+        guidance=outputs,
+        t_engage_s=0.0,
+        t_complete_s=t_complete,
+    )
+
+
+__all__ = [
+    "ClosedLoopConfig",
+    "ClosedLoopResult",
+    "FirstLeg",
+    "Setpoint",
+    "SimTrace",
+    "nav_sample",
+    "run_closed_loop",
+    "sim_state_message",
+]

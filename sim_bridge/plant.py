@@ -1,0 +1,87 @@
+"""The simulated vehicle with its autopilot: one physics step of the closed inner loop.
+
+The autopilot's inner loops run far faster than the physics step on a real vehicle
+(ArduSub: 400 Hz), and the paper's yaw loop has a pole near -120 1/s: holding its torque
+over a 10 ms step makes the rate loop alternate step to step (K_r h = 1.46). So the inner
+loops are modelled as continuous and evaluated in every RK4 stage (MODEL.md §2: RK4 at
+h <= 0.01 s); the setpoint and the current are held over the step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.core.angles import ssa
+from sim_bridge.autopilot import AutopilotGains, inner_loops
+from sim_bridge.vehicle import VehicleParams, VehicleState, derivatives
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """A velocity + yaw setpoint as SET_POSITION_TARGET_LOCAL_NED carries it (LOCAL_NED).
+
+    The underactuated vehicle reads it as: surge target = body-x component of the
+    commanded ground velocity at the current heading, heading target = yaw
+    (MAVLINK.md "Setpoints"). `thrust = False` means no thrust at all.
+    """
+
+    vel_north_m_s: float = 0.0
+    vel_east_m_s: float = 0.0
+    yaw_rad: float = 0.0
+    thrust: bool = True
+
+    def surge_at(self, yaw_rad: float) -> float:
+        return self.vel_north_m_s * math.cos(yaw_rad) + self.vel_east_m_s * math.sin(yaw_rad)
+
+
+NO_THRUST = Setpoint(thrust=False)
+
+
+def plant_step(
+    vp: VehicleParams,
+    g: AutopilotGains,
+    s: VehicleState,
+    sp: Setpoint,
+    current_north_m_s: float,
+    current_east_m_s: float,
+    dt_s: float,
+) -> tuple[VehicleState, float, float]:
+    """Advance the vehicle and its inner loops by dt_s with RK4.
+
+    Returns the new state and (tau_X, tau_N) at the step's start, for logging.
+    """
+    cn = current_north_m_s
+    ce = current_east_m_s
+    thrust = sp.thrust
+    vn = sp.vel_north_m_s
+    ve = sp.vel_east_m_s
+    yaw_cmd = sp.yaw_rad
+
+    def stage(y: float, u: float, v: float, r: float) -> tuple[
+        tuple[float, float, float, float, float, float], float, float
+    ]:
+        if thrust:
+            surge = vn * math.cos(y) + ve * math.sin(y)
+            tx, tn = inner_loops(vp, g, y, u, v, r, surge, yaw_cmd, cn, ce)
+        else:
+            tx = tn = 0.0
+        return derivatives(vp, y, u, v, r, tx, tn, cn, ce), tx, tn
+
+    n0, e0, y0, u0, v0, r0 = s.north_m, s.east_m, s.yaw_rad, s.u_r_m_s, s.v_r_m_s, s.r_rad_s
+    h = dt_s
+    hh = 0.5 * h
+    k1, tau_x0, tau_n0 = stage(y0, u0, v0, r0)
+    k2 = stage(y0 + hh * k1[2], u0 + hh * k1[3], v0 + hh * k1[4], r0 + hh * k1[5])[0]
+    k3 = stage(y0 + hh * k2[2], u0 + hh * k2[3], v0 + hh * k2[4], r0 + hh * k2[5])[0]
+    k4 = stage(y0 + h * k3[2], u0 + h * k3[3], v0 + h * k3[4], r0 + h * k3[5])[0]
+    w = h / 6.0
+    new = VehicleState(
+        north_m=n0 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        east_m=e0 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        yaw_rad=ssa(y0 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])),
+        u_r_m_s=u0 + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        v_r_m_s=v0 + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        r_rad_s=r0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+    )
+    return new, tau_x0, tau_n0
