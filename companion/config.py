@@ -100,14 +100,14 @@ def _convert(tp: Any, value: Any, key: str, source: str) -> Any:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{source}: {key}: expected a list, got {_describe(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(
-                _convert(args[0], v, f"{key}[{i}]", source) for i, v in enumerate(value)
-            )
+            return tuple(_convert(args[0], v, f"{key}[{i}]", source) for i, v in enumerate(value))
         if len(value) != len(args):
             raise ConfigError(
                 f"{source}: {key}: expected a list of {len(args)} values, got {len(value)}"
             )
-        return tuple(_convert(a, v, f"{key}[{i}]", source) for i, (a, v) in enumerate(zip(args, value)))
+        return tuple(
+            _convert(a, v, f"{key}[{i}]", source) for i, (a, v) in enumerate(zip(args, value))
+        )
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         return build(tp, value, where=key, source=source)
     raise TypeError(f"unsupported type {tp}")  # pragma: no cover (schema error)

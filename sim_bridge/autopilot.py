@@ -33,7 +33,7 @@ import math
 from dataclasses import dataclass
 
 from companion.core.angles import ssa
-from sim_bridge.vehicle import VehicleParams, VehicleState, body_current, saturate
+from sim_bridge.vehicle import VehicleParams, VehicleState, saturate
 
 
 class YawMode(enum.Enum):

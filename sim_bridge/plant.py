@@ -58,9 +58,9 @@ def plant_step(
     ve = sp.vel_east_m_s
     yaw_cmd = sp.yaw_rad
 
-    def stage(y: float, u: float, v: float, r: float) -> tuple[
-        tuple[float, float, float, float, float, float], float, float
-    ]:
+    def stage(
+        y: float, u: float, v: float, r: float
+    ) -> tuple[tuple[float, float, float, float, float, float], float, float]:
         if thrust:
             surge = vn * math.cos(y) + ve * math.sin(y)
             tx, tn = inner_loops(vp, g, y, u, v, r, surge, yaw_cmd, cn, ce)

@@ -242,7 +242,9 @@ def _waypoints_from_list(value: Any, source: str) -> Waypoints:
     return Waypoints(tuple(points), (None,) * n, (None,) * n)
 
 
-def _waypoints_from_mission(spec: Any, base_dir: Path, origin: OriginSection, source: str) -> Waypoints:
+def _waypoints_from_mission(
+    spec: Any, base_dir: Path, origin: OriginSection, source: str
+) -> Waypoints:
     from companion.missionfile import read_mission, waypoints_ned_from_mission
 
     if not isinstance(spec, str) or not spec:
@@ -301,7 +303,9 @@ def load_scenario(path: str | Path) -> Scenario:
     initial = build(InitialSection, data.get("initial"), where="initial", source=source)
     current = build(CurrentSection, data.get("current"), where="current", source=source)
     if ("waypoints_ned_m" in data) == ("mission" in data):
-        raise ConfigError(f"{source}: waypoints_ned_m: give exactly one of waypoints_ned_m or mission")
+        raise ConfigError(
+            f"{source}: waypoints_ned_m: give exactly one of waypoints_ned_m or mission"
+        )
     if "waypoints_ned_m" in data:
         waypoints = _waypoints_from_list(data["waypoints_ned_m"], source)
     else:
@@ -310,8 +314,10 @@ def load_scenario(path: str | Path) -> Scenario:
     gains = build(AutopilotGains, data.get("autopilot"), where="autopilot", source=source)
     sim = build(SimSection, data.get("sim"), where="sim", source=source)
     duration = data.get("duration_s", 200.0)
-    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not (
-        0 < duration <= 1e6
+    if (
+        isinstance(duration, bool)
+        or not isinstance(duration, (int, float))
+        or not (0 < duration <= 1e6)
     ):
         raise ConfigError(f"{source}: duration_s: expected a number in (0, 1e6], got {duration!r}")
     return Scenario(

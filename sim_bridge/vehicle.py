@@ -174,10 +174,13 @@ def rk4_step(
     )
 
 
-def body_current(yaw_rad: float, current_north_m_s: float, current_east_m_s: float) -> tuple[
-    float, float
-]:
+def body_current(
+    yaw_rad: float, current_north_m_s: float, current_east_m_s: float
+) -> tuple[float, float]:
     """(u_c, v_c): the current in body axes (MODEL.md §1)."""
     c = math.cos(yaw_rad)
     s = math.sin(yaw_rad)
-    return (current_north_m_s * c + current_east_m_s * s, -current_north_m_s * s + current_east_m_s * c)
+    return (
+        current_north_m_s * c + current_east_m_s * s,
+        -current_north_m_s * s + current_east_m_s * c,
+    )

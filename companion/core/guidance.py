@@ -50,11 +50,6 @@ from companion.core.radius import (
 #: (telemetry pause, autopilot restart) is treated as this long, so states cannot jump.
 MAX_GUIDANCE_DT_S = 0.5
 
-#: Largest crab angle fed back (rad). A ground velocity pointing backwards (current
-#: stronger than the vehicle) would otherwise turn the bow around; 90 degrees is the
-#: most that compensation can mean.
-MAX_CRAB_RAD = 0.5 * math.pi
-
 
 class Law(enum.Enum):
     """Guidance law names, as in ARCHITECTURE.md."""
@@ -373,9 +368,11 @@ def guidance_step(
     v_ground = -vn * sin_yaw + ve * cos_yaw
 
     # Crab angle, paper (32); 0 below the minimum ground speed (beta undefined at rest).
+    # With the vehicle pushed backwards over ground (a current from ahead stronger than
+    # it), atan2(v, u) would approach +-pi and turn the bow around; atan2(v, |u|) keeps
+    # the crab in [-pi/2, pi/2] and continuous through u = 0.
     if math.hypot(u_ground, v_ground) >= p.sideslip_min_speed_m_s:
-        beta = math.atan2(v_ground, u_ground)
-        beta = min(max(beta, -MAX_CRAB_RAD), MAX_CRAB_RAD)
+        beta = math.atan2(v_ground, abs(u_ground))
     else:
         beta = 0.0
     # First-order low-pass, updated on the circle with ssa (MODEL.md §3); exact for ZOH
@@ -460,7 +457,7 @@ def guidance_step(
         sway_f_m_s=sway_f,
         y_int_s=y_int,
         beta_hat_rad=beta_hat,
-        hold_yaw_rad=yaw,
+        hold_yaw_rad=ssa(yaw),
     )
     return new_state, GuidanceOutput(
         t_s=t,
@@ -493,7 +490,7 @@ def _finished(
 ) -> tuple[GuidanceState, GuidanceOutput]:
     """End of mission: stop and hold the heading the vehicle had on arrival."""
     just_finished = first or state.leg < leg_index
-    hold = sample.yaw_rad if just_finished else state.hold_yaw_rad
+    hold = ssa(sample.yaw_rad) if just_finished else state.hold_yaw_rad
     if path.legs:
         along, cross = path.legs[-1].track_errors(sample.north_m, sample.east_m)
     else:

@@ -1,0 +1,123 @@
+"""Run metrics of ARCHITECTURE.md, computed from log messages.
+
+The same function serves `selos-bridge simulate --json` (fed the messages the run logs),
+`selos-companion report` and the benchmarks (fed a log read back), so offline, bridge and
+companion runs are measured alike.
+
+| key | meaning |
+|---|---|
+| completed | final waypoint reached before the run ended |
+| mission_time_s | engagement to final waypoint (None if not completed) |
+| xte_rms_m, xte_max_m | RMS / max distance to the polyline (zeroth waypoint first), over the run |
+| energy_kj | integral of abs(tau_X u_r) + abs(tau_N r) (None without /sim/state) |
+| saturation_fraction | share of time either input is at its limit (None without limits) |
+| law, sideslip | what was run |
+
+"The run" is engagement (the first guidance sample) to completion, or to the last sample
+when the mission did not complete: once the mission is over, the vehicle stops and drifts,
+which says nothing about path following.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+#: Relative tolerance for "at its limit": saturation clips to exactly the limit.
+_SATURATION_RTOL = 1e-6
+
+
+def distances_to_polyline(
+    north_m: np.ndarray, east_m: np.ndarray, polyline_ne_m: Sequence[Sequence[float]]
+) -> np.ndarray:
+    """Distance of every point to the polyline (vectorised `geometry.distance_to_polyline`)."""
+    pts = np.asarray(polyline_ne_m, dtype=float).reshape(-1, 2)
+    if len(pts) == 1:
+        single: np.ndarray = np.hypot(north_m - pts[0, 0], east_m - pts[0, 1])
+        return single
+    best = np.full(north_m.shape, np.inf)
+    for a, b in itertools.pairwise(pts):
+        d = b - a
+        length_sq = float(d @ d)
+        pn = north_m - a[0]
+        pe = east_m - a[1]
+        if length_sq <= 0.0:
+            dist = np.hypot(pn, pe)
+        else:
+            t = np.clip((pn * d[0] + pe * d[1]) / length_sq, 0.0, 1.0)
+            dist = np.hypot(pn - t * d[0], pe - t * d[1])
+        best = np.minimum(best, dist)
+    return best
+
+
+def _column(messages: Sequence[Mapping[str, Any]], key: str) -> np.ndarray:
+    values = [m[key] if m.get(key) is not None else math.nan for m in messages]
+    return np.asarray(values, dtype=float)
+
+
+def compute_metrics(
+    *,
+    path_ne_m: Sequence[Sequence[float]],
+    guidance: Sequence[Mapping[str, Any]],
+    sim_states: Sequence[Mapping[str, Any]] = (),
+    positions: Sequence[tuple[float, float, float]] = (),
+    tau_x_max_n: float | None = None,
+    tau_n_max_nm: float | None = None,
+    law: str | None = None,
+    sideslip: bool | None = None,
+) -> dict[str, Any]:
+    """Metrics from the messages of one run.
+
+    `guidance`: `/guidance/state` messages (t_s, finished, ...); `sim_states`: `/sim/state`
+    messages (ground truth, with inputs); `positions`: (t_s, north_m, east_m) when there
+    is no ground truth (companion logs: from `/vehicle/pose`).
+    """
+    if not guidance:
+        raise ValueError("the run has no /guidance/state messages: no engagement to measure from")
+    t_engage = float(guidance[0]["t_s"])
+    t_complete = next((float(g["t_s"]) for g in guidance if g.get("finished")), None)
+    t_end = t_complete if t_complete is not None else float(guidance[-1]["t_s"])
+
+    if sim_states:
+        t = _column(sim_states, "t_s")
+        north = _column(sim_states, "north_m")
+        east = _column(sim_states, "east_m")
+    elif positions:
+        arr = np.asarray(positions, dtype=float)
+        t, north, east = arr[:, 0], arr[:, 1], arr[:, 2]
+    else:
+        raise ValueError("the run has neither /sim/state nor /vehicle/pose messages")
+    window = (t >= t_engage - 1e-9) & (t <= t_end + 1e-9)
+    if not window.any():
+        raise ValueError("no position samples between engagement and the end of the run")
+    dist = distances_to_polyline(north[window], east[window], path_ne_m)
+    metrics: dict[str, Any] = {
+        "completed": t_complete is not None,
+        "mission_time_s": None if t_complete is None else t_complete - t_engage,
+        "xte_rms_m": float(math.sqrt(float(np.mean(dist * dist)))),
+        "xte_max_m": float(np.max(dist)),
+        "energy_kj": None,
+        "saturation_fraction": None,
+        "law": law,
+        "sideslip": sideslip,
+    }
+    if sim_states:
+        tw = t[window]
+        tau_x = _column(sim_states, "tau_x_n")[window]
+        tau_n = _column(sim_states, "tau_n_nm")[window]
+        u_r = _column(sim_states, "u_r_m_s")[window]
+        r = _column(sim_states, "r_rad_s")[window]
+        # Each record holds the inputs applied from its time to the next record's.
+        dt = np.diff(tw, append=tw[-1]) if len(tw) > 1 else np.zeros(1)
+        power_w = np.abs(tau_x * u_r) + np.abs(tau_n * r)
+        metrics["energy_kj"] = float(np.nansum(power_w * dt) / 1000.0)
+        if tau_x_max_n is not None and tau_n_max_nm is not None and dt.sum() > 0:
+            at_limit = (np.abs(tau_x) >= tau_x_max_n * (1 - _SATURATION_RTOL)) | (
+                np.abs(tau_n) >= tau_n_max_nm * (1 - _SATURATION_RTOL)
+            )
+            metrics["saturation_fraction"] = float(np.sum(dt[at_limit]) / np.sum(dt))
+    return metrics

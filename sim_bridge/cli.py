@@ -1,0 +1,111 @@
+"""`selos-bridge`: offline simulation, the paper's figures, and the SITL vehicle.
+
+Exit codes (ARCHITECTURE.md): 0 success, 2 bad input (one line naming the file and key),
+1 runtime failure. Only this module maps exceptions to exit codes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from companion.core.guidance import Law
+from companion.errors import ConfigError, MissionError, SelosError
+
+PROG = "selos-bridge"
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from sim_bridge.offline import simulate, write_log
+    from sim_bridge.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    changes: dict[str, Any] = {}
+    if args.guidance is not None:
+        changes["law"] = Law(args.guidance)
+    if args.no_sideslip:
+        changes["sideslip"] = False
+    if changes:
+        scenario = scenario.with_guidance(**changes)
+    for warning in scenario.waypoints.warnings:
+        print(f"{PROG}: warning: {warning}", file=sys.stderr)
+    run = simulate(scenario)
+    if args.log is not None:
+        write_log(run, Path(args.log))
+    metrics = run.metrics()
+    if args.json:
+        print(json.dumps(metrics, allow_nan=False))
+    else:
+        print(_summary(scenario.name, metrics, args.log))
+    return 0
+
+
+def _summary(name: str, m: dict[str, Any], log: str | None) -> str:
+    status = "completed" if m["completed"] else "NOT completed"
+    lines = [
+        f"{name}: {m['law']} (sideslip {'on' if m['sideslip'] else 'off'}): {status}",
+        f"  mission time   {m['mission_time_s']:.2f} s" if m["completed"] else "  mission time   -",
+        f"  xte rms / max  {m['xte_rms_m']:.3f} m / {m['xte_max_m']:.3f} m",
+        f"  energy         {m['energy_kj']:.2f} kJ",
+        f"  saturation     {100 * m['saturation_fraction']:.1f} % of the time",
+    ]
+    if log is not None:
+        lines.append(f"  log            {log}")
+    return "\n".join(lines)
+
+
+def _cmd_figures(args: argparse.Namespace) -> int:
+    from sim_bridge.figures import write_figures
+
+    for path in write_figures(Path(args.out)):
+        print(path)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("simulate", help="offline closed loop, faster than real time")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--guidance", choices=[law.value for law in Law], help="override the law")
+    p.add_argument("--no-sideslip", action="store_true", help="turn crab-angle feedback off")
+    p.add_argument("--log", metavar="RUN.mcap", help="write an MCAP log")
+    p.add_argument("--json", action="store_true", help="print one JSON object of metrics")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("figures", help="the paper's figures as PNG files")
+    p.add_argument("--out", default="runs/figures", metavar="DIR", help="output folder")
+    p.set_defaults(func=_cmd_figures)
+
+    for name in ("serve", "sweep"):
+        spec = importlib.util.find_spec(f"sim_bridge.{name}")
+        if spec is not None:
+            importlib.import_module(f"sim_bridge.{name}").add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.func(args)
+    except (ConfigError, MissionError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except SelosError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,143 @@
+"""`selos-bridge simulate`: one offline closed-loop run, its log messages and metrics.
+
+The run itself is `closedloop.run_closed_loop` (pure); this shell turns its result into
+the messages of the MCAP contract (ARCHITECTURE.md), writes them when asked, and computes
+the metrics from those same messages with `companion.metrics.compute_metrics`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from companion.core.guidance import GuidanceOutput
+from companion.metrics import compute_metrics
+from sim_bridge.closedloop import ClosedLoopResult, run_closed_loop
+from sim_bridge.scenario import Scenario
+
+#: Foxglove pose and location are logged at the guidance rate: enough for a track.
+NS_PER_S = 1_000_000_000
+
+
+def guidance_message(out: GuidanceOutput, law: str) -> dict[str, Any]:
+    """A `/guidance/state` message (ARCHITECTURE.md)."""
+    return {
+        "t_s": out.t_s,
+        "leg": out.leg,
+        "finished": out.finished,
+        "cross_track_m": out.cross_track_m,
+        "along_track_m": out.along_track_m,
+        "radius_m": out.radius_m,
+        "lookahead_m": out.lookahead_m,
+        "course_cmd_rad": out.course_cmd_rad,
+        "sideslip_rad": out.sideslip_rad,
+        "heading_cmd_rad": out.heading_cmd_rad,
+        "surge_cmd_m_s": out.surge_cmd_m_s,
+        "law": law,
+    }
+
+
+def run_info(scenario: Scenario) -> dict[str, Any]:
+    """A `/run/info` message: what was run, and the limits the metrics need."""
+    g = scenario.guidance
+    return {
+        "scenario": scenario.name,
+        "law": g.law.value,
+        "sideslip": g.sideslip_feedback,
+        "tau_x_max_n": scenario.vehicle.tau_x_max_n,
+        "tau_n_max_nm": scenario.vehicle.tau_n_max_nm,
+        "origin_lat_deg": scenario.origin_lat_deg,
+        "origin_lon_deg": scenario.origin_lon_deg,
+        "duration_s": scenario.duration_s,
+        "step_s": scenario.sim.step_s,
+        "guidance_rate_hz": scenario.sim.guidance_rate_hz,
+        "vehicle": scenario.vehicle_name,
+    }
+
+
+@dataclass(slots=True)
+class OfflineRun:
+    scenario: Scenario
+    result: ClosedLoopResult
+    sim_states: list[dict[str, Any]]
+    guidance: list[dict[str, Any]]
+    info: dict[str, Any]
+
+    @property
+    def path_ne_m(self) -> list[list[float]]:
+        return [[n, e] for n, e in self.result.path.waypoints_ne_m]
+
+    def metrics(self) -> dict[str, Any]:
+        return metrics_from_messages(self.info, self.path_ne_m, self.guidance, self.sim_states)
+
+
+def metrics_from_messages(
+    info: dict[str, Any],
+    path_ne_m: list[list[float]],
+    guidance: list[dict[str, Any]],
+    sim_states: list[dict[str, Any]],
+    positions: list[tuple[float, float, float]] | None = None,
+) -> dict[str, Any]:
+    """The ARCHITECTURE.md metrics from a run's messages (live or read from a log)."""
+    return compute_metrics(
+        path_ne_m=path_ne_m,
+        guidance=guidance,
+        sim_states=sim_states,
+        positions=positions or (),
+        tau_x_max_n=info.get("tau_x_max_n"),
+        tau_n_max_nm=info.get("tau_n_max_nm"),
+        law=info.get("law"),
+        sideslip=info.get("sideslip"),
+    )
+
+
+def simulate(scenario: Scenario) -> OfflineRun:
+    """Run the scenario offline and collect its messages."""
+    result = run_closed_loop(scenario.closed_loop_config())
+    law = scenario.guidance.law.value
+    trace = result.trace
+    return OfflineRun(
+        scenario=scenario,
+        result=result,
+        sim_states=[trace.row(i) for i in range(len(trace))],
+        guidance=[guidance_message(g, law) for g in result.guidance],
+        info=run_info(scenario),
+    )
+
+
+def write_log(run: OfflineRun, path: Path) -> None:
+    """Write the run as an MCAP file (ARCHITECTURE.md's topics)."""
+    from companion.mcaplog import LogWriter, location_message, pose_message
+
+    from companion.geodesy import geodetic_from_ned
+
+    sc = run.scenario
+    with LogWriter(path, metadata={"source": "selos-bridge simulate", "scenario": sc.name}) as log:
+        log.write("/run/info", 0, run.info)
+        log.write(
+            "/mission/path",
+            0,
+            {
+                "waypoints_ned_m": run.path_ne_m,
+                "origin_lat_deg": sc.origin_lat_deg,
+                "origin_lon_deg": sc.origin_lon_deg,
+            },
+        )
+        for msg in run.sim_states:
+            log.write("/sim/state", round(msg["t_s"] * NS_PER_S), msg)
+        states = run.sim_states
+        every = max(1, round(len(states) / max(len(run.guidance), 1)))
+        for msg in states[::every]:
+            t_ns = round(msg["t_s"] * NS_PER_S)
+            log.write(
+                "/vehicle/pose",
+                t_ns,
+                pose_message(msg["t_s"], msg["north_m"], msg["east_m"], 0.0, msg["yaw_rad"]),
+            )
+            lat, lon = geodetic_from_ned(
+                msg["north_m"], msg["east_m"], sc.origin_lat_deg, sc.origin_lon_deg
+            )
+            log.write("/vehicle/location", t_ns, location_message(msg["t_s"], lat, lon, 0.0))
+        for msg in run.guidance:
+            log.write("/guidance/state", round(msg["t_s"] * NS_PER_S), msg)

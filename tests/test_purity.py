@@ -1,0 +1,42 @@
+"""The pure core imports nothing that touches the outside world (STYLE.md, practice 1)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PURE = [
+    *sorted((ROOT / "companion" / "core").glob("*.py")),
+    ROOT / "sim_bridge" / "vehicle.py",
+    ROOT / "sim_bridge" / "autopilot.py",
+    ROOT / "sim_bridge" / "plant.py",
+    ROOT / "sim_bridge" / "current.py",
+    ROOT / "sim_bridge" / "closedloop.py",
+]
+FORBIDDEN = {
+    "socket", "time", "datetime", "logging", "pymavlink", "os", "sys", "subprocess",
+    "threading", "asyncio", "mcap", "pathlib", "io", "select", "signal",
+}  # fmt: skip
+
+
+def imported_modules(path: Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+@pytest.mark.parametrize("path", PURE, ids=lambda p: p.name)
+def test_pure_modules_import_no_io(path: Path) -> None:
+    assert not (imported_modules(path) & FORBIDDEN)
+
+
+def test_the_companion_never_imports_the_simulator() -> None:
+    for path in (ROOT / "companion").rglob("*.py"):
+        assert "sim_bridge" not in imported_modules(path), path
