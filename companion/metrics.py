@@ -121,3 +121,27 @@ def compute_metrics(
             )
             metrics["saturation_fraction"] = float(np.sum(dt[at_limit]) / np.sum(dt))
     return metrics
+
+
+def metrics_from_messages(
+    info: Mapping[str, Any],
+    path_ne_m: Sequence[Sequence[float]],
+    guidance: Sequence[Mapping[str, Any]],
+    sim_states: Sequence[Mapping[str, Any]] = (),
+    positions: Sequence[tuple[float, float, float]] = (),
+) -> dict[str, Any]:
+    """The metrics from a run's messages, live or read back from a log.
+
+    `info` is the run's `/run/info` message (law, sideslip, tau_x_max_n, tau_n_max_nm);
+    missing keys give None metrics rather than errors.
+    """
+    return compute_metrics(
+        path_ne_m=path_ne_m,
+        guidance=guidance,
+        sim_states=sim_states,
+        positions=positions,
+        tau_x_max_n=info.get("tau_x_max_n"),
+        tau_n_max_nm=info.get("tau_n_max_nm"),
+        law=info.get("law"),
+        sideslip=info.get("sideslip"),
+    )

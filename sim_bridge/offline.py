@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.core.guidance import GuidanceOutput
-from companion.metrics import compute_metrics
+from companion.metrics import metrics_from_messages
 from sim_bridge.closedloop import ClosedLoopResult, run_closed_loop
 from sim_bridge.scenario import Scenario
 
@@ -70,26 +70,6 @@ class OfflineRun:
 
     def metrics(self) -> dict[str, Any]:
         return metrics_from_messages(self.info, self.path_ne_m, self.guidance, self.sim_states)
-
-
-def metrics_from_messages(
-    info: dict[str, Any],
-    path_ne_m: list[list[float]],
-    guidance: list[dict[str, Any]],
-    sim_states: list[dict[str, Any]],
-    positions: list[tuple[float, float, float]] | None = None,
-) -> dict[str, Any]:
-    """The ARCHITECTURE.md metrics from a run's messages (live or read from a log)."""
-    return compute_metrics(
-        path_ne_m=path_ne_m,
-        guidance=guidance,
-        sim_states=sim_states,
-        positions=positions or (),
-        tau_x_max_n=info.get("tau_x_max_n"),
-        tau_n_max_nm=info.get("tau_n_max_nm"),
-        law=info.get("law"),
-        sideslip=info.get("sideslip"),
-    )
 
 
 def simulate(scenario: Scenario) -> OfflineRun:
