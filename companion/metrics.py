@@ -145,3 +145,32 @@ def metrics_from_messages(
         law=info.get("law"),
         sideslip=info.get("sideslip"),
     )
+
+
+#: Cross-track band that counts as "on the path" for the convergence time (m).
+CONVERGENCE_BAND_M = 0.25
+
+
+def convergence_time_s(
+    guidance: Sequence[Mapping[str, Any]], band_m: float = CONVERGENCE_BAND_M
+) -> float | None:
+    """Time from engagement until the cross-track error on the first leg enters the band
+    `band_m` and stays inside it until that leg ends (None if it never does).
+
+    This is the path-convergence time the paper's §4 argues about: how fast a law brings a
+    vehicle that starts off the path onto it.
+    """
+    if not guidance:
+        return None
+    t0 = float(guidance[0]["t_s"])
+    first_leg = guidance[0]["leg"]
+    entered: float | None = None
+    for g in guidance:
+        if g["leg"] != first_leg or g.get("finished"):
+            break
+        if abs(g["cross_track_m"]) <= band_m:
+            if entered is None:
+                entered = float(g["t_s"])
+        else:
+            entered = None
+    return None if entered is None else entered - t0

@@ -88,9 +88,8 @@ def simulate(scenario: Scenario) -> OfflineRun:
 
 def write_log(run: OfflineRun, path: Path) -> None:
     """Write the run as an MCAP file (ARCHITECTURE.md's topics)."""
-    from companion.mcaplog import LogWriter, location_message, pose_message
-
     from companion.geodesy import geodetic_from_ned
+    from companion.mcaplog import LogWriter, location_message, pose_message
 
     sc = run.scenario
     with LogWriter(path, metadata={"source": "selos-bridge simulate", "scenario": sc.name}) as log:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -265,11 +266,35 @@ def _waypoints_from_mission(
     )
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file. Raises ConfigError (one line) on bad input."""
+def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], source: str) -> None:
+    """Set dotted keys (`guidance.r_min_m`, `current.direction_deg`, `duration_s`) in the
+    scenario's raw data before validation, so overridden values are checked like the file's.
+    """
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        node: dict[str, Any] = data
+        for i, part in enumerate(parts[:-1]):
+            child = node.get(part)
+            if child is None:
+                child = {}
+                node[part] = child
+            if not isinstance(child, dict):
+                where = ".".join(parts[: i + 1])
+                raise ConfigError(f"{source}: {where}: cannot override inside a non-mapping")
+            node = child
+        node[parts[-1]] = value
+
+
+def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Read and validate a scenario file, with optional dotted-key overrides.
+
+    Raises ConfigError (one line naming the file and key) on bad input.
+    """
     p = Path(path)
     source = str(p)
     data = load_yaml(p)
+    if overrides:
+        apply_overrides(data, overrides, source)
     for key in data:
         if key not in _TOP_KEYS:
             raise ConfigError(
