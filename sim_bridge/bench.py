@@ -1,0 +1,327 @@
+"""`make bench`: the path-following comparison across laws and currents, and compute speed.
+
+Writes into `--out` (default runs/bench): REPORT.md (tables), PNG charts, and CSV files.
+
+1. Comparison suite: `missions/grids/laws.yaml` (every law x current directions in 45
+   degree steps x the comparison scenarios) through `selos-bridge sweep`'s machinery.
+2. Sweep throughput: `missions/grids/paper_1000.yaml` (1,000 paper-mission runs).
+3. Compute: guidance step and plant step (medians over many calls) against numpy
+   baselines (`sim_bridge.baseline`) measured in the same run; the offline paper mission's
+   real-time factor.
+4. Over UDP, when the companion is installed: telemetry-in to setpoint-out latency and CPU
+   at 20 Hz in real time (`sim_bridge.bench_udp`).
+
+Timings are medians of repeated measurements; ratios are against the stated baseline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import importlib
+import importlib.util
+import json
+import math
+import os
+import statistics
+import sys
+import time
+import timeit
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+LAW_NOTES = {
+    "selos": "SELOS (29): R_min 0.8 m, a 1.001; crab-angle feedback (ground velocity)",
+    "selos_continuous": "SELOS (30): R_min 0.8 m, a 1.001, c 0.001 m; crab-angle feedback",
+    "elos": "constant R = 0.8 m; crab-angle feedback",
+    "elos_linear": "R = R_min + |y_e|, R_min 0.8 m; crab-angle feedback",
+    "elos_exponential": "corrected exponential R, R_min 0.8 m, d 0.05 1/m; crab-angle feedback",
+    "llos": "constant lookahead 2 m; crab-angle feedback",
+    "llos_no_sf": "constant lookahead 2 m; no feedback of the crab angle (position only)",
+    "ilos": "ILOS, lookahead 2 m, kappa = U/4 (MODEL.md §3); position only",
+    "alos": "ALOS, lookahead 2 m, gamma = U/(4 Delta^2), |beta_hat| <= 60 deg; position only",
+    "auto_baseline": "the bridge's AUTO: constant-lookahead LOS, no current compensation",
+}
+
+
+def _median_call_s(fn: Callable[[], object], number: int, repeat: int = 7) -> float:
+    return statistics.median(t / number for t in timeit.repeat(fn, number=number, repeat=repeat))
+
+
+def compute_figures() -> list[dict[str, Any]]:
+    """Step timings of the product against the numpy baselines."""
+    from companion.core.guidance import (
+        FirstLeg,
+        GuidanceState,
+        NavSample,
+        build_path,
+        guidance_step,
+    )
+    from sim_bridge.baseline import guidance_step_numpy, plant_step_numpy
+    from sim_bridge.closedloop import run_closed_loop
+    from sim_bridge.plant import Setpoint, plant_step
+    from sim_bridge.scenario import load_scenario
+    from sim_bridge.vehicle import VehicleState
+
+    sc = load_scenario(MISSIONS / "paper.yaml")
+    p = sc.guidance
+    path = build_path(
+        sc.waypoints.points_ne_m, first_leg_from=FirstLeg.VEHICLE, vehicle_ne_m=(4.0, 5.0)
+    )
+    state, _ = guidance_step(p, path, GuidanceState(), NavSample(1.0, 6.0, 5.3, 0.1, 0.9, 0.4))
+    sample = NavSample(1.05, 6.0, 5.3, 0.1, 0.9, 0.4)
+    t_guid = _median_call_s(lambda: guidance_step(p, path, state, sample), 5000)
+    a, b = np.array([4.0, 5.0]), np.array([10.0, 5.0])
+    pos, vel = np.array([6.0, 5.3]), np.array([0.9, 0.4])
+    t_guid_np = _median_call_s(
+        lambda: guidance_step_numpy(
+            p, a, b, state.beta_f_rad, state.sway_f_m_s, 0.05, pos, 0.1, vel
+        ),
+        1000,
+    )
+    vs = VehicleState(5.0, 5.0, 0.1, 0.8, 0.1, 0.05)
+    sp = Setpoint(0.9, 0.3, 0.2)
+    t_plant = _median_call_s(lambda: plant_step(sc.vehicle, sc.gains, vs, sp, 0.7, 0.7, 0.01), 3000)
+    x = np.array([5.0, 5.0, 0.1, 0.8, 0.1, 0.05])
+    vc, cur = np.array([0.9, 0.3]), np.array([0.7, 0.7])
+    t_plant_np = _median_call_s(
+        lambda: plant_step_numpy(sc.vehicle, sc.gains, x, vc, 0.2, cur, 0.01), 300
+    )
+    cfg = sc.closed_loop_config()
+    walls = []
+    sim_s = 0.0
+    for _ in range(7):
+        t0 = time.perf_counter()
+        res = run_closed_loop(cfg)
+        walls.append(time.perf_counter() - t0)
+        sim_s = res.t_complete_s or cfg.duration_s
+    wall = statistics.median(walls)
+    steps = round(sim_s / cfg.step_s)
+    numpy_wall = steps * t_plant_np + (steps / cfg.steps_per_guidance) * t_guid_np
+    return [
+        {
+            "figure": "guidance step",
+            "value": t_guid * 1e6,
+            "unit": "µs (median)",
+            "target": "<= 10 µs",
+            "baseline": t_guid_np * 1e6,
+            "ratio": t_guid_np / t_guid,
+        },
+        {
+            "figure": "plant step (RK4 + inner loops)",
+            "value": t_plant * 1e6,
+            "unit": "µs (median)",
+            "target": "",
+            "baseline": t_plant_np * 1e6,
+            "ratio": t_plant_np / t_plant,
+        },
+        {
+            "figure": "offline paper mission, real-time factor",
+            "value": sim_s / wall,
+            "unit": f"x real time ({sim_s:.1f} s in {wall * 1e3:.0f} ms, median of 7)",
+            "target": ">= 500x",
+            "baseline": sim_s / numpy_wall,
+            "ratio": numpy_wall / wall,
+        },
+    ]
+
+
+def _num(row: dict[str, str], key: str) -> float | None:
+    v = row.get(key, "")
+    return float(v) if v not in ("", None) else None
+
+
+def _fmt(v: float | None, digits: int = 2) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def comparison_tables(rows: list[dict[str, str]], out: Path) -> str:
+    """Ranking table and charts per scenario from the comparison sweep's rows."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by_scenario: dict[str, dict[str, list[dict[str, str]]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        by_scenario[r["scenario"]][r["variant"]].append(r)
+    parts = []
+    for scenario, variants in by_scenario.items():
+        table = []
+        for variant, runs in variants.items():
+            done = [r for r in runs if r["completed"] == "True"]
+            rms = [v for r in runs if (v := _num(r, "xte_rms_m")) is not None]
+            mx = [v for r in runs if (v := _num(r, "xte_max_m")) is not None]
+            conv = [v for r in runs if (v := _num(r, "convergence_time_s")) is not None]
+            mt = [v for r in done if (v := _num(r, "mission_time_s")) is not None]
+            en = [v for r in runs if (v := _num(r, "energy_kj")) is not None]
+            sat = [v for r in runs if (v := _num(r, "saturation_fraction")) is not None]
+            table.append(
+                (
+                    statistics.mean(rms) if rms else math.inf,
+                    variant,
+                    [
+                        variant,
+                        f"{len(done)}/{len(runs)}",
+                        _fmt(statistics.mean(rms) if rms else None, 3),
+                        _fmt(max(rms) if rms else None, 3),
+                        _fmt(max(mx) if mx else None, 2),
+                        _fmt(statistics.median(conv) if conv else None, 1),
+                        _fmt(statistics.mean(mt) if mt else None, 1),
+                        _fmt(statistics.mean(en) if en else None, 1),
+                        _fmt(100 * statistics.mean(sat) if sat else None, 0),
+                    ],
+                )
+            )
+        table.sort(
+            key=lambda t: (-sum(1 for r in variants[t[1]] if r["completed"] == "True"), t[0])
+        )
+        header = [
+            "rank. law", "completed", "xte_rms mean [m]", "xte_rms worst [m]", "xte_max [m]",
+            "convergence [s]", "mission time [s]", "energy [kJ]", "saturation [%]",
+        ]  # fmt: skip
+        ranked = [[f"{i + 1}. {t[2][0]}", *t[2][1:]] for i, t in enumerate(table)]
+        n_dirs = len({r["current_direction_deg"] for r in rows if r["scenario"] == scenario})
+        parts.append(
+            f"### {scenario}\n\n"
+            f"{n_dirs} current direction(s); means over directions, worst = largest.\n\n"
+            + _md_table(header, ranked)
+            + f"\n\n![{scenario}]({scenario}.png)\n"
+        )
+        # chart: xte_rms against current direction, one line per law
+        fig, ax = plt.subplots(figsize=(8, 4.2))
+        for _, variant, _ in table:
+            pts = sorted(
+                (float(r["current_direction_deg"] or 0.0), _num(r, "xte_rms_m") or math.nan)
+                for r in variants[variant]
+            )
+            xs, ys = zip(*pts)
+            ax.plot(xs, ys, "o-" if len(xs) > 1 else "o", ms=3, label=variant)
+        ax.set(
+            xlabel="current direction [deg, towards]",
+            ylabel="distance-to-path RMS [m]",
+            title=f"{scenario}: every law",
+            yscale="log",
+        )
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(fontsize=7, ncol=2)
+        fig.savefig(out / f"{scenario}.png", dpi=100, bbox_inches="tight")
+        plt.close(fig)
+    return "\n".join(parts)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from sim_bridge.sweep import ProcessExecutor, load_grid, read_results, run_sweep
+
+    parser = argparse.ArgumentParser(prog="python -m sim_bridge.bench", description=__doc__)
+    parser.add_argument("--out", default="runs/bench")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--skip-udp", action="store_true", help="leave out the UDP figures")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    executor = ProcessExecutor(args.workers)
+    report = [
+        "# selos benchmark report",
+        "",
+        f"Machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}; "
+        f"{args.workers} worker processes. Reproduce with `make bench`.",
+        "",
+    ]
+
+    print("compute figures ...", flush=True)
+    figures = compute_figures()
+
+    print("sweep throughput: 1,000 paper-mission runs ...", flush=True)
+    sweep_dir = out / "paper_1000"
+    if (sweep_dir / "results.csv").exists():
+        (sweep_dir / "results.csv").unlink()  # a throughput measurement must run them all
+    grid = load_grid(MISSIONS / "grids" / "paper_1000.yaml")
+    t0 = time.perf_counter()
+    ran, _ = run_sweep(grid, sweep_dir, executor)
+    sweep_wall = time.perf_counter() - t0
+    walls = [float(r["wall_s"]) for r in read_results(sweep_dir / "results.csv")]
+    serial_estimate = sum(walls)
+    figures.append(
+        {
+            "figure": f"sweep of {ran} paper missions",
+            "value": sweep_wall,
+            "unit": f"s wall with {args.workers} workers",
+            "target": "< 180 s on 2 cores",
+            "baseline": serial_estimate,
+            "ratio": serial_estimate / sweep_wall,
+        }
+    )
+
+    udp_rows: list[dict[str, Any]] = []
+    if not args.skip_udp and importlib.util.find_spec("sim_bridge.bench_udp") is not None:
+        print("UDP loop: companion latency and CPU at 20 Hz, real time ...", flush=True)
+        udp = importlib.import_module("sim_bridge.bench_udp")
+        udp_rows = udp.udp_figures(out / "udp")
+        figures.extend(udp_rows)
+
+    report += [
+        "## Compute",
+        "",
+        "Each figure against its baseline, measured in the same run: numpy versions of the",
+        "same steps (`sim_bridge/baseline.py`, checked equal by `tests/test_baseline.py`);",
+        "for the sweep, the sum of its runs' own wall times (one process, no parallelism).",
+        "",
+        _md_table(
+            ["figure", "value", "unit", "target", "baseline", "baseline / value"],
+            [
+                [
+                    f["figure"],
+                    _fmt(f["value"], 1),
+                    f["unit"],
+                    f["target"],
+                    _fmt(f["baseline"], 1),
+                    _fmt(f["ratio"], 1) + "x",
+                ]
+                for f in figures
+            ],
+        ),
+        "",
+    ]
+    with (out / "compute.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(
+            fh, fieldnames=["figure", "value", "unit", "target", "baseline", "ratio"]
+        )
+        w.writeheader()
+        w.writerows(figures)
+
+    print("comparison suite: every law x current direction x scenario ...", flush=True)
+    laws_dir = out / "laws"
+    run_sweep(load_grid(MISSIONS / "grids" / "laws.yaml"), laws_dir, executor)
+    rows = read_results(laws_dir / "results.csv")
+    report += [
+        "## Path following: every law, current directions in 45 degree steps",
+        "",
+        "Ranked by runs completed, then mean distance-to-path RMS. Convergence: time until",
+        "the cross-track error of the first leg enters 0.25 m for good. Laws and what they",
+        "measure:",
+        "",
+        _md_table(["law", "tuning and feedback"], [[k, v] for k, v in LAW_NOTES.items()]),
+        "",
+        comparison_tables(rows, out),
+    ]
+    (out / "REPORT.md").write_text("\n".join(report) + "\n")
+    (out / "compute.json").write_text(json.dumps(figures, indent=2) + "\n")
+    print(f"report: {out / 'REPORT.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
