@@ -222,6 +222,29 @@ def comparison_tables(rows: list[dict[str, str]], out: Path) -> str:
     return "\n".join(parts)
 
 
+def tuning_table(rows: list[dict[str, str]]) -> str:
+    """One line per R_min: completions and distance-to-path over the current directions."""
+    by_rmin: dict[float, list[dict[str, str]]] = defaultdict(list)
+    for r in rows:
+        by_rmin[float(json.loads(r["overrides"])["guidance.r_min_m"])].append(r)
+    lines = []
+    for r_min in sorted(by_rmin):
+        runs = by_rmin[r_min]
+        done = [r for r in runs if r["completed"] == "True"]
+        rms = [v for r in done if (v := _num(r, "xte_rms_m")) is not None]
+        lines.append(
+            [
+                f"{r_min:g}",
+                f"{len(done)}/{len(runs)}",
+                _fmt(statistics.mean(rms) if rms else None, 3),
+                _fmt(max(rms) if rms else None, 3),
+            ]
+        )
+    return _md_table(
+        ["R_min [m]", "completed", "xte_rms mean of completed [m]", "worst completed [m]"], lines
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from sim_bridge.sweep import ProcessExecutor, load_grid, read_results, run_sweep
 
@@ -316,6 +339,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         _md_table(["law", "tuning and feedback"], [[k, v] for k, v in LAW_NOTES.items()]),
         "",
         comparison_tables(rows, out),
+    ]
+    print("tuning: R_min at realistic yaw authority ...", flush=True)
+    tuning_dir = out / "rmin_realistic_yaw"
+    run_sweep(load_grid(MISSIONS / "grids" / "rmin_realistic_yaw.yaml"), tuning_dir, executor)
+    report += [
+        "## Tuning R_min for a realistic yaw authority (100 N m)",
+        "",
+        "SELOS (30) on the paper mission with tau_N limited to 100 N m, every current",
+        "direction. The paper's §4.1: the smallest usable R_min depends on the actuators.",
+        "",
+        tuning_table(read_results(tuning_dir / "results.csv")),
+        "",
     ]
     (out / "REPORT.md").write_text("\n".join(report) + "\n")
     (out / "compute.json").write_text(json.dumps(figures, indent=2) + "\n")
