@@ -43,10 +43,9 @@ LAW_NOTES = {
     "elos_linear": "R = R_min + |y_e|, R_min 0.8 m; crab-angle feedback",
     "elos_exponential": "corrected exponential R, R_min 0.8 m, d 0.05 1/m; crab-angle feedback",
     "llos": "constant lookahead 2 m; crab-angle feedback",
-    "llos_no_sf": "constant lookahead 2 m; no feedback of the crab angle (position only)",
+    "llos_no_sf": "constant lookahead 2 m, no crab-angle feedback: the bridge's AUTO baseline",
     "ilos": "ILOS, lookahead 2 m, kappa = U/4 (MODEL.md §3); position only",
     "alos": "ALOS, lookahead 2 m, gamma = U/(4 Delta^2), |beta_hat| <= 60 deg; position only",
-    "auto_baseline": "the bridge's AUTO: constant-lookahead LOS, no current compensation",
 }
 
 

@@ -9,8 +9,7 @@ variants:
   - {law: elos_linear}
   - {law: elos_exponential}
   - {law: llos}
-  - {law: llos, sideslip: false}
+  - {law: llos, sideslip: false}   # = the bridge's AUTO baseline (no current compensation)
   - {law: ilos}
   - {law: alos}
-  - {law: llos, sideslip: false, label: auto_baseline}
 current_directions_deg: [0, 45, 90, 135, 180, 225, 270, 315]
