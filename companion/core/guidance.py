@@ -319,10 +319,15 @@ def _radius(p: GuidanceParams, abs_y_m: float) -> float:
     return radius_constant(p.r_min_m)
 
 
-def _advance_leg(path: Path, p: GuidanceParams, leg: int, north_m: float, east_m: float) -> int:
+def _advance_leg(
+    path: Path, p: GuidanceParams, leg: int, north_m: float, east_m: float
+) -> tuple[int, float, float]:
     """The waypoint manager (MODEL.md §3): skip zero-length legs; end leg k inside the
     circle of acceptance of p_{k+1}, or once past the perpendicular through p_{k+1}
-    (a 0.8 m circle is missed in a 1 m/s crossflow)."""
+    (a 0.8 m circle is missed in a 1 m/s crossflow).
+
+    Returns (active leg, along-track, cross-track on it); the errors are 0 when finished.
+    """
     legs = path.legs
     radii = path.acceptance_radii_m
     while leg < len(legs):
@@ -334,12 +339,12 @@ def _advance_leg(path: Path, p: GuidanceParams, leg: int, north_m: float, east_m
         r_k = p.acceptance_radius_m if radius is None else radius
         dn = north_m - current.end_north_m
         de = east_m - current.end_east_m
-        along, _ = current.track_errors(north_m, east_m)
+        along, cross = current.track_errors(north_m, east_m)
         if dn * dn + de * de <= r_k * r_k or along >= current.length_m:
             leg += 1
             continue
-        break
-    return leg
+        return leg, along, cross
+    return leg, 0.0, 0.0
 
 
 def guidance_step(
@@ -385,7 +390,7 @@ def guidance_step(
         beta_f = ssa(state.beta_f_rad + gain * ssa(beta - state.beta_f_rad))
         sway_f = state.sway_f_m_s + gain * (v_ground - state.sway_f_m_s)
 
-    leg_index = _advance_leg(path, p, state.leg, north, east)
+    leg_index, along, cross = _advance_leg(path, p, state.leg, north, east)
     legs = path.legs
     if leg_index >= len(legs):
         return _finished(p, path, state, sample, leg_index, beta_f, sway_f, first)
@@ -398,7 +403,6 @@ def guidance_step(
     else:
         y_int = state.y_int_s
         beta_hat = state.beta_hat_rad
-    along, cross = leg.track_errors(north, east)
     alpha = leg.alpha_rad
     law = p.law
     speed = path.speeds_m_s[leg_index + 1]
