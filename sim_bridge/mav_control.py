@@ -1,0 +1,473 @@
+"""GUIDED setpoints and AUTO missions, mapped onto the underactuated vehicle. Pure.
+
+The vehicle has a surge controller and a heading controller (MODEL.md §4), so every target
+ends as a `plant.Setpoint`: a ground velocity whose body-x component at the current heading
+is the surge target, and a heading target (MAVLINK.md "Setpoints").
+
+GUIDED, SET_POSITION_TARGET_LOCAL_NED (ArduSub `handle_set_position_target_local_ned`):
+
+| type_mask groups used | target | after GUID_TIMEOUT |
+|---|---|---|
+| velocity | velocity | velocity 0, heading held |
+| position | position: P-control towards it at up to WPNAV_SPEED, 0 inside WPNAV_RADIUS | (none) |
+| position + velocity | position moving with the velocity, plus the velocity | position hold |
+| neither | dropped | |
+
+Any bit of a group set ignores the whole group (x/y/z are one group, likewise vx/vy/vz);
+accelerations are never used. Frames: LOCAL_NED (absolute from the EKF origin),
+LOCAL_OFFSET_NED (offset from the vehicle, not rotated), BODY_NED and BODY_OFFSET_NED
+(offset and velocity rotated by the heading at arrival); others are dropped. Yaw is
+absolute except in BODY_OFFSET_NED (relative to the heading at arrival, ArduCopter's
+reading). Yaw semantics: yaw only = turn to it; yaw + yaw_rate = turn to it at most at that
+rate; yaw_rate only = spin (stops at the timeout); neither = hold the heading at arrival for
+velocity targets, and point at the target for position targets (an underactuated vehicle
+cannot reach a position it does not point at; ArduCopter's default yaw for waypoints).
+
+SET_ATTITUDE_TARGET: accepted only with the attitude and throttle ignore bits clear; the
+quaternion's yaw is the heading target, surge 0 (`thrust` is a climb rate on a sub, and this
+model has no depth). After GUID_ATT_TIMEOUT the heading at that moment is held.
+
+AUTO: the mission's NAV_WAYPOINTs (global frames; lat/lon 0 = "here", resolved to the
+previous waypoint) are followed with constant-lookahead LOS and no current compensation
+(`companion.core.guidance`, law LLOS, sideslip off: "the autopilot alone"), WPNAV_RADIUS as
+acceptance radius and WPNAV_SPEED (or DO_CHANGE_SPEED) as speed. Other navigation commands
+are skipped with a warning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass
+from typing import Final
+
+from companion.core.angles import ssa
+from companion.core.guidance import (
+    FirstLeg,
+    Guidance,
+    GuidanceOutput,
+    GuidanceParams,
+    Law,
+    NavSample,
+    build_path,
+)
+from companion.geodesy import ned_from_geodetic
+from companion.mission import (
+    GLOBAL_FRAMES,
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_WAYPOINT,
+    Mission,
+    describe_command,
+)
+from sim_bridge.mav_types import AttitudeTarget, PositionTarget
+from sim_bridge.plant import NO_THRUST, Setpoint
+
+MAV_FRAME_LOCAL_NED: Final = 1
+MAV_FRAME_LOCAL_OFFSET_NED: Final = 7
+MAV_FRAME_BODY_NED: Final = 8
+MAV_FRAME_BODY_OFFSET_NED: Final = 9
+SETPOINT_FRAMES: Final = frozenset(
+    {MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED}
+)
+
+#: POSITION_TARGET_TYPEMASK bits (common.xml).
+MASK_POSITION: Final = 0b000_000_111
+MASK_VELOCITY: Final = 0b000_111_000
+MASK_YAW_IGNORE: Final = 1 << 10
+MASK_YAW_RATE_IGNORE: Final = 1 << 11
+#: ATTITUDE_TARGET_TYPEMASK bits.
+ATT_MASK_THROTTLE_IGNORE: Final = 1 << 6
+ATT_MASK_ATTITUDE_IGNORE: Final = 1 << 7
+
+#: Position-hold P gain (1/s): 1 m off -> 0.5 m/s towards the target, capped at WPNAV_SPEED.
+POSITION_GAIN_1_S: Final = 0.5
+#: Smallest quaternion norm taken as a rotation.
+MIN_QUATERNION_NORM: Final = 1e-6
+#: DO_CHANGE_SPEED speed types (param1) for climb / descent, not horizontal speed.
+CLIMB_DESCENT_SPEED_TYPES: Final = frozenset({2.0, 3.0})
+#: Fastest speed AUTO takes from DO_CHANGE_SPEED (m/s), as WPNAV_SPEED's upper limit.
+MAX_AUTO_SPEED_M_S: Final = 5.0
+
+
+class DropReason(enum.Enum):
+    """Why a setpoint was not used (counted and reported by the vehicle; short for STATUSTEXT)."""
+
+    NOT_GUIDED = "not in GUIDED"
+    BAD_FRAME = "bad frame"
+    BAD_MASK = "no pos/vel in mask"
+    BAD_ATTITUDE_MASK = "att/thrust ignored"
+    NON_FINITE = "non-finite"
+    BAD_QUATERNION = "zero quaternion"
+
+
+class TargetKind(enum.Enum):
+    VELOCITY = "velocity"
+    POSITION = "position"
+    POSITION_VELOCITY = "position+velocity"
+    ATTITUDE = "attitude"
+
+
+class YawMode(enum.Enum):
+    HOLD = "hold"  # the heading at arrival
+    ABSOLUTE = "absolute"  # turn to yaw_rad
+    RATE_LIMITED = "rate_limited"  # turn to yaw_rad at |yaw_rate| at most
+    RATE = "rate"  # spin at yaw_rate
+    TOWARDS_TARGET = "towards_target"  # point at the position target
+
+
+@dataclass(frozen=True, slots=True)
+class GuidedTarget:
+    """An accepted GUIDED target, resolved to local NED at its arrival.
+
+    | field | unit | frame |
+    |---|---|---|
+    | received_s | s | vehicle time |
+    | north_m, east_m | m | local NED (position kinds) |
+    | vel_north_m_s, vel_east_m_s | m/s | NED (velocity kinds) |
+    | yaw_rad | rad | absolute heading target |
+    | yaw_rate_rad_s | rad/s | turn rate (RATE, RATE_LIMITED) |
+    """
+
+    kind: TargetKind
+    received_s: float
+    yaw_mode: YawMode
+    yaw_rad: float
+    yaw_rate_rad_s: float = 0.0
+    north_m: float = 0.0
+    east_m: float = 0.0
+    vel_north_m_s: float = 0.0
+    vel_east_m_s: float = 0.0
+
+
+def _rotate(yaw_rad: float, x: float, y: float) -> tuple[float, float]:
+    """Body (forward, right) -> (north, east) at heading yaw."""
+    c = math.cos(yaw_rad)
+    s = math.sin(yaw_rad)
+    return c * x - s * y, s * x + c * y
+
+
+def resolve_position_target(pt: PositionTarget, nav: NavSample) -> GuidedTarget | DropReason:
+    """A SET_POSITION_TARGET_LOCAL_NED read as ArduSub reads it (see the module table)."""
+    if pt.frame not in SETPOINT_FRAMES:
+        return DropReason.BAD_FRAME
+    use_pos = not (pt.type_mask & MASK_POSITION)
+    use_vel = not (pt.type_mask & MASK_VELOCITY)
+    if not (use_pos or use_vel):
+        return DropReason.BAD_MASK
+    use_yaw = not (pt.type_mask & MASK_YAW_IGNORE)
+    use_rate = not (pt.type_mask & MASK_YAW_RATE_IGNORE)
+    used = []
+    if use_pos:
+        used += [pt.north_m, pt.east_m]
+    if use_vel:
+        used += [pt.vel_north_m_s, pt.vel_east_m_s]
+    if use_yaw:
+        used.append(pt.yaw_rad)
+    if use_rate:
+        used.append(pt.yaw_rate_rad_s)
+    if not all(math.isfinite(v) for v in used):
+        return DropReason.NON_FINITE
+    body = pt.frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED)
+    north = east = vn = ve = 0.0
+    if use_pos:
+        if pt.frame == MAV_FRAME_LOCAL_NED:
+            north, east = pt.north_m, pt.east_m
+        else:
+            dn, de = (
+                _rotate(nav.yaw_rad, pt.north_m, pt.east_m) if body else (pt.north_m, pt.east_m)
+            )
+            north, east = nav.north_m + dn, nav.east_m + de
+    if use_vel:
+        vn, ve = (
+            _rotate(nav.yaw_rad, pt.vel_north_m_s, pt.vel_east_m_s)
+            if body
+            else (pt.vel_north_m_s, pt.vel_east_m_s)
+        )
+    yaw = pt.yaw_rad
+    if use_yaw and pt.frame == MAV_FRAME_BODY_OFFSET_NED:
+        yaw = nav.yaw_rad + yaw
+    if use_yaw and use_rate:
+        yaw_mode = YawMode.RATE_LIMITED
+    elif use_yaw:
+        yaw_mode = YawMode.ABSOLUTE
+    elif use_rate:
+        yaw_mode = YawMode.RATE
+    elif use_pos:
+        yaw_mode = YawMode.TOWARDS_TARGET
+    else:
+        yaw_mode = YawMode.HOLD
+    if use_pos and use_vel:
+        kind = TargetKind.POSITION_VELOCITY
+    elif use_pos:
+        kind = TargetKind.POSITION
+    else:
+        kind = TargetKind.VELOCITY
+    return GuidedTarget(
+        kind=kind,
+        received_s=nav.t_s,
+        yaw_mode=yaw_mode,
+        yaw_rad=ssa(yaw) if use_yaw else nav.yaw_rad,
+        yaw_rate_rad_s=pt.yaw_rate_rad_s if use_rate else 0.0,
+        north_m=north,
+        east_m=east,
+        vel_north_m_s=vn,
+        vel_east_m_s=ve,
+    )
+
+
+def yaw_from_quaternion(w: float, x: float, y: float, z: float) -> float:
+    """Yaw (rad) of the ZYX Euler angles of the rotation (w, x, y, z)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def resolve_attitude_target(at: AttitudeTarget, nav: NavSample) -> GuidedTarget | DropReason:
+    """A SET_ATTITUDE_TARGET as ArduSub GUIDED takes it (see the module docstring)."""
+    if at.type_mask & (ATT_MASK_ATTITUDE_IGNORE | ATT_MASK_THROTTLE_IGNORE):
+        return DropReason.BAD_ATTITUDE_MASK
+    if not all(math.isfinite(v) for v in (*at.q, at.thrust)):
+        return DropReason.NON_FINITE
+    norm = math.sqrt(sum(v * v for v in at.q))
+    if norm < MIN_QUATERNION_NORM:
+        return DropReason.BAD_QUATERNION
+    w, x, y, z = (v / norm for v in at.q)
+    return GuidedTarget(
+        kind=TargetKind.ATTITUDE,
+        received_s=nav.t_s,
+        yaw_mode=YawMode.ABSOLUTE,
+        yaw_rad=yaw_from_quaternion(w, x, y, z),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class GuidedLimits:
+    """What the GUIDED controller reads from the parameters (SI)."""
+
+    velocity_timeout_s: float
+    attitude_timeout_s: float
+    speed_m_s: float
+    radius_m: float
+
+
+class GuidedController:
+    """The current GUIDED target and the heading target it implies over time."""
+
+    def __init__(self) -> None:
+        self.target: GuidedTarget | None = None
+        self._heading_rad = 0.0
+        self._expired = False
+
+    def reset(self) -> None:
+        self.target = None
+        self._expired = False
+
+    def accept(self, target: GuidedTarget, nav: NavSample) -> None:
+        """Take a new target; rate modes continue from the current heading target."""
+        previous = self.target
+        rate_before = previous is not None and previous.yaw_mode in (
+            YawMode.RATE,
+            YawMode.RATE_LIMITED,
+        )
+        continuing = rate_before and not self._expired
+        if target.yaw_mode in (YawMode.RATE, YawMode.RATE_LIMITED):
+            if not continuing:
+                self._heading_rad = nav.yaw_rad
+        elif target.yaw_mode is YawMode.HOLD:
+            self._heading_rad = nav.yaw_rad
+        else:
+            self._heading_rad = target.yaw_rad
+        self.target = target
+        self._expired = False
+
+    def setpoint(self, nav: NavSample, dt_s: float, limits: GuidedLimits) -> Setpoint:
+        """The setpoint at `nav.t_s`, advancing the heading target by `dt_s`."""
+        tgt = self.target
+        if tgt is None:
+            return NO_THRUST
+        age = nav.t_s - tgt.received_s
+        if tgt.kind is TargetKind.ATTITUDE:
+            if age > limits.attitude_timeout_s:
+                if not self._expired:
+                    self._heading_rad = nav.yaw_rad
+                    self._expired = True
+            else:
+                self._heading_rad = tgt.yaw_rad
+            return Setpoint(0.0, 0.0, self._heading_rad)
+        expired = tgt.kind is not TargetKind.POSITION and age > limits.velocity_timeout_s
+        if expired and not self._expired:
+            self._expired = True
+            if tgt.yaw_mode is YawMode.RATE:
+                self._heading_rad = nav.yaw_rad
+        vn, ve = self._velocity(tgt, nav, age, expired, limits)
+        self._heading_rad = self._advance_heading(tgt, nav, dt_s, expired, limits, vn, ve)
+        return Setpoint(vn, ve, self._heading_rad)
+
+    @staticmethod
+    def _velocity(
+        tgt: GuidedTarget, nav: NavSample, age: float, expired: bool, limits: GuidedLimits
+    ) -> tuple[float, float]:
+        if tgt.kind is TargetKind.VELOCITY:
+            return (0.0, 0.0) if expired else (tgt.vel_north_m_s, tgt.vel_east_m_s)
+        north, east = tgt.north_m, tgt.east_m
+        ff_n = ff_e = 0.0
+        if tgt.kind is TargetKind.POSITION_VELOCITY:
+            # ArduSub advances the position target with the velocity until the timeout.
+            moving_s = min(max(age, 0.0), limits.velocity_timeout_s)
+            north += tgt.vel_north_m_s * moving_s
+            east += tgt.vel_east_m_s * moving_s
+            if not expired:
+                ff_n, ff_e = tgt.vel_north_m_s, tgt.vel_east_m_s
+        dn = north - nav.north_m
+        de = east - nav.east_m
+        if math.hypot(dn, de) <= limits.radius_m:
+            dn = de = 0.0
+        vn = ff_n + POSITION_GAIN_1_S * dn
+        ve = ff_e + POSITION_GAIN_1_S * de
+        cap = max(limits.speed_m_s, math.hypot(ff_n, ff_e))
+        speed = math.hypot(vn, ve)
+        if speed > cap > 0.0:
+            vn *= cap / speed
+            ve *= cap / speed
+        return vn, ve
+
+    def _advance_heading(
+        self,
+        tgt: GuidedTarget,
+        nav: NavSample,
+        dt_s: float,
+        expired: bool,
+        limits: GuidedLimits,
+        vn: float,
+        ve: float,
+    ) -> float:
+        heading = self._heading_rad
+        mode = tgt.yaw_mode
+        if mode is YawMode.RATE:
+            return heading if expired else ssa(heading + tgt.yaw_rate_rad_s * dt_s)
+        if mode is YawMode.RATE_LIMITED:
+            step = abs(tgt.yaw_rate_rad_s) * dt_s
+            error = ssa(tgt.yaw_rad - heading)
+            return ssa(heading + max(-step, min(step, error)))
+        if mode is YawMode.TOWARDS_TARGET:
+            if math.hypot(vn, ve) > 0.0:
+                return math.atan2(ve, vn)
+            return heading
+        return heading
+
+
+# --- AUTO --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class AutoWaypoint:
+    """One mission waypoint for AUTO: its seq, local NED position (None: "here") and speed."""
+
+    seq: int
+    north_m: float | None
+    east_m: float | None
+    speed_m_s: float | None
+
+
+def auto_plan(
+    mission: Mission, origin_lat_deg: float, origin_lon_deg: float
+) -> tuple[tuple[AutoWaypoint, ...], tuple[str, ...]]:
+    """The waypoints AUTO follows, and warnings for items it skips."""
+    waypoints: list[AutoWaypoint] = []
+    warnings: list[str] = []
+    speed: float | None = None
+    for item in mission.items:
+        if item.command == MAV_CMD_NAV_WAYPOINT:
+            if item.frame not in GLOBAL_FRAMES:
+                warnings.append(f"item {item.seq}: NAV_WAYPOINT frame {item.frame} skipped")
+                continue
+            if item.x == 0 and item.y == 0:
+                waypoints.append(AutoWaypoint(item.seq, None, None, speed))
+                continue
+            north, east = ned_from_geodetic(
+                item.lat_deg,
+                item.lon_deg,
+                origin_lat_deg=origin_lat_deg,
+                origin_lon_deg=origin_lon_deg,
+            )
+            waypoints.append(AutoWaypoint(item.seq, north, east, speed))
+        elif item.command == MAV_CMD_DO_CHANGE_SPEED:
+            if item.param1 not in CLIMB_DESCENT_SPEED_TYPES and item.param2 > 0.0:
+                speed = min(item.param2, MAX_AUTO_SPEED_M_S)
+        elif item.is_nav:
+            warnings.append(
+                f"item {item.seq}: {describe_command(item.command)} not supported in AUTO, skipped"
+            )
+    return tuple(waypoints), tuple(warnings)
+
+
+def auto_guidance_params(
+    base: GuidanceParams, *, speed_m_s: float, radius_m: float
+) -> GuidanceParams:
+    """The bridge's AUTO guidance: LLOS, no sideslip feedback, the scenario's lookahead."""
+    return dataclasses.replace(
+        base,
+        law=Law.LLOS,
+        sideslip=False,
+        speed_m_s=speed_m_s,
+        acceptance_radius_m=radius_m,
+        first_leg_from=FirstLeg.VEHICLE,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class AutoStep:
+    """One AUTO update: the setpoint, the items reached since the last update, progress."""
+
+    setpoint: Setpoint
+    reached: tuple[int, ...]
+    current_seq: int
+    finished: bool
+    output: GuidanceOutput
+
+
+class AutoRunner:
+    """Follows `waypoints` (from `AutoWaypoint.seq == start_seq` on) from where the vehicle is."""
+
+    def __init__(
+        self,
+        params: GuidanceParams,
+        waypoints: tuple[AutoWaypoint, ...],
+        start_seq: int,
+        vehicle_ne_m: tuple[float, float],
+    ) -> None:
+        todo = [wp for wp in waypoints if wp.seq >= start_seq]
+        if not todo:
+            raise ValueError(f"no waypoint at or after item {start_seq}")
+        points: list[tuple[float, float]] = []
+        previous = vehicle_ne_m
+        for wp in todo:
+            point = previous if wp.north_m is None or wp.east_m is None else (wp.north_m, wp.east_m)
+            points.append(point)
+            previous = point
+        self.seqs = tuple(wp.seq for wp in todo)
+        path = build_path(
+            points,
+            first_leg_from=FirstLeg.VEHICLE,
+            vehicle_ne_m=vehicle_ne_m,
+            speeds_m_s=tuple(wp.speed_m_s for wp in todo),
+        )
+        self.path_ne_m = path.waypoints_ne_m
+        self._guidance = Guidance(params, path)
+        self._leg = 0
+
+    @property
+    def params(self) -> GuidanceParams:
+        return self._guidance.params
+
+    @params.setter
+    def params(self, value: GuidanceParams) -> None:
+        self._guidance.params = value
+
+    def update(self, nav: NavSample) -> AutoStep:
+        out = self._guidance.update(nav)
+        reached = self.seqs[self._leg : out.leg]
+        self._leg = max(self._leg, out.leg)
+        finished = out.finished
+        current = self.seqs[-1] if finished else self.seqs[out.leg]
+        setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
+        return AutoStep(setpoint, tuple(reached), current, finished, out)
