@@ -19,13 +19,15 @@ LOCAL_OFFSET_NED (offset from the vehicle, not rotated), BODY_NED and BODY_OFFSE
 (offset and velocity rotated by the heading at arrival); others are dropped. Yaw is
 absolute except in BODY_OFFSET_NED (relative to the heading at arrival, ArduCopter's
 reading). Yaw semantics: yaw only = turn to it; yaw + yaw_rate = turn to it at most at that
-rate; yaw_rate only = spin (stops at the timeout); neither = hold the heading at arrival for
+rate; yaw_rate only = spin (ArduSub's velocity timeout zeroes only the velocity, so the spin
+goes on; `guided_vel_control_run`); neither = hold the heading at arrival for
 velocity targets, and point at the target for position targets (an underactuated vehicle
 cannot reach a position it does not point at; ArduCopter's default yaw for waypoints).
 
 SET_ATTITUDE_TARGET: accepted only with the attitude and throttle ignore bits clear; the
 quaternion's yaw is the heading target, surge 0 (`thrust` is a climb rate on a sub, and this
-model has no depth). After GUID_ATT_TIMEOUT the heading at that moment is held.
+model has no depth). After GUID_ATT_TIMEOUT roll, pitch and climb rate are zeroed and the
+target yaw is kept, as ArduSub's `guided_angle_control_run` does.
 
 AUTO: the mission's NAV_WAYPOINTs (global frames; lat/lon 0 = "here", resolved to the
 previous waypoint) are followed with constant-lookahead LOS and no current compensation
@@ -286,18 +288,14 @@ class GuidedController:
             return NO_THRUST
         age = nav.t_s - tgt.received_s
         if tgt.kind is TargetKind.ATTITUDE:
-            if age > limits.attitude_timeout_s:
-                if not self._expired:
-                    self._heading_rad = nav.yaw_rad
-                    self._expired = True
-            else:
-                self._heading_rad = tgt.yaw_rad
+            # The timeout only matters for the climb rate this model does not have: the
+            # yaw target stays (ArduSub keeps guided_angle_state.yaw_cd).
+            self._expired = age > limits.attitude_timeout_s
+            self._heading_rad = tgt.yaw_rad
             return Setpoint(0.0, 0.0, self._heading_rad)
         expired = tgt.kind is not TargetKind.POSITION and age > limits.velocity_timeout_s
         if expired and not self._expired:
             self._expired = True
-            if tgt.yaw_mode is YawMode.RATE:
-                self._heading_rad = nav.yaw_rad
         vn, ve = self._velocity(tgt, nav, age, expired, limits)
         self._heading_rad = self._advance_heading(tgt, nav, dt_s, expired, limits, vn, ve)
         return Setpoint(vn, ve, self._heading_rad)
@@ -343,7 +341,7 @@ class GuidedController:
         heading = self._heading_rad
         mode = tgt.yaw_mode
         if mode is YawMode.RATE:
-            return heading if expired else ssa(heading + tgt.yaw_rate_rad_s * dt_s)
+            return ssa(heading + tgt.yaw_rate_rad_s * dt_s)
         if mode is YawMode.RATE_LIMITED:
             step = abs(tgt.yaw_rate_rad_s) * dt_s
             error = ssa(tgt.yaw_rad - heading)

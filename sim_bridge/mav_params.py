@@ -88,7 +88,7 @@ def bridge_param_specs(
         ParamSpec(
             "WPNAV_RADIUS",
             ParamType.REAL32,
-            _clamp(acceptance_radius_m * CM_PER_M, 5.0, 1000.0),
+            _clamp(round(acceptance_radius_m * CM_PER_M, 3), 5.0, 1000.0),
             5.0,
             1000.0,
             "cm",
@@ -97,7 +97,7 @@ def bridge_param_specs(
         ParamSpec(
             "WPNAV_SPEED",
             ParamType.REAL32,
-            _clamp(speed_m_s * CM_PER_M, 5.0, 500.0),
+            _clamp(round(speed_m_s * CM_PER_M, 3), 5.0, 500.0),
             5.0,
             500.0,
             "cm/s",

@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from companion.core.angles import ssa
 from companion.core.guidance import Law, NavSample
 from companion.geodesy import geodetic_from_ned
 from companion.missionfile import read_mission
@@ -288,14 +289,16 @@ def test_the_timeout_is_a_parameter(scenario: Scenario) -> None:
     assert v.setpoint.vel_north_m_s == 0.0
 
 
-def test_yaw_rate_only_spins_until_the_timeout(scenario: Scenario) -> None:
+def test_yaw_rate_only_spin_outlives_the_velocity_timeout(scenario: Scenario) -> None:
+    # ArduSub's guided_vel_control_run zeroes only the velocity at GUIDED_VEL_TIMEOUT_MS
     v = guided_armed(scenario)
     stream(v, target(vel=(0.0, 0.0), yaw_rate=0.2), 5.0)
     turned = v.nav().yaw_rad
     assert turned == pytest.approx(1.0, abs=0.15)
-    run(v, 5.0)  # the spin stops 3 s after the last setpoint
-    assert v.nav().yaw_rad == pytest.approx(turned + 0.2 * 2.9, abs=0.15)
-    assert abs(v.state.r_rad_s) < 0.01
+    run(v, 5.0)
+    assert v.setpoint.vel_north_m_s == 0.0 and v.setpoint.vel_east_m_s == 0.0
+    assert ssa(v.nav().yaw_rad - turned) == pytest.approx(0.2 * 5.0, abs=0.15)
+    assert v.state.r_rad_s == pytest.approx(0.2, abs=0.03)
 
 
 def test_yaw_with_yaw_rate_turns_at_most_at_that_rate(scenario: Scenario) -> None:
@@ -409,8 +412,23 @@ def test_attitude_target_sets_the_heading_then_times_out(scenario: Scenario) -> 
     stream(v, AttitudeTarget(0, q, 0.5), 5.0)
     assert math.degrees(v.nav().yaw_rad) == pytest.approx(45.0, abs=0.5)
     assert v.setpoint.vel_north_m_s == 0.0 and v.setpoint.vel_east_m_s == 0.0
-    run(v, 1.5)  # 1 s timeout: the heading at that moment is held
+    run(v, 1.5)  # 1 s timeout: the yaw target stays (ArduSub keeps guided_angle_state.yaw_cd)
     assert math.degrees(v.setpoint.yaw_rad) == pytest.approx(45.0, abs=0.5)
+
+
+def test_attitude_target_yaw_outlives_its_timeout(scenario: Scenario) -> None:
+    # GIVEN a vehicle turned to 120 deg, WHEN one target of -150 deg arrives and nothing
+    # after it, THEN it completes the 90 deg turn although the 1 s timeout passes mid-turn
+    v = guided_armed(scenario)
+
+    def quat(deg: float) -> tuple[float, float, float, float]:
+        half = math.radians(deg) / 2.0
+        return (math.cos(half), 0.0, 0.0, math.sin(half))
+
+    stream(v, AttitudeTarget(0, quat(120.0), 0.5), 5.0)
+    stream(v, AttitudeTarget(0, quat(-150.0), 0.5), 0.1)  # a single message
+    run(v, 4.0)
+    assert math.degrees(v.nav().yaw_rad) == pytest.approx(-150.0, abs=1.0)
 
 
 # --- AUTO -------------------------------------------------------------------------------------
