@@ -50,11 +50,10 @@ def guidance_step_numpy(
     delta = float(np.sqrt(np.maximum(radius**2 - y**2, 0.0)))
     course = _ssa(alpha + float(np.arctan2(-y, delta)))
     nu = _rot(yaw).T @ vel_ne  # ground velocity in body axes
-    beta = (
-        float(np.arctan2(nu[1], abs(nu[0])))
-        if np.linalg.norm(nu) >= p.sideslip_min_speed_m_s
-        else 0.0
-    )
+    speed = float(np.linalg.norm(nu))
+    v_min = p.sideslip_min_speed_m_s
+    ramp = float(np.clip((speed - v_min) / v_min, 0.0, 1.0))
+    beta = ramp * float(np.arctan2(nu[1], abs(nu[0])))
     gain = 1.0 - float(np.exp(-dt / p.sideslip_tau_s))
     beta_f = _ssa(beta_f_prev + gain * _ssa(beta - beta_f_prev))
     sway_f = sway_f_prev + gain * (float(nu[1]) - sway_f_prev)

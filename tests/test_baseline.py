@@ -15,16 +15,18 @@ from sim_bridge.vehicle import VehicleState
 
 
 @pytest.mark.parametrize("cross", [0.0, 0.3, -0.7, 2.5, -30.0])
-def test_numpy_guidance_matches_the_core(cross: float) -> None:
+@pytest.mark.parametrize("speed_scale", [1.0, 0.08])  # 0.08: inside the crab-angle ramp
+def test_numpy_guidance_matches_the_core(cross: float, speed_scale: float) -> None:
     p = GuidanceParams()
     path = Path(((0.0, 0.0), (10.0, 4.0)))
     c, s = 10 / math.hypot(10, 4), 4 / math.hypot(10, 4)
     pos = (3.0 * c - cross * s, 3.0 * s + cross * c)
+    vn, ve = 0.7 * speed_scale, 0.5 * speed_scale
     state, _ = guidance_step(p, path, GuidanceState(), NavSample(0.0, *pos, 0.2, 0.8, 0.3))
-    _, out = guidance_step(p, path, state, NavSample(0.05, *pos, 0.25, 0.7, 0.5))
+    _, out = guidance_step(p, path, state, NavSample(0.05, *pos, 0.25, vn, ve))
     h, u, chi, _, _ = guidance_step_numpy(
         p, np.array([0.0, 0.0]), np.array([10.0, 4.0]), state.beta_f_rad, state.sway_f_m_s,
-        0.05, np.array(pos), 0.25, np.array([0.7, 0.5]),
+        0.05, np.array(pos), 0.25, np.array([vn, ve]),
     )  # fmt: skip
     assert (h, u, chi) == pytest.approx(
         (out.heading_cmd_rad, out.surge_cmd_m_s, out.course_cmd_rad), abs=1e-12

@@ -94,6 +94,12 @@ def test_no_crab_angle_below_the_minimum_speed() -> None:
     assert out.heading_cmd_rad == 0.0
 
 
+def test_crab_angle_ramps_in_between_one_and_two_minimum_speeds() -> None:
+    # 0.075 m/s straight to starboard: beta = 90 deg, weighted by (0.075 - 0.05)/0.05
+    _, out = step(GuidanceParams(), NORTH_LEG, sample(0, 10, 0, 0, 0.0, 0.075))
+    assert out.sideslip_rad == pytest.approx(0.5 * math.pi / 2)
+
+
 def test_surge_floor_when_the_cross_current_equals_the_speed() -> None:
     # |v| = U_d: the printed law would command u_d = 0 and drift (MODEL.md §3)
     p = GuidanceParams(steerage_speed_m_s=0.25)

@@ -103,7 +103,7 @@ class GuidanceParams:
     | acceptance_radius_m | m | default circle of acceptance R_k |
     | sideslip | bool | crab-angle feedback, paper (33) (ELOS family, LLOS) |
     | sideslip_tau_s | s | low-pass time constant of beta (MODEL.md §3) |
-    | sideslip_min_speed_m_s | m/s | below this ground speed beta is taken as 0 |
+    | sideslip_min_speed_m_s | m/s | below this ground speed beta is 0; full from twice it |
     | steerage_speed_m_s | m/s | floor of the surge command (MODEL.md §3) |
     """
 
@@ -372,14 +372,19 @@ def guidance_step(
     u_ground = vn * cos_yaw + ve * sin_yaw
     v_ground = -vn * sin_yaw + ve * cos_yaw
 
-    # Crab angle, paper (32); 0 below the minimum ground speed (beta undefined at rest).
+    # Crab angle, paper (32); 0 below the minimum ground speed (beta undefined at rest),
+    # ramped in linearly up to twice that speed so that the command has no step there.
     # With the vehicle pushed backwards over ground (a current from ahead stronger than
     # it), atan2(v, u) would approach +-pi and turn the bow around; atan2(v, |u|) keeps
     # the crab in [-pi/2, pi/2] and continuous through u = 0.
-    if math.hypot(u_ground, v_ground) >= p.sideslip_min_speed_m_s:
-        beta = math.atan2(v_ground, abs(u_ground))
-    else:
+    ground_speed = math.hypot(u_ground, v_ground)
+    v_min = p.sideslip_min_speed_m_s
+    if ground_speed <= v_min:
         beta = 0.0
+    else:
+        beta = math.atan2(v_ground, abs(u_ground))
+        if ground_speed < 2.0 * v_min:
+            beta *= (ground_speed - v_min) / v_min
     # First-order low-pass, updated on the circle with ssa (MODEL.md §3); exact for ZOH
     # input, stable for any dt. The first sample initialises the filter.
     if first:
