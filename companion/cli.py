@@ -1,0 +1,310 @@
+"""`selos-companion`: the companion process, mission transfer, and run reports.
+
+| command | what it does |
+|---|---|
+| `run --connect URL [--config F.yaml] [--log RUN.mcap] [--engage]` | follow the mission |
+| `upload MISSION --connect URL` | send a QGC WPL 110 / `.plan` file to the autopilot |
+| `download OUT --connect URL` | save the autopilot's mission (`.plan` by name, else WPL) |
+| `report RUN.mcap [MORE.mcap ...] [--out DIR]` | figures and metrics from logs |
+
+Exit codes (ARCHITECTURE.md): 0 success, 2 bad input (file, option, config, a mission the
+vehicle refuses), 1 runtime failure (no autopilot, a transfer that times out), 130 if
+interrupted during upload/download. `run` stops cleanly on SIGINT / SIGTERM (exit 0).
+Only this module maps exceptions to exit codes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from companion.errors import LinkError, MissionError, SelosError
+
+PROG = "selos-companion"
+SIGNING_HELP = "MAVLink 2 signing: 64 hex digits, or a passphrase (SHA-256)"
+
+
+def _err(text: str) -> None:
+    print(f"{PROG}: {text}", file=sys.stderr, flush=True)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 < value < 1e6:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def _system_id(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"expected 1..255, got {value}")
+    return value
+
+
+# --- run ----------------------------------------------------------------------------------------
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from companion.companion_config import load_companion_config
+    from companion.link import COMPANION_COMPONENT_ID, Link
+    from companion.mcaplog import LogWriter
+    from companion.runner import Runner
+
+    config = load_companion_config(args.config)
+    if args.connect_timeout is not None:
+        config = replace(config, link=replace(config.link, connect_timeout_s=args.connect_timeout))
+    link = Link(
+        args.connect,
+        source_system=config.link.system_id or 1,
+        source_component=COMPANION_COMPONENT_ID,
+        signing_key=_signing_key(args),
+    )
+    stop = {"requested": False}
+
+    def request_stop(signum: int, frame: FrameType | None) -> None:
+        stop["requested"] = True
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    log = None
+    try:
+        if args.log is not None:
+            Path(args.log).parent.mkdir(parents=True, exist_ok=True)
+            log = LogWriter(
+                args.log,
+                metadata={
+                    "source": "selos-companion run",
+                    "connect": args.connect,
+                    "config": str(args.config or ""),
+                    "law": config.guidance.law.value,
+                },
+            )
+
+        def status(fields: dict[str, Any]) -> None:
+            print(json.dumps(fields, allow_nan=False), flush=True)
+
+        runner = Runner(
+            config,
+            link,
+            auto_engage=args.engage,
+            log=log,
+            report=lambda line: _err(line),
+            status=status if args.status_json else None,
+        )
+        link.set_raw_sink(runner.log_raw)
+        stats = runner.run(lambda: stop["requested"])
+    finally:
+        link.set_raw_sink(None)
+        if log is not None:
+            log.close()
+        link.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    _err(f"stopped: {stats.summary()}")
+    return 0
+
+
+# --- upload / download --------------------------------------------------------------------------
+
+
+def _progress_printer(verb: str) -> Any:
+    tty = sys.stderr.isatty()
+
+    def show(done: int, total: int) -> None:
+        if tty:
+            end = "\n" if done == total else ""
+            print(f"\r{PROG}: {verb} {done}/{total} items", end=end, file=sys.stderr, flush=True)
+        elif done == total or done == 1:
+            _err(f"{verb} {done}/{total} items")
+
+    return show
+
+
+def _signing_key(args: argparse.Namespace) -> bytes | None:
+    from companion.link import signing_key_from_text
+
+    return None if args.signing_key is None else signing_key_from_text(args.signing_key)
+
+
+def _open_gcs_link(args: argparse.Namespace) -> tuple[Any, Any]:
+    from companion.link import GCS_COMPONENT_ID, Link, wait_for_autopilot
+
+    link = Link(
+        args.connect,
+        source_system=args.system_id or 1,
+        source_component=GCS_COMPONENT_ID,
+        signing_key=_signing_key(args),
+    )
+    _err(f"waiting for an autopilot on {args.connect} (up to {args.timeout:g} s)")
+    try:
+        beat = wait_for_autopilot(link, timeout_s=args.timeout, system_id=args.system_id)
+    except BaseException:
+        link.close()
+        raise
+    link.set_source_system(beat.system_id)
+    return link, beat
+
+
+def _cmd_upload(args: argparse.Namespace) -> int:
+    from companion.engage import MissionPlan
+    from companion.link import GCS_COMPONENT_ID
+    from companion.mission_client import MissionUpload, TransferConfig, run_transfer
+    from companion.missionfile import read_mission
+
+    mission = read_mission(args.mission)
+    try:  # the companion's own check, about the mission's home (the autopilot's origin may differ)
+        MissionPlan.from_mission(mission, mission.home.lat_deg, mission.home.lon_deg)
+    except (MissionError, ValueError) as exc:
+        _err(f"warning: selos-companion run will refuse this mission: {exc}")
+    link, beat = _open_gcs_link(args)
+    try:
+        upload = MissionUpload(
+            mission,
+            own=(beat.system_id, GCS_COMPONENT_ID),
+            target=(beat.system_id, beat.component_id),
+            config=TransferConfig(),
+            on_progress=_progress_printer("upload"),
+        )
+        run_transfer(link, upload)
+    finally:
+        link.close()
+    ident = f" (mission id {upload.opaque_id})" if upload.opaque_id else ""
+    _err(f"uploaded {mission.count} items from {args.mission} to autopilot {beat.system_id}{ident}")
+    return 0
+
+
+def _cmd_download(args: argparse.Namespace) -> int:
+    from companion.link import GCS_COMPONENT_ID
+    from companion.mission_client import MissionDownload, TransferConfig, run_transfer
+    from companion.missionfile import write_mission
+
+    link, beat = _open_gcs_link(args)
+    try:
+        download = MissionDownload(
+            own=(beat.system_id, GCS_COMPONENT_ID),
+            target=(beat.system_id, beat.component_id),
+            config=TransferConfig(),
+            on_progress=_progress_printer("download"),
+        )
+        run_transfer(link, download)
+    finally:
+        link.close()
+    if download.mission is None:
+        raise LinkError(f"autopilot {beat.system_id} has no mission (MISSION_COUNT 0)")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    write_mission(args.out, download.mission)
+    _err(f"downloaded {download.mission.count} items to {args.out}")
+    return 0
+
+
+# --- report -------------------------------------------------------------------------------------
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from companion.report import format_metrics, make_report
+
+    logs = [Path(p) for p in args.logs]
+    out = Path(args.out) if args.out is not None else logs[0].parent
+    result = make_report(logs, out, figures=not args.no_figures)
+    if args.json:
+        print(json.dumps(result.metrics, allow_nan=False))
+    elif result.metrics is not None:
+        print(f"{', '.join(str(p) for p in logs)}:")
+        print(format_metrics(result.metrics))
+    if result.problem is not None:
+        _err(f"no metrics: {result.problem}")
+    if result.segments > 1:
+        _err(f"note: {result.segments} missions in the log; metrics are the last one's")
+    for path in result.figures:
+        _err(f"wrote {path}")
+    if result.metrics_path is not None:
+        _err(f"wrote {result.metrics_path}")
+    return 0
+
+
+# --- parser -------------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="follow the autopilot's mission with SELOS guidance")
+    p.add_argument("--connect", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14551")
+    p.add_argument("--config", metavar="FILE.yaml", help="companion configuration")
+    p.add_argument("--log", metavar="RUN.mcap", help="write an MCAP log")
+    p.add_argument(
+        "--engage", action="store_true", help="request GUIDED and arm (once per autopilot boot)"
+    )
+    p.add_argument(
+        "--connect-timeout", type=_positive_float, metavar="S", help="seconds to find the autopilot"
+    )
+    p.add_argument(
+        "--status-json", action="store_true", help="print progress as JSON lines on stdout"
+    )
+    p.add_argument("--signing-key", metavar="KEY", help=SIGNING_HELP)
+    p.set_defaults(func=_cmd_run)
+
+    for name, helptext, arg, argname in (
+        ("upload", "send a mission file to the autopilot", "mission", "MISSION"),
+        ("download", "save the autopilot's mission to a file", "out", "OUT"),
+    ):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument(arg, metavar=argname, help="QGC WPL 110 file, or .plan")
+        p.add_argument(
+            "--connect", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14550"
+        )
+        p.add_argument(
+            "--timeout", type=_positive_float, default=10.0, metavar="S",
+            help="seconds to find the autopilot (default 10)",
+        )  # fmt: skip
+        p.add_argument("--signing-key", metavar="KEY", help=SIGNING_HELP)
+        p.add_argument(
+            "--system-id",
+            type=_system_id,
+            metavar="ID",
+            help="the vehicle's sysid (default: first heard)",
+        )
+        p.set_defaults(func=_cmd_upload if name == "upload" else _cmd_download)
+
+    p = sub.add_parser("report", help="figures and metrics from MCAP logs")
+    p.add_argument("logs", nargs="+", metavar="RUN.mcap", help="companion, bridge or offline logs")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: the first log's)")
+    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.add_argument("--no-figures", action="store_true", help="metrics only")
+    p.set_defaults(func=_cmd_report)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.func(args)
+    except SelosError as exc:
+        # ConfigError, MissionError, LogError are ValueErrors: bad input. LinkError: runtime.
+        _err(f"error: {exc}")
+        return 2 if isinstance(exc, ValueError) else 1
+    except OSError as exc:
+        _err(f"error: {exc.strerror or exc}")
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

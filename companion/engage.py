@@ -1,0 +1,355 @@
+"""Engagement: which mission, which leg, and whether to steer at all. Pure.
+
+The companion follows the autopilot's mission only while the autopilot is in GUIDED and
+armed (MAVLINK.md: SET_POSITION_TARGET_LOCAL_NED is used only in GUIDED). `Follower` is the
+state machine between the link (vehicle status, navigation samples, downloaded missions)
+and the guidance core; it returns what to send and what to say, and keeps no clock.
+
+| phase | meaning | setpoints |
+|---|---|---|
+| `NO_MISSION` | no mission it can follow (none yet, or refused) | none |
+| `READY` | a mission, waiting for GUIDED + armed | none |
+| `ENGAGED` | following the mission | one per sample |
+| `SUSPENDED` | was engaged; the pilot left GUIDED or disarmed, or the autopilot restarted | none |
+| `COMPLETE` | final waypoint reached | `hold`: zero velocity + heading held; `release`: none |
+
+Paths (MODEL.md §3, paper §6): on first engagement the vehicle's position is the zeroth
+waypoint (or, with `first_leg_from: first_waypoint`, the path starts at waypoint 1). On
+resuming (after a takeover, an autopilot restart, or a new mission while engaged) the path
+is re-planned from wherever the vehicle is to the waypoint it was heading for, then the rest
+of the mission: SELOS's large-offset approach is made for exactly this. A new mission with
+the same waypoints (re-uploaded, or seen again after a restart) keeps the progress.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from companion.core.guidance import (
+    FirstLeg,
+    Guidance,
+    GuidanceOutput,
+    GuidanceParams,
+    NavSample,
+    Path,
+    build_path,
+)
+from companion.errors import MissionError
+from companion.mission import MAV_CMD_NAV_WAYPOINT, Mission
+from companion.missionfile import NedWaypoint, waypoints_ned_from_mission
+
+
+class Phase(enum.Enum):
+    NO_MISSION = "no_mission"
+    READY = "ready"
+    ENGAGED = "engaged"
+    SUSPENDED = "suspended"
+    COMPLETE = "complete"
+
+
+class EndAction(enum.Enum):
+    """What the companion does once the final waypoint is reached."""
+
+    HOLD = "hold"  # stream zero velocity and the heading held at arrival
+    RELEASE = "release"  # stop streaming: the autopilot's 3 s timeout zeroes the velocity
+
+
+class Level(enum.IntEnum):
+    """Importance of an event (mapped to STATUSTEXT severities by the shell)."""
+
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    level: Level
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class MissionPlan:
+    """A downloaded mission as waypoints in local NED about the origin.
+
+    `seqs[i]` is the mission sequence number of `waypoints[i]` (for MISSION_SET_CURRENT).
+    """
+
+    waypoints: tuple[NedWaypoint, ...]
+    seqs: tuple[int, ...]
+    warnings: tuple[str, ...] = ()
+
+    @classmethod
+    def from_mission(
+        cls, mission: Mission, origin_lat_deg: float, origin_lon_deg: float
+    ) -> MissionPlan:
+        """The plan of `mission`, the same conversion the offline runs use.
+
+        Raises MissionError naming the item for navigation commands it cannot follow.
+        """
+        waypoints, warnings = waypoints_ned_from_mission(
+            mission, origin_lat_deg, origin_lon_deg, source="mission"
+        )
+        # waypoints_ned_from_mission keeps NAV_WAYPOINTs in order and refuses every other
+        # navigation command, so the NAV_WAYPOINT items are the waypoints, one to one.
+        seqs = tuple(item.seq for item in mission.items if item.command == MAV_CMD_NAV_WAYPOINT)
+        if len(seqs) != len(waypoints):  # pragma: no cover (guards the invariant above)
+            raise MissionError("mission: waypoint count mismatch")
+        return cls(tuple(waypoints), seqs, tuple(warnings))
+
+    def __len__(self) -> int:
+        return len(self.waypoints)
+
+
+@dataclass(frozen=True, slots=True)
+class Route:
+    """The path being followed and, for each of its points, the mission waypoint index
+    (None for the vehicle's position at engagement)."""
+
+    path: Path
+    wp_index: tuple[int | None, ...]
+
+    def target_wp(self, leg: int) -> int | None:
+        """Index of the mission waypoint leg `leg` heads for (None when finished)."""
+        return self.wp_index[leg + 1] if leg + 1 < len(self.wp_index) else None
+
+
+def plan_route(
+    plan: MissionPlan,
+    params: GuidanceParams,
+    *,
+    from_wp: int,
+    vehicle_ne_m: tuple[float, float],
+    first_engagement: bool,
+) -> Route:
+    """The route from the vehicle to `plan.waypoints[from_wp]` and on (module docstring)."""
+    remaining = plan.waypoints[from_wp:]
+    if not remaining:
+        raise ValueError(f"no waypoint left from index {from_wp}")
+    points = [(w.north_m, w.east_m) for w in remaining]
+    radii = tuple(w.acceptance_radius_m for w in remaining)
+    speeds = tuple(w.speed_m_s for w in remaining)
+    start_at_waypoint = (
+        first_engagement
+        and from_wp == 0
+        and params.first_leg_from is FirstLeg.FIRST_WAYPOINT
+        and len(points) >= 2
+    )
+    if start_at_waypoint:
+        path = build_path(
+            points,
+            first_leg_from=FirstLeg.FIRST_WAYPOINT,
+            vehicle_ne_m=vehicle_ne_m,
+            acceptance_radii_m=radii,
+            speeds_m_s=speeds,
+        )
+        return Route(path, tuple(range(len(points))))
+    path = build_path(
+        points,
+        first_leg_from=FirstLeg.VEHICLE,
+        vehicle_ne_m=vehicle_ne_m,
+        acceptance_radii_m=radii,
+        speeds_m_s=speeds,
+    )
+    return Route(path, (None, *range(from_wp, len(plan.waypoints))))
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """Velocity over ground in NED and the heading to hold (MAVLINK.md "Setpoints")."""
+
+    vel_north_m_s: float
+    vel_east_m_s: float
+    yaw_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """The follower's answer to one navigation sample.
+
+    | field | meaning |
+    |---|---|
+    | output | the guidance output (None when not following) |
+    | setpoint | what to send (None: send nothing) |
+    | events | what to say (STATUSTEXT, log) |
+    | route | a route planned at this sample (log `/mission/path`), else None |
+    | target_seq | mission seq of a newly active target waypoint (MISSION_SET_CURRENT) |
+    """
+
+    output: GuidanceOutput | None = None
+    setpoint: Setpoint | None = None
+    events: tuple[Event, ...] = ()
+    route: Route | None = None
+    target_seq: int | None = None
+
+
+class Follower:
+    """The engagement state machine (module docstring). All inputs are arguments."""
+
+    def __init__(self, params: GuidanceParams, *, end_action: EndAction = EndAction.HOLD) -> None:
+        self.params = params
+        self.end_action = end_action
+        self.phase = Phase.NO_MISSION
+        self.plan: MissionPlan | None = None
+        self.route: Route | None = None
+        self._guidance: Guidance | None = None
+        #: Index of the mission waypoint being headed for (len(plan) when complete).
+        self.progress = 0
+        #: Whether the vehicle was engaged since the autopilot (re)booted: `--engage`
+        #: requests GUIDED and arming only before that, never against a pilot's takeover.
+        self.engaged_this_boot = False
+        self._ever_engaged_plan = False
+        self._t_engaged_s: float | None = None
+        self._last_target_seq: int | None = None
+        #: The plan set aside when the mission went away: (plan, progress, engaged).
+        self._parked: tuple[MissionPlan, int, bool] | None = None
+        self._hold_yaw_rad: float | None = None
+
+    # --- inputs -------------------------------------------------------------------------------
+
+    def set_plan(
+        self, plan: MissionPlan | None, *, why: str = "", level: Level = Level.ERROR
+    ) -> list[Event]:
+        """A newly downloaded mission (None: refused or empty, said at `level`); `why` says
+        what happened."""
+        if plan is None:
+            was_steering = self.phase in (Phase.ENGAGED, Phase.COMPLETE)
+            if self.plan is not None:
+                self._parked = (self.plan, self.progress, self._ever_engaged_plan)
+            self.plan = None
+            self.route = None
+            self._guidance = None
+            self.progress = 0
+            self.phase = Phase.NO_MISSION
+            self._ever_engaged_plan = False
+            tail = ": setpoints stopped" if was_steering else ""
+            return [Event(level, f"no mission to follow{tail}{': ' + why if why else ''}")]
+        if self.plan is not None and plan.waypoints == self.plan.waypoints:
+            self.plan = plan
+            return []
+        parked = self._parked
+        self._parked = None
+        if self.plan is None and parked is not None and parked[0].waypoints == plan.waypoints:
+            # The same mission back (an autopilot that restarted without it, then got it
+            # again): carry on where it was, re-planned from the vehicle.
+            self.plan = plan
+            self.progress = parked[1]
+            self._ever_engaged_plan = parked[2]
+            if self.progress >= len(plan):
+                self.phase = Phase.COMPLETE  # held at the vehicle's heading (on_sample)
+            else:
+                self.phase = Phase.SUSPENDED if self._ever_engaged_plan else Phase.READY
+            return [Event(Level.INFO, f"mission of {len(plan)} waypoints back: progress kept")]
+        self.plan = plan
+        self.progress = 0
+        self.route = None
+        self._guidance = None
+        self._ever_engaged_plan = False
+        self._last_target_seq = None
+        text = f"mission of {len(plan)} waypoints{' (' + why + ')' if why else ''}"
+        if self.phase in (Phase.ENGAGED, Phase.COMPLETE):
+            self.phase = Phase.ENGAGED  # re-planned from the vehicle at the next sample
+            return [Event(Level.NOTICE, f"new {text}: following it from waypoint 1")]
+        if self.phase is not Phase.SUSPENDED:
+            self.phase = Phase.READY
+        return [Event(Level.INFO, f"{text} ready")]
+
+    def on_vehicle(self, *, guided_and_armed: bool, mode: str, armed: bool) -> list[Event]:
+        """The autopilot's mode / arming state (from HEARTBEAT)."""
+        if self.phase is Phase.ENGAGED and not guided_and_armed:
+            self.phase = Phase.SUSPENDED
+            self._guidance = None
+            why = "disarmed" if not armed else f"mode {mode}"
+            return [Event(Level.WARNING, f"pilot has control ({why}): setpoints stopped")]
+        return []
+
+    def on_restart(self) -> list[Event]:
+        """The autopilot rebooted: its state is new, the mission's progress is kept."""
+        self.engaged_this_boot = False
+        if self.phase is Phase.ENGAGED:
+            self.phase = Phase.SUSPENDED
+            self._guidance = None
+        return [Event(Level.WARNING, "autopilot restarted: progress kept, GUIDED and armed needed")]
+
+    def wants_engage(self) -> bool:
+        """Whether `--engage` should ask for GUIDED and arming now (module docstring)."""
+        return not self.engaged_this_boot and self.phase in (Phase.READY, Phase.SUSPENDED)
+
+    def on_sample(self, sample: NavSample, *, guided_and_armed: bool) -> Step:
+        """One navigation sample: engage, steer, hold, or stay silent."""
+        if self.plan is None or self.phase is Phase.NO_MISSION or not guided_and_armed:
+            return Step()
+        events: list[Event] = []
+        route = None
+        if self._guidance is None and self.phase is Phase.COMPLETE:
+            # Complete without a guidance to hold with (mission back after a restart).
+            if self._hold_yaw_rad is None:
+                self._hold_yaw_rad = sample.yaw_rad
+            if self.end_action is EndAction.HOLD:
+                return Step(setpoint=Setpoint(0.0, 0.0, self._hold_yaw_rad))
+            return Step()
+        if self._guidance is None or self.phase in (Phase.READY, Phase.SUSPENDED):
+            route = self._engage(sample, events)
+        assert self._guidance is not None and self.route is not None
+        out = self._guidance.update(sample)
+        target_seq = None
+        if self.phase is Phase.ENGAGED:
+            target = self.route.target_wp(out.leg)
+            if out.finished or target is None:
+                self.phase = Phase.COMPLETE
+                self.progress = len(self.plan)
+                took = (
+                    "" if self._t_engaged_s is None else f" in {out.t_s - self._t_engaged_s:.1f} s"
+                )
+                events.append(Event(Level.NOTICE, f"mission complete{took}"))
+            elif target != self.progress or self._last_target_seq is None:
+                self.progress = target
+                target_seq = self.plan.seqs[target]
+                self._last_target_seq = target_seq
+                events.append(
+                    Event(Level.INFO, f"waypoint {target + 1}/{len(self.plan)} (item {target_seq})")
+                )
+        setpoint = None
+        if self.phase is Phase.ENGAGED or self.end_action is EndAction.HOLD:
+            setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
+            if not (
+                math.isfinite(setpoint.vel_north_m_s)
+                and math.isfinite(setpoint.vel_east_m_s)
+                and math.isfinite(setpoint.yaw_rad)
+            ):
+                events.append(Event(Level.ERROR, "non-finite setpoint from the guidance: not sent"))
+                setpoint = None
+        return Step(out, setpoint, tuple(events), route, target_seq)
+
+    # --- internals ----------------------------------------------------------------------------
+
+    def _engage(self, sample: NavSample, events: list[Event]) -> Route:
+        """Plan the route from the vehicle's position and start steering along it."""
+        assert self.plan is not None
+        first = not self._ever_engaged_plan
+        route = plan_route(
+            self.plan,
+            self.params,
+            from_wp=self.progress,
+            vehicle_ne_m=(sample.north_m, sample.east_m),
+            first_engagement=first,
+        )
+        self.route = route
+        self._guidance = Guidance(self.params, route.path)
+        self.phase = Phase.ENGAGED
+        self.engaged_this_boot = True
+        self._ever_engaged_plan = True
+        self._last_target_seq = None
+        if first:
+            self._t_engaged_s = sample.t_s
+            events.append(Event(Level.NOTICE, f"engaged: {len(self.plan)} waypoints"))
+        else:
+            events.append(
+                Event(
+                    Level.NOTICE, f"resumed towards waypoint {self.progress + 1}/{len(self.plan)}"
+                )
+            )
+        return route

@@ -1,0 +1,345 @@
+"""`selos-companion report`: figures and metrics from one or more MCAP logs.
+
+Works on offline (`selos-bridge simulate --log`), bridge (`serve --log`) and companion
+(`run --log`) logs, and on a bridge log together with the companion's log of the same run:
+the logs are merged by topic, and their times are the vehicle's clock in all three.
+The metrics are `companion.metrics.metrics_from_messages`, the function `simulate --json`
+uses, so every kind of run is measured alike.
+
+| source | used for |
+|---|---|
+| `/guidance/state` (companion or offline) | completion, mission time, cross-track, commands |
+| `/mission/path` | the polyline measured against (see below) |
+| `/sim/state` (bridge or offline) | ground-truth track, speeds, inputs, energy, saturation |
+| `/vehicle/nav`, else `/vehicle/pose` | the track when there is no ground truth |
+| `/run/info` | law, sideslip, input limits |
+
+Several routes in one log (a resume after a pilot takeover re-plans the current leg, a new
+mission starts over): the metrics are those of the last mission, measured against the route
+planned when it was first engaged.
+
+Figures (PNG, matplotlib): `track.png` (track against path), `cross_track.png`,
+`heading.png` (heading against heading and course commands), `speeds.png` (ground speed,
+surge and sway against the surge command), `inputs.png` (tau_X, tau_N: only with
+`/sim/state`). `metrics.json` holds the metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.mcaplog import LoggedRun, read_log
+from companion.metrics import distances_to_polyline, metrics_from_messages
+
+JsonDict = dict[str, Any]
+
+
+@dataclass(slots=True)
+class RunData:
+    """The messages of a run, merged from its logs."""
+
+    info: JsonDict = field(default_factory=dict)
+    paths: list[tuple[float, list[list[float]]]] = field(default_factory=list)
+    guidance: list[JsonDict] = field(default_factory=list)
+    sim_states: list[JsonDict] = field(default_factory=list)
+    nav: list[JsonDict] = field(default_factory=list)
+    positions: list[tuple[float, float, float]] = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True, slots=True)
+class Report:
+    metrics: JsonDict | None
+    problem: str | None
+    figures: tuple[Path, ...]
+    metrics_path: Path | None
+    segments: int
+
+
+def _messages(run: LoggedRun, topic: str) -> list[tuple[int, JsonDict]]:
+    return run.topic(topic)
+
+
+def load_runs(paths: Sequence[str | Path]) -> RunData:
+    """Read and merge logs (LogError for a file that is not a selos MCAP log)."""
+    logs = [read_log(p) for p in paths]
+    # The log with the guidance decides the path; the first with ground truth the track.
+    logs.sort(key=lambda r: 0 if r.topic("/guidance/state") else 1)
+    data = RunData(sources=[r.path for r in logs])
+    for run in logs:
+        for _, info in _messages(run, "/run/info"):
+            for key, value in info.items():
+                if data.info.get(key) is None and value is not None:
+                    data.info[key] = value
+    for run in logs:
+        if run.topic("/guidance/state"):
+            data.guidance = [m for _, m in run.topic("/guidance/state")]
+            data.paths = [(t / 1e9, m["waypoints_ned_m"]) for t, m in run.topic("/mission/path")]
+            data.nav = [m for _, m in run.topic("/vehicle/nav")]
+            data.positions = [(m["t_s"], m["north_m"], m["east_m"]) for m in data.nav] or [
+                _pose_ned(m) for _, m in run.topic("/vehicle/pose")
+            ]
+            break
+    if not data.paths:
+        for run in logs:
+            if run.topic("/mission/path"):
+                data.paths = [
+                    (t / 1e9, m["waypoints_ned_m"]) for t, m in run.topic("/mission/path")
+                ]
+                break
+    for run in logs:
+        if run.topic("/sim/state"):
+            data.sim_states = [m for _, m in run.topic("/sim/state")]
+            break
+    if not data.positions and not data.sim_states:
+        for run in logs:
+            if run.topic("/vehicle/pose"):
+                data.positions = [_pose_ned(m) for _, m in run.topic("/vehicle/pose")]
+                break
+    return data
+
+
+def _pose_ned(m: JsonDict) -> tuple[float, float, float]:
+    """(t_s, north_m, east_m) of a `foxglove.PoseInFrame` (ENU: x east, y north)."""
+    ts = m["timestamp"]
+    pos = m["pose"]["position"]
+    return (ts["sec"] + 1e-9 * ts["nsec"], float(pos["y"]), float(pos["x"]))
+
+
+def _is_resume(first: list[list[float]], later: list[list[float]]) -> bool:
+    """A route re-planned from the vehicle onto the rest of the same mission."""
+    rest = [tuple(p) for p in later[1:]]
+    whole = [tuple(p) for p in first]
+    return bool(rest) and len(rest) <= len(whole) and whole[len(whole) - len(rest) :] == rest
+
+
+def last_mission(data: RunData) -> tuple[float, list[list[float]] | None, int]:
+    """(start time, path, number of missions) of the last mission engaged."""
+    if not data.paths:
+        return -math.inf, None, 0
+    segments: list[tuple[float, list[list[float]]]] = []
+    for t, path in data.paths:
+        if segments and _is_resume(segments[-1][1], path):
+            continue
+        segments.append((t, path))
+    t0, path = segments[-1]
+    return (t0 if len(segments) > 1 else -math.inf), path, len(segments)
+
+
+def compute(data: RunData) -> tuple[JsonDict | None, str | None, int]:
+    """(metrics, why there are none, number of missions in the log)."""
+    t0, path, segments = last_mission(data)
+    if path is None:
+        return None, "the log has no /mission/path", segments
+    guidance = [g for g in data.guidance if g["t_s"] >= t0 - 1e-9]
+    if not guidance:
+        return None, "the log has no /guidance/state (give the companion's log too)", segments
+    try:
+        metrics = metrics_from_messages(
+            data.info, path, guidance, sim_states=data.sim_states, positions=data.positions
+        )
+    except ValueError as exc:
+        return None, str(exc), segments
+    return metrics, None, segments
+
+
+def make_report(logs: Sequence[str | Path], out_dir: str | Path, *, figures: bool = True) -> Report:
+    """Write `metrics.json` and the figures for `logs` into `out_dir`."""
+    data = load_runs(logs)
+    metrics, problem, segments = compute(data)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics_path = None
+    if metrics is not None:
+        metrics_path = out / "metrics.json"
+        metrics_path.write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    written: tuple[Path, ...] = ()
+    if figures:
+        written = tuple(write_figures(data, out))
+    return Report(metrics, problem, written, metrics_path, segments)
+
+
+# --- figures ----------------------------------------------------------------------------------
+
+
+def _column(msgs: Sequence[JsonDict], key: str) -> np.ndarray:
+    return np.asarray([math.nan if m.get(key) is None else m[key] for m in msgs], dtype=float)
+
+
+def _track(data: RunData) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    if data.sim_states:
+        s = data.sim_states
+        return _column(s, "t_s"), _column(s, "north_m"), _column(s, "east_m"), "ground truth"
+    arr = np.asarray(data.positions, dtype=float).reshape(-1, 3)
+    return arr[:, 0], arr[:, 1], arr[:, 2], "reported"
+
+
+def write_figures(data: RunData, out: Path) -> list[Path]:
+    """The PNGs of the module docstring that the data allow."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written: list[Path] = []
+
+    def save(fig: Any, name: str) -> None:
+        path = out / name
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    t0, path, _ = last_mission(data)
+    t, north, east, label = _track(data)
+    g = data.guidance
+    tg = _column(g, "t_s")
+
+    if len(t) or path is not None:
+        fig, ax = plt.subplots(figsize=(6.5, 6.0))
+        if path is not None:
+            p = np.asarray(path, dtype=float)
+            ax.plot(p[:, 1], p[:, 0], "k--", lw=1.0, label="path")
+            ax.plot(p[1:, 1], p[1:, 0], "ko", ms=5)
+            ax.plot(p[0, 1], p[0, 0], "ks", ms=6, label="engagement")
+        for _, other in data.paths[1:]:
+            q = np.asarray(other, dtype=float)
+            ax.plot(q[:, 1], q[:, 0], ":", color="0.6", lw=0.8)
+        if len(t):
+            ax.plot(east, north, "C0", lw=1.3, label=f"track ({label})")
+        ax.set_xlabel("east [m]")
+        ax.set_ylabel("north [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        ax.set_title("Track against path")
+        save(fig, "track.png")
+
+    if len(g) or (path is not None and len(t)):
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        if len(g):
+            ax.plot(
+                tg, _column(g, "cross_track_m"), "C0", lw=1.0, label="cross-track y_e (guidance)"
+            )
+        if path is not None and len(t):
+            # from engagement to the last guidance sample: the metrics' window, roughly
+            first = max(t0, float(tg[0])) if len(g) else t0
+            keep = (t >= first) & (t <= (float(tg[-1]) if len(g) else math.inf))
+            d = distances_to_polyline(north[keep], east[keep], path)
+            ax.plot(t[keep], d, "C1", lw=1.0, label=f"distance to path ({label})")
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("[m]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        ax.set_title("Cross-track error")
+        save(fig, "cross_track.png")
+
+    yaw_t, yaw = _yaw(data)
+    if len(g) or len(yaw_t):
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        if len(yaw_t):
+            ax.plot(yaw_t, np.degrees(np.unwrap(yaw)), "C0", lw=1.0, label="heading psi")
+        if len(g):
+            ax.plot(
+                tg,
+                np.degrees(np.unwrap(_column(g, "heading_cmd_rad"))),
+                "C1",
+                lw=1.0,
+                label="heading command",
+            )
+            ax.plot(
+                tg,
+                np.degrees(np.unwrap(_column(g, "course_cmd_rad"))),
+                "C2--",
+                lw=0.8,
+                label="course command chi_d",
+            )
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("[deg]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        ax.set_title("Heading against command")
+        save(fig, "heading.png")
+
+    sp_t, ground, surge, sway = _speeds(data)
+    if len(sp_t) or len(g):
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        if len(sp_t):
+            ax.plot(sp_t, ground, "C0", lw=1.0, label="ground speed U")
+            ax.plot(sp_t, surge, "C1", lw=1.0, label="surge u (ground)")
+            ax.plot(sp_t, sway, "C2", lw=1.0, label="sway v (ground)")
+        if len(g):
+            ax.plot(tg, _column(g, "surge_cmd_m_s"), "C3--", lw=1.0, label="surge command u_d")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("[m/s]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        ax.set_title("Speeds")
+        save(fig, "speeds.png")
+
+    if data.sim_states:
+        s = data.sim_states
+        ts = _column(s, "t_s")
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
+        ax1.plot(ts, _column(s, "tau_x_n"), "C0", lw=0.8)
+        ax1.set_ylabel("tau_X [N]")
+        ax2.plot(ts, _column(s, "tau_n_nm"), "C1", lw=0.8)
+        ax2.set_ylabel("tau_N [N m]")
+        ax2.set_xlabel("t [s]")
+        for ax in (ax1, ax2):
+            ax.grid(True, alpha=0.3)
+        ax1.set_title("Inputs")
+        save(fig, "inputs.png")
+    return written
+
+
+def _yaw(data: RunData) -> tuple[np.ndarray, np.ndarray]:
+    if data.sim_states:
+        return _column(data.sim_states, "t_s"), _column(data.sim_states, "yaw_rad")
+    if data.nav:
+        return _column(data.nav, "t_s"), _column(data.nav, "yaw_rad")
+    return np.zeros(0), np.zeros(0)
+
+
+def _speeds(data: RunData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t, ground speed, ground surge, ground sway) from ground truth or the samples."""
+    if data.sim_states:
+        s = data.sim_states
+        u, v = _column(s, "u_m_s"), _column(s, "v_m_s")
+        return _column(s, "t_s"), np.hypot(u, v), u, v
+    if data.nav:
+        n = data.nav
+        vn, ve, yaw = _column(n, "vel_north_m_s"), _column(n, "vel_east_m_s"), _column(n, "yaw_rad")
+        u = vn * np.cos(yaw) + ve * np.sin(yaw)
+        v = -vn * np.sin(yaw) + ve * np.cos(yaw)
+        return _column(n, "t_s"), np.hypot(vn, ve), u, v
+    empty = np.zeros(0)
+    return empty, empty, empty, empty
+
+
+def format_metrics(m: JsonDict) -> str:
+    """Metrics as a few aligned lines (like `selos-bridge simulate`)."""
+
+    def num(value: Any, fmt: str, unit: str) -> str:
+        return "-" if value is None else f"{value:{fmt}}{unit}"
+
+    sideslip = "on" if m.get("sideslip") else "off"
+    sat = m.get("saturation_fraction")
+    lines = [
+        f"  law            {m.get('law')} (sideslip {sideslip})",
+        f"  completed      {'yes' if m.get('completed') else 'no'}",
+        f"  mission time   {num(m.get('mission_time_s'), '.2f', ' s')}",
+        f"  xte rms / max  {num(m.get('xte_rms_m'), '.3f', ' m')}"
+        f" / {num(m.get('xte_max_m'), '.3f', ' m')}",
+        f"  energy         {num(m.get('energy_kj'), '.2f', ' kJ')}",
+        f"  saturation     {num(None if sat is None else 100 * sat, '.1f', ' % of the time')}",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,939 @@
+"""`selos-companion run`: the loop around the link, the mission client and the follower.
+
+One thread, one socket. Each received LOCAL_POSITION_NED (with the latest ATTITUDE's yaw)
+is a navigation sample: the follower answers it and the setpoint goes out at once, before
+anything is logged, so the companion streams one setpoint per sample (20 Hz of vehicle
+time by default, MAVLINK.md's 10-20 Hz) at any `--speedup`. Between datagrams the loop
+wakes at least every `TICK_S` for its timers: heartbeat (1 Hz), command resends, mission
+transfer timeouts, the telemetry watchdog, `--engage` requests.
+
+Clock: the guidance's `t_s` is the vehicle's `time_boot_ms`, continued across autopilot
+restarts (an offset keeps it increasing), so logs stay monotonic. Wall time
+(`time.monotonic`) only drives link timeouts.
+
+Recovery:
+
+| situation | detected by | reaction |
+|---|---|---|
+| telemetry pause | no sample for `stale_after_s` | say so; no setpoints (the autopilot's |
+| | (`TelemetryWatchdog`) | timeout stops the vehicle); same path after |
+| autopilot silent | no HEARTBEAT for | say so; on return ask again for streams, |
+| | `autopilot_timeout_s` (wall) | origin and mission |
+| autopilot restart | `time_boot_ms` back by > 1 s | as above; re-engaged, re-planned |
+| new mission | MISSION_CURRENT.mission_id | download while steering on the old one, |
+| | changes | then follow it |
+| pilot takeover | HEARTBEAT: not GUIDED, or | setpoints stop at once; back in GUIDED: |
+| | disarmed | resume from where the vehicle is |
+
+MCAP topics (ARCHITECTURE.md, plus the companion's own): `/run/info`, `/mission/path`
+(each route planned, log time = when), `/guidance/state`, `/vehicle/pose`,
+`/vehicle/location`, `/vehicle/nav` (the sample), `/companion/setpoint` (what was sent and
+its latency), `/companion/event`, `/companion/stats`, `/mavlink/raw` (every frame both ways).
+All log times are the companion's vehicle clock `t_s` in ns.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Final
+
+from companion.companion_config import CompanionConfig, EndMode
+from companion.core.guidance import GuidanceOutput, NavSample
+from companion.engage import EndAction, Event, Follower, Level, MissionPlan, Phase, Route
+from companion.errors import LinkError, MissionError
+from companion.geodesy import geodetic_from_ned
+from companion.link import (
+    COMPANION_COMPONENT_ID,
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MSG_ID_ATTITUDE,
+    MSG_ID_GPS_GLOBAL_ORIGIN,
+    MSG_ID_HOME_POSITION,
+    MSG_ID_LOCAL_POSITION_NED,
+    Attitude,
+    CommandTracker,
+    GeoOrigin,
+    Heartbeat,
+    Link,
+    PeerMessageError,
+    PeerWatch,
+    Severity,
+    SubMode,
+    TelemetryWatchdog,
+    addressed_to,
+    arm,
+    decode_attitude,
+    decode_command_ack,
+    decode_heartbeat,
+    decode_local_position,
+    decode_mission_current,
+    decode_origin,
+    heartbeat_message,
+    mission_set_current_message,
+    mode_name,
+    request_message,
+    set_message_interval,
+    set_mode,
+    setpoint_message,
+    source_of,
+    statustext_message,
+)
+from companion.mcaplog import LogWriter, location_message, path_message, pose_message
+from companion.mission import Mission
+from companion.mission_client import MissionDownload
+
+#: HEARTBEAT.custom_mode stand-in while the autopilot's mode is not known (after a restart).
+UNKNOWN_MODE: Final = -1
+#: Longest sleep between two passes of the timers (s, wall).
+TICK_S: Final = 0.02
+#: A vehicle clock going back by more than this means the autopilot restarted (s).
+RESTART_JUMP_S: Final = 1.0
+#: Wall time between two requests of the origin / home (s).
+ORIGIN_RETRY_S: Final = 1.0
+#: Wall time before a failed mission download is tried again: first, and at most (s). The
+#: autopilot denies a download while another client uploads, which takes a few round trips.
+DOWNLOAD_RETRY_FIRST_S: Final = 0.05
+DOWNLOAD_RETRY_MAX_S: Final = 2.0
+#: Wall time between two checks that telemetry arrives at the rate asked for (s).
+RATE_CHECK_S: Final = 2.0
+#: Same message from the same cause at most this often on stderr / STATUSTEXT (s, wall).
+REPEAT_S: Final = 5.0
+#: Wall interval of the progress report (s).
+PROGRESS_S: Final = 0.25
+NS_PER_S: Final = 1_000_000_000
+
+_SEVERITY: Final = {
+    Level.ERROR: Severity.ERROR,
+    Level.WARNING: Severity.WARNING,
+    Level.NOTICE: Severity.NOTICE,
+    Level.INFO: Severity.INFO,
+}
+_END_MODES: Final = {
+    EndMode.POSHOLD: SubMode.POSHOLD,
+    EndMode.ALT_HOLD: SubMode.ALT_HOLD,
+    EndMode.STABILIZE: SubMode.STABILIZE,
+    EndMode.MANUAL: SubMode.MANUAL,
+    EndMode.SURFACE: SubMode.SURFACE,
+}
+
+
+def guidance_message(out: GuidanceOutput, law: str) -> dict[str, Any]:
+    """A `/guidance/state` message (ARCHITECTURE.md; the same fields as offline runs)."""
+    return {
+        "t_s": out.t_s,
+        "leg": out.leg,
+        "finished": out.finished,
+        "cross_track_m": out.cross_track_m,
+        "along_track_m": out.along_track_m,
+        "radius_m": out.radius_m,
+        "lookahead_m": out.lookahead_m,
+        "course_cmd_rad": out.course_cmd_rad,
+        "sideslip_rad": out.sideslip_rad,
+        "heading_cmd_rad": out.heading_cmd_rad,
+        "surge_cmd_m_s": out.surge_cmd_m_s,
+        "law": law,
+    }
+
+
+def _schema(title: str, fields: dict[str, tuple[str, str]]) -> dict[str, Any]:
+    return {
+        "title": title,
+        "type": "object",
+        "properties": {k: {"type": t, "description": d} for k, (t, d) in fields.items()},
+        "required": list(fields),
+    }
+
+
+#: The companion's own topics (JSON Schemas; Foxglove-readable scalars only).
+COMPANION_TOPICS: Final[dict[str, tuple[str, dict[str, Any]]]] = {
+    "/vehicle/nav": (
+        "selos.NavSample",
+        _schema(
+            "selos.NavSample",
+            {
+                "t_s": ("number", "vehicle time [s]"),
+                "time_boot_ms": ("integer", "autopilot time since boot [ms]"),
+                "north_m": ("number", "LOCAL_POSITION_NED x [m]"),
+                "east_m": ("number", "LOCAL_POSITION_NED y [m]"),
+                "down_m": ("number", "LOCAL_POSITION_NED z [m]"),
+                "yaw_rad": ("number", "ATTITUDE yaw, from north clockwise [rad]"),
+                "vel_north_m_s": ("number", "ground velocity north [m/s]"),
+                "vel_east_m_s": ("number", "ground velocity east [m/s]"),
+            },
+        ),
+    ),
+    "/companion/setpoint": (
+        "selos.Setpoint",
+        _schema(
+            "selos.Setpoint",
+            {
+                "t_s": ("number", "vehicle time of the sample answered [s]"),
+                "vel_north_m_s": ("number", "commanded ground velocity north [m/s]"),
+                "vel_east_m_s": ("number", "commanded ground velocity east [m/s]"),
+                "yaw_rad": ("number", "commanded heading [rad]"),
+                "latency_ms": ("number", "receipt of the sample to send of the setpoint [ms]"),
+            },
+        ),
+    ),
+    "/companion/event": (
+        "selos.Event",
+        _schema(
+            "selos.Event",
+            {
+                "t_s": ("number", "vehicle time [s]"),
+                "level": ("string", "error, warning, notice or info"),
+                "phase": ("string", "the follower's phase after the event"),
+                "text": ("string", "what happened"),
+            },
+        ),
+    ),
+    "/companion/stats": (
+        "selos.CompanionStats",
+        _schema(
+            "selos.CompanionStats",
+            {
+                "setpoints": ("integer", "setpoints sent"),
+                "latency_median_ms": ("number", "median sample-to-setpoint latency [ms]"),
+                "latency_p99_ms": ("number", "99th percentile of the latency [ms]"),
+                "cpu_percent": ("number", "CPU time over wall time, % of one core"),
+                "wall_s": ("number", "run length [s]"),
+                "bad_frames": ("integer", "frames that failed to parse"),
+            },
+        ),
+    ),
+}
+
+
+@dataclass(slots=True)
+class RunStats:
+    """What the run measured about itself (the closing summary)."""
+
+    setpoints: int = 0
+    latencies_s: list[float] = field(default_factory=list)
+    cpu_s: float = 0.0
+    wall_s: float = 0.0
+    bad_frames: int = 0
+    dropped_samples: int = 0
+
+    @property
+    def latency_median_ms(self) -> float | None:
+        return 1e3 * statistics.median(self.latencies_s) if self.latencies_s else None
+
+    @property
+    def latency_p99_ms(self) -> float | None:
+        if not self.latencies_s:
+            return None
+        ordered = sorted(self.latencies_s)
+        return 1e3 * ordered[min(len(ordered) - 1, math.ceil(0.99 * len(ordered)) - 1)]
+
+    @property
+    def cpu_percent(self) -> float | None:
+        return 100.0 * self.cpu_s / self.wall_s if self.wall_s > 0 else None
+
+    def summary(self) -> str:
+        med, p99, cpu = self.latency_median_ms, self.latency_p99_ms, self.cpu_percent
+        parts = [f"{self.setpoints} setpoints"]
+        if med is not None and p99 is not None:
+            parts.append(f"latency median {med:.3f} ms, p99 {p99:.3f} ms")
+        if cpu is not None:
+            parts.append(f"CPU {cpu:.1f} % of one core over {self.wall_s:.1f} s")
+        return "; ".join(parts)
+
+
+Reporter = Callable[[str], None]
+StatusSink = Callable[[dict[str, Any]], None]
+
+
+class Runner:
+    """The companion process's loop (module docstring). `run()` returns when `should_stop()`
+    says so; it raises LinkError if no autopilot answers within `connect_timeout_s`."""
+
+    def __init__(
+        self,
+        config: CompanionConfig,
+        link: Link,
+        *,
+        auto_engage: bool = False,
+        log: LogWriter | None = None,
+        report: Reporter = lambda line: None,
+        status: StatusSink | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.config = config
+        self.link = link
+        self.auto_engage = auto_engage
+        self.log = log
+        self.report = report
+        self.status = status
+        self.clock = clock
+        self.law = config.guidance.law.value
+        self.follower = Follower(config.guidance, end_action=config.end.action)
+        lc = config.link
+        self.watchdog = TelemetryWatchdog(lc.stale_after_s)
+        self.peer = PeerWatch(lc.autopilot_timeout_s)
+        self.stats = RunStats()
+        self.autopilot: Heartbeat | None = None
+        self.commands: CommandTracker | None = None
+        self.attitude: Attitude | None = None
+        self.origin: GeoOrigin | None = None
+        self.home: GeoOrigin | None = None
+        self.mission: Mission | None = None
+        self.mission_id: int | None = None  # id of `mission` (None: none downloaded)
+        self.mission_id_seen = 0  # latest MISSION_CURRENT.mission_id
+        self.download: MissionDownload | None = None
+        self.t_s = 0.0  # companion's vehicle clock (module docstring)
+        self._clock_offset_s = 0.0
+        self._last_boot_ms: int | None = None
+        self._last_position_ms: int | None = None
+        self._stale = False
+        self._lost = False
+        self._found_wall_s = 0.0
+        self._origin_asked_s = -math.inf
+        self._download_after_s: float | None = None
+        self._next_beat_s = -math.inf
+        self._next_engage_s = -math.inf
+        self._next_rate_check_s = math.inf
+        self._next_progress_s = -math.inf
+        self._samples_since_check = 0
+        self._t_at_check_s: float | None = None
+        self._last_said: dict[str, float] = {}
+        self._last_output: GuidanceOutput | None = None
+        self._id_at_download = 0
+        self._raw: list[tuple[int, bytes, str]] = []
+        self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
+        self._phase_reported = self.follower.phase
+        if log is not None:
+            for topic, (name, schema) in COMPANION_TOPICS.items():
+                log.register(topic, name, schema)
+
+    # --- the loop -----------------------------------------------------------------------------
+
+    def run(self, should_stop: Callable[[], bool]) -> RunStats:
+        start_wall = time.monotonic()
+        start_cpu = time.process_time()
+        deadline = self.clock() + self.config.link.connect_timeout_s
+        self._write_info()
+        try:
+            while not should_stop():
+                self.step(TICK_S)
+                if self.autopilot is None and self.clock() >= deadline:
+                    raise LinkError(
+                        f"no autopilot heartbeat on {self.link.url} within "
+                        f"{self.config.link.connect_timeout_s:g} s (is the autopilot running, "
+                        "and is the URL right?)"
+                    )
+        finally:
+            self._flush_raw()
+            self.stats.wall_s = time.monotonic() - start_wall
+            self.stats.cpu_s = time.process_time() - start_cpu
+            self.stats.bad_frames = self.link.bad_frames
+            self._write_stats()
+        return self.stats
+
+    def step(self, timeout_s: float) -> None:
+        """One pass: what arrives within `timeout_s`, then the timers."""
+        for msg, t_rx in self.link.poll(timeout_s):
+            self._handle(msg, t_rx)
+            self._flush_raw()
+        self._tick(self.clock())
+        self._flush_raw()
+
+    def _handle(self, msg: Any, t_rx: float) -> None:
+        kind = msg.get_type()
+        now = self.clock()
+        if kind == "HEARTBEAT":
+            self._on_heartbeat(decode_heartbeat(msg), now)
+            return
+        ap = self.autopilot
+        if ap is None or source_of(msg) != (ap.system_id, ap.component_id):
+            return
+        if not addressed_to(msg, self.link.source_system, COMPANION_COMPONENT_ID):
+            return
+        try:
+            if kind == "LOCAL_POSITION_NED":
+                self._on_position(msg, t_rx, now)
+            elif kind == "ATTITUDE":
+                self._on_attitude(decode_attitude(msg))
+            elif kind == "MISSION_CURRENT":
+                self._on_mission_current(decode_mission_current(msg).mission_id, now)
+            elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
+                self._on_origin(decode_origin(msg), now)
+            elif kind == "COMMAND_ACK":
+                self._on_command_ack(msg)
+            elif kind.startswith("MISSION_") and self.download is not None:
+                self._send_all(self.download.handle(msg, now))
+                if self.download.done:
+                    self._download_finished(now)
+        except PeerMessageError as exc:
+            self._say(Level.WARNING, f"ignored a bad {kind} from the autopilot: {exc}", key=kind)
+
+    def _tick(self, now: float) -> None:
+        if now >= self._next_beat_s:
+            self.link.send(heartbeat_message(active=self.follower.phase is Phase.ENGAGED))
+            self._next_beat_s = now + 1.0
+        if self.status is not None and now >= self._next_progress_s:
+            self._next_progress_s = now + PROGRESS_S
+            self._progress()
+        if self.autopilot is None:
+            return
+        self._watch(now)
+        assert self.commands is not None
+        resend, failed = self.commands.poll(now)
+        self._send_all(resend)
+        for outcome in failed:
+            self._say(Level.WARNING, f"the autopilot did not answer: {outcome.describe()}")
+        if self.download is not None:
+            self._send_all(self.download.poll(now))
+            if self.download.done:
+                self._download_finished(now)
+        elif self._download_after_s is not None and now >= self._download_after_s:
+            self._start_download(now)
+        if self.origin is None and now - self._origin_asked_s >= ORIGIN_RETRY_S:
+            self._request_origin(now)
+        waited = now - self._found_wall_s >= self.config.mission.origin_wait_s
+        if self.origin is None and waited:
+            if self.home is not None:
+                self._say(
+                    Level.WARNING,
+                    "no GPS_GLOBAL_ORIGIN: using HOME_POSITION as the origin of local NED",
+                )
+                self.origin = self.home
+                self._apply_mission()
+            else:
+                self._say(
+                    Level.WARNING,
+                    "no GPS_GLOBAL_ORIGIN or HOME_POSITION yet: the mission cannot be placed",
+                    key="origin",
+                )
+        if now >= self._next_rate_check_s:
+            self._check_rates(now)
+        if self.auto_engage:
+            self._engage_requests(now)
+
+    # --- autopilot discovery and health --------------------------------------------------------
+
+    def _on_heartbeat(self, beat: Heartbeat, now: float) -> None:
+        if not beat.is_autopilot:
+            return
+        ap = self.autopilot
+        if ap is None:
+            wanted = self.config.link
+            if wanted.system_id not in (None, beat.system_id):
+                return
+            if beat.component_id != wanted.autopilot_component_id:
+                return
+            self.autopilot = beat
+            self.peer.beat(now)
+            self._found(beat, now)
+            return
+        if (beat.system_id, beat.component_id) != (ap.system_id, ap.component_id):
+            return
+        self.peer.beat(now)
+        self.autopilot = beat
+        if self._lost:
+            self._lost = False
+            self._say(Level.NOTICE, "autopilot heartbeat back: requesting streams and mission")
+            self._reconnect(now)
+        if (ap.mode, ap.armed) != (beat.mode, beat.armed):
+            self._say(
+                Level.INFO,
+                f"autopilot {mode_name(beat.mode)}, {'armed' if beat.armed else 'disarmed'}",
+                send=False,
+            )
+        self._events(
+            self.follower.on_vehicle(
+                guided_and_armed=beat.guided_and_armed, mode=mode_name(beat.mode), armed=beat.armed
+            )
+        )
+
+    def _found(self, beat: Heartbeat, now: float) -> None:
+        self.link.set_source_system(beat.system_id)
+        lc = self.config.link
+        self.commands = CommandTracker(
+            beat.system_id,
+            beat.component_id,
+            timeout_s=lc.command_timeout_s,
+            retries=lc.command_retries,
+        )
+        self._found_wall_s = now
+        self._say(
+            Level.INFO,
+            f"autopilot {beat.system_id}/{beat.component_id} found: {mode_name(beat.mode)}, "
+            f"{'armed' if beat.armed else 'disarmed'}",
+            send=False,
+        )
+        self._reconnect(now)
+
+    def _reconnect(self, now: float) -> None:
+        """Ask for what the companion needs (after discovery, a restart or a lapse)."""
+        assert self.commands is not None
+        rate = self.config.link.telemetry_rate_hz
+        for msg_id, label in (
+            (MSG_ID_LOCAL_POSITION_NED, "LOCAL_POSITION_NED"),
+            (MSG_ID_ATTITUDE, "ATTITUDE"),
+        ):
+            self.link.send(self.commands.submit(set_message_interval(msg_id, rate, label), now))
+        self._request_origin(now)
+        self._next_rate_check_s = now + RATE_CHECK_S
+        self._samples_since_check = 0
+        self._t_at_check_s = None
+        if self.download is None:
+            self._start_download(now)
+
+    def _request_origin(self, now: float) -> None:
+        assert self.commands is not None
+        self._origin_asked_s = now
+        for msg_id, label in (
+            (MSG_ID_GPS_GLOBAL_ORIGIN, "GPS_GLOBAL_ORIGIN"),
+            (MSG_ID_HOME_POSITION, "HOME_POSITION"),
+        ):
+            command = request_message(msg_id, label)
+            if not self.commands.pending(command):
+                self.link.send(self.commands.submit(command, now))
+
+    def _watch(self, now: float) -> None:
+        if not self.peer.alive(now) and not self._lost:
+            self._lost = True
+            self._say(
+                Level.WARNING,
+                f"autopilot silent for {self.config.link.autopilot_timeout_s:g} s",
+                send=False,
+            )
+        if (
+            not self._stale
+            and self.watchdog.last_wall_s() is not None
+            and not self.watchdog.fresh(now)
+        ):
+            self._stale = True
+            steering = self.follower.phase is Phase.ENGAGED
+            self._say(
+                Level.WARNING if steering else Level.INFO,
+                "telemetry stale: no setpoints until it returns"
+                + (" (the autopilot's timeout stops the vehicle)" if steering else ""),
+            )
+
+    def _check_rates(self, now: float) -> None:
+        """Ask again for the streams if samples come at under half the rate asked for
+        (an autopilot that restarted without us noticing, a lost request)."""
+        self._next_rate_check_s = now + RATE_CHECK_S
+        wanted = self.config.link.telemetry_rate_hz
+        t0 = self._t_at_check_s
+        count = self._samples_since_check
+        self._samples_since_check = 0
+        self._t_at_check_s = self.t_s
+        if t0 is None or self.t_s - t0 <= 0.0 or self._stale:
+            return
+        observed = count / (self.t_s - t0)
+        if observed < 0.5 * wanted:
+            self._say(
+                Level.WARNING,
+                f"LOCAL_POSITION_NED at {observed:.1f} Hz, asked for {wanted:g} Hz: asking again",
+                key="rate",
+            )
+            assert self.commands is not None
+            for msg_id, label in (
+                (MSG_ID_LOCAL_POSITION_NED, "LOCAL_POSITION_NED"),
+                (MSG_ID_ATTITUDE, "ATTITUDE"),
+            ):
+                self.link.send(
+                    self.commands.submit(set_message_interval(msg_id, wanted, label), now)
+                )
+
+    # --- telemetry --------------------------------------------------------------------------------
+
+    def _vehicle_time(self, time_boot_ms: int, now: float) -> float:
+        """The companion's clock for a `time_boot_ms`; notices autopilot restarts."""
+        boot_s = time_boot_ms / 1000.0
+        last = self._last_boot_ms
+        if last is not None and time_boot_ms < last - RESTART_JUMP_S * 1000.0:
+            period = 1.0 / self.config.link.telemetry_rate_hz
+            self._clock_offset_s = self.t_s + period - boot_s
+            self._last_boot_ms = time_boot_ms
+            self._last_position_ms = None
+            self.attitude = None
+            self.watchdog.reset()
+            self._say(Level.WARNING, "autopilot restarted (its clock went back)", send=False)
+            if self.autopilot is not None:  # its mode and arming: unknown until it beats
+                self.autopilot = replace(self.autopilot, mode=UNKNOWN_MODE, armed=False)
+            self._events(self.follower.on_restart())
+            self.mission_id = None
+            self.mission = None
+            self.download = None  # its answers would come from the old boot's mission
+            self._reconnect(now)
+        elif last is None or time_boot_ms > last:
+            self._last_boot_ms = time_boot_ms
+        return self._clock_offset_s + boot_s
+
+    def _on_attitude(self, att: Attitude) -> None:
+        self._vehicle_time(att.time_boot_ms, self.clock())
+        self.attitude = att
+
+    def _on_position(self, msg: Any, t_rx: float, now: float) -> None:
+        pos = decode_local_position(msg)
+        t_s = self._vehicle_time(pos.time_boot_ms, now)
+        if self._last_position_ms is not None and pos.time_boot_ms <= self._last_position_ms:
+            self.stats.dropped_samples += 1  # duplicate or reordered datagram
+            return
+        self._last_position_ms = pos.time_boot_ms
+        self.t_s = max(self.t_s, t_s)
+        self._samples_since_check += 1
+        gap = self.watchdog.sample(t_s, now)
+        if self._stale:
+            self._stale = False
+            self._say(Level.NOTICE, "telemetry back" + (f" after {gap:.1f} s" if gap else ""))
+        elif gap is not None:  # a lapse too short in wall time to be called stale
+            self._say(Level.INFO, f"telemetry gap of {gap:.1f} s", send=False, key="gap")
+        att = self.attitude
+        max_age_ms = 1000.0 * self.config.link.stale_after_s
+        if att is None or abs(pos.time_boot_ms - att.time_boot_ms) > max_age_ms:
+            self.stats.dropped_samples += 1
+            return
+        sample = NavSample(
+            t_s=t_s,
+            north_m=pos.north_m,
+            east_m=pos.east_m,
+            yaw_rad=att.yaw_rad,
+            vel_north_m_s=pos.vel_north_m_s,
+            vel_east_m_s=pos.vel_east_m_s,
+        )
+        ap = self.autopilot
+        assert ap is not None
+        step = self.follower.on_sample(sample, guided_and_armed=ap.guided_and_armed)
+        latency_ms = None
+        if step.setpoint is not None:
+            sp = step.setpoint
+            self.link.send(
+                setpoint_message(
+                    target_system=ap.system_id,
+                    target_component=ap.component_id,
+                    time_boot_ms=pos.time_boot_ms,
+                    vel_north_m_s=sp.vel_north_m_s,
+                    vel_east_m_s=sp.vel_east_m_s,
+                    yaw_rad=sp.yaw_rad,
+                )
+            )
+            latency_s = time.perf_counter() - t_rx
+            latency_ms = 1e3 * latency_s
+            self.stats.setpoints += 1
+            self.stats.latencies_s.append(latency_s)
+        if step.target_seq is not None:
+            self.link.send(
+                mission_set_current_message(ap.system_id, ap.component_id, step.target_seq)
+            )
+        if step.output is not None:
+            self._last_output = step.output
+        self._log_sample(t_s, pos.time_boot_ms, pos.down_m, sample, step.output, step.route)
+        if step.setpoint is not None and self.log is not None and latency_ms is not None:
+            self.log.write(
+                "/companion/setpoint",
+                self._ns(t_s),
+                {
+                    "t_s": t_s,
+                    "vel_north_m_s": step.setpoint.vel_north_m_s,
+                    "vel_east_m_s": step.setpoint.vel_east_m_s,
+                    "yaw_rad": step.setpoint.yaw_rad,
+                    "latency_ms": latency_ms,
+                },
+            )
+        self._events(list(step.events))
+
+    # --- mission ----------------------------------------------------------------------------------
+
+    def _on_origin(self, origin: GeoOrigin, now: float) -> None:
+        if origin.source == "HOME_POSITION":
+            self.home = origin
+            return
+        if self.origin is not None and (self.origin.lat_deg, self.origin.lon_deg) == (
+            origin.lat_deg,
+            origin.lon_deg,
+        ):
+            return
+        replaced = self.origin is not None
+        self.origin = origin
+        self._say(
+            Level.INFO,
+            f"EKF origin {origin.lat_deg:.7f}, {origin.lon_deg:.7f}"
+            + (" (changed)" if replaced else ""),
+            send=False,
+        )
+        self._apply_mission()
+
+    def _on_mission_current(self, mission_id: int, now: float) -> None:
+        """MISSION_CURRENT.mission_id: 0 is "none or not supported" and is not a change."""
+        self.mission_id_seen = mission_id
+        if mission_id == 0 or self.download is not None or self.mission_id is None:
+            return
+        if mission_id == self.mission_id:
+            return
+        self._say(Level.NOTICE, f"mission changed on the autopilot (id {mission_id}): downloading")
+        self._start_download(now)
+
+    def _start_download(self, now: float) -> None:
+        ap = self.autopilot
+        assert ap is not None
+        self._download_after_s = None
+        self.download = MissionDownload(
+            own=(self.link.source_system, COMPANION_COMPONENT_ID),
+            target=(ap.system_id, ap.component_id),
+            config=self.config.mission.transfer(),
+        )
+        self._id_at_download = self.mission_id_seen
+        self._send_all(self.download.start(now))
+
+    def _download_finished(self, now: float) -> None:
+        download = self.download
+        assert download is not None
+        self.download = None
+        if download.error is not None:
+            self._say(Level.WARNING, f"{download.error}; trying again", key="download")
+            self._download_after_s = now + self._download_backoff_s
+            self._download_backoff_s = min(2.0 * self._download_backoff_s, DOWNLOAD_RETRY_MAX_S)
+            return
+        self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
+        self.mission = download.mission
+        # The id MISSION_CURRENT streams is the one to compare with later (MISSION_COUNT's
+        # opaque_id should be the same on ArduPilot; it is the fallback).
+        self.mission_id = self.mission_id_seen or download.opaque_id
+        if self.mission_id_seen != self._id_at_download:
+            self._start_download(now)  # changed again while downloading
+            return
+        self._apply_mission()
+
+    def _apply_mission(self) -> None:
+        """Convert the downloaded mission about the origin and hand it to the follower."""
+        if self.origin is None or self.mission_id is None:
+            return  # both are needed; whichever comes second calls again
+        if self.mission is None or not self.mission.items:
+            self._events(
+                self.follower.set_plan(None, why="the autopilot has no mission", level=Level.INFO)
+            )
+            return
+        try:
+            plan = MissionPlan.from_mission(self.mission, self.origin.lat_deg, self.origin.lon_deg)
+        except MissionError as exc:
+            self._events(self.follower.set_plan(None, why=f"refused: {exc}"))
+            return
+        for warning in plan.warnings:
+            self._say(Level.WARNING, warning, send=False)
+        why = f"id {self.mission_id}" if self.mission_id else ""
+        self._events(self.follower.set_plan(plan, why=why))
+
+    # --- engagement and end -----------------------------------------------------------------------
+
+    def _engage_requests(self, now: float) -> None:
+        ap = self.autopilot
+        if ap is None or self.commands is None or now < self._next_engage_s:
+            return
+        if not self.follower.wants_engage() or self._stale or self._lost or self.origin is None:
+            return
+        self._next_engage_s = now + self.config.engage.retry_s
+        # Both at once: ArduSub arms in GUIDED, and each request is idempotent.
+        wanted = []
+        if ap.mode != SubMode.GUIDED:
+            wanted.append(set_mode(SubMode.GUIDED))
+        if not ap.armed:
+            wanted.append(arm(True))
+        for command in wanted:
+            if not self.commands.pending(command):
+                self.link.send(self.commands.submit(command, now))
+
+    def _on_command_ack(self, msg: Any) -> None:
+        if self.commands is None:
+            return
+        outcome = self.commands.on_ack(decode_command_ack(msg))
+        if outcome is None:
+            return
+        if not outcome.accepted:
+            self._say(
+                Level.WARNING,
+                f"the autopilot refused {outcome.describe()}",
+                key=outcome.command.label,
+            )
+            return
+        # An accepted mode change or arming is in effect now (ArduPilot acks after acting);
+        # the next HEARTBEAT confirms it. Engaging on the ack saves up to a heartbeat period.
+        ap = self.autopilot
+        command = outcome.command
+        if ap is not None and command.command == MAV_CMD_DO_SET_MODE:
+            self.autopilot = replace(ap, mode=round(command.params[1]))
+        elif ap is not None and command.command == MAV_CMD_COMPONENT_ARM_DISARM:
+            self.autopilot = replace(ap, armed=command.params[0] > 0.5)
+
+    def _on_complete(self) -> None:
+        end = self.config.end
+        if end.action is not EndAction.RELEASE or self.commands is None:
+            return
+        now = self.clock()
+        if end.mode is not None:
+            self.link.send(self.commands.submit(set_mode(_END_MODES[end.mode]), now))
+        if end.disarm:
+            self.link.send(self.commands.submit(arm(False), now))
+
+    # --- output -----------------------------------------------------------------------------------
+
+    def _send_all(self, msgs: list[Any]) -> None:
+        for msg in msgs:
+            self.link.send(msg)
+
+    def _events(self, events: list[Event]) -> None:
+        for event in events:
+            self._say(event.level, event.text)
+        phase = self.follower.phase
+        if phase is not self._phase_reported:
+            self._phase_reported = phase
+            if phase is Phase.COMPLETE:
+                self._on_complete()
+            if self.status is not None:
+                self._progress()
+
+    def _say(self, level: Level, text: str, *, send: bool = True, key: str | None = None) -> None:
+        """Report an event on stderr, in the log and (unless `send` is False) as STATUSTEXT;
+        with a `key`, at most once per REPEAT_S."""
+        if key is not None:
+            now = self.clock()
+            if now - self._last_said.get(key, -math.inf) < REPEAT_S:
+                return
+            self._last_said[key] = now
+        self.report(f"[{self.t_s:8.2f} s] {level.name.lower()}: {text}")
+        if send and self.autopilot is not None:
+            self.link.send(statustext_message(_SEVERITY[level], f"selos: {text}"))
+        if self.log is not None:
+            self.log.write(
+                "/companion/event",
+                self._ns(self.t_s),
+                {
+                    "t_s": self.t_s,
+                    "level": level.name.lower(),
+                    "phase": self.follower.phase.value,
+                    "text": text,
+                },
+            )
+        if self.status is not None:
+            self.status({"event": text, "level": level.name.lower(), **self._progress_fields()})
+
+    def _progress_fields(self) -> dict[str, Any]:
+        f = self.follower
+        out = self._last_output
+        return {
+            "t_s": round(self.t_s, 3),
+            "phase": f.phase.value,
+            "waypoint": min(f.progress + 1, len(f.plan)) if f.plan is not None else None,
+            "waypoints": len(f.plan) if f.plan is not None else None,
+            "cross_track_m": None if out is None else round(out.cross_track_m, 3),
+            "stale": self._stale,
+        }
+
+    def _progress(self) -> None:
+        if self.status is not None:
+            self.status({"event": None, **self._progress_fields()})
+
+    # --- log --------------------------------------------------------------------------------------
+
+    @staticmethod
+    def _ns(t_s: float) -> int:
+        return max(0, round(t_s * NS_PER_S))
+
+    def _write_info(self) -> None:
+        if self.log is None:
+            return
+        g = self.config.guidance
+        self.log.write(
+            "/run/info",
+            0,
+            {
+                "scenario": "selos-companion run",
+                "law": g.law.value,
+                "sideslip": g.sideslip_feedback,
+                "guidance_rate_hz": self.config.link.telemetry_rate_hz,
+                "link": self.link.url,
+            },
+        )
+
+    def _log_sample(
+        self,
+        t_s: float,
+        time_boot_ms: int,
+        down_m: float,
+        sample: NavSample,
+        out: GuidanceOutput | None,
+        route: Route | None,
+    ) -> None:
+        log = self.log
+        if log is None:
+            return
+        ns = self._ns(t_s)
+        if route is not None:
+            origin = self.origin
+            log.write(
+                "/mission/path",
+                ns,
+                path_message(
+                    route.path.waypoints_ne_m,
+                    origin_lat_deg=None if origin is None else origin.lat_deg,
+                    origin_lon_deg=None if origin is None else origin.lon_deg,
+                ),
+            )
+        log.write(
+            "/vehicle/nav",
+            ns,
+            {
+                "t_s": t_s,
+                "time_boot_ms": time_boot_ms,
+                "north_m": sample.north_m,
+                "east_m": sample.east_m,
+                "down_m": down_m,
+                "yaw_rad": sample.yaw_rad,
+                "vel_north_m_s": sample.vel_north_m_s,
+                "vel_east_m_s": sample.vel_east_m_s,
+            },
+        )
+        log.write(
+            "/vehicle/pose",
+            ns,
+            pose_message(t_s, sample.north_m, sample.east_m, down_m, sample.yaw_rad),
+        )
+        if self.origin is not None:
+            try:
+                lat, lon = geodetic_from_ned(
+                    sample.north_m, sample.east_m, self.origin.lat_deg, self.origin.lon_deg
+                )
+            except ValueError:
+                pass  # a position off the flat earth: no fix to log
+            else:
+                log.write("/vehicle/location", ns, location_message(t_s, lat, lon, -down_m))
+        if out is not None:
+            log.write("/guidance/state", ns, guidance_message(out, self.law))
+
+    def log_raw(self, frame: bytes, direction: str) -> None:
+        """`Link` raw sink: every frame on `/mavlink/raw`, written by `_flush_raw` (a
+        setpoint's frame is sent before its log record is)."""
+        if self.log is not None and self.config.log.raw_mavlink:
+            self._raw.append((self._ns(self.t_s), frame, direction))
+
+    def _flush_raw(self) -> None:
+        if self.log is None or not self._raw:
+            return
+        for t_ns, frame, direction in self._raw:
+            self.log.write_mavlink(t_ns, frame, "in" if direction == "in" else "out", self.link.url)
+        self._raw.clear()
+
+    def _write_stats(self) -> None:
+        if self.log is None or self.log.closed:
+            return
+        s = self.stats
+        self.log.write(
+            "/companion/stats",
+            self._ns(self.t_s),
+            {
+                "setpoints": s.setpoints,
+                "latency_median_ms": s.latency_median_ms,
+                "latency_p99_ms": s.latency_p99_ms,
+                "cpu_percent": s.cpu_percent,
+                "wall_s": s.wall_s,
+                "bad_frames": s.bad_frames,
+            },
+        )

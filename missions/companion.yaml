@@ -1,0 +1,32 @@
+# selos-companion run --config missions/companion.yaml: every key is optional; the values
+# below are the defaults (the paper's §6 gains, MAVLINK.md's rates and timeouts).
+guidance:
+  law: selos_continuous        # selos, selos_continuous, elos, elos_linear, elos_exponential,
+                               # llos, ilos, alos
+  speed_m_s: 1.0               # desired ground speed U_d (DO_CHANGE_SPEED overrides per leg)
+  r_min_m: 0.8                 # R_min of the LOS circle
+  a: 1.001                     # SELOS slope beyond R_min (paper (29)-(30))
+  c: 0.001                     # sigmoid width of (30), m; needs a >= 1 + c / (2 R_min)
+  acceptance_radius_m: 0.8     # circle of acceptance (NAV_WAYPOINT param2 overrides)
+  sideslip: true               # crab-angle feedback, paper (33)
+  sideslip_tau_s: 1.0          # low-pass of the measured crab angle
+  first_leg_from: vehicle      # vehicle: the position at engagement is waypoint 0 (paper)
+link:
+  system_id: null              # null: the first autopilot heard
+  telemetry_rate_hz: 20        # LOCAL_POSITION_NED and ATTITUDE; one setpoint per sample
+  stale_after_s: 0.5           # vehicle time without a sample before setpoints stop
+  autopilot_timeout_s: 3.0     # wall time without an autopilot heartbeat
+  connect_timeout_s: 30        # wall time to find the autopilot at start (then exit 1)
+mission:
+  timeout_s: 1.5               # mission protocol timeouts and retries (mavlink.io)
+  item_timeout_s: 0.25
+  retries: 5
+  origin_wait_s: 2.0           # wait for GPS_GLOBAL_ORIGIN before using HOME_POSITION
+engage:
+  retry_s: 1.0                 # --engage: GUIDED / arm requests at most this often
+end:
+  action: hold                 # hold: stop and hold the heading; release: stop sending
+  mode: null                   # with release: a mode to hand over to (poshold, alt_hold, ...)
+  disarm: false                # with release: disarm at the end
+log:
+  raw_mavlink: true            # every frame both ways on /mavlink/raw

@@ -1,0 +1,99 @@
+"""`selos-companion`: exit codes and one-line errors, never a traceback."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from companion.cli import main
+from sim_bridge.demo import free_udp_ports
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def one_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("selos-companion: error: ")
+    return err[0]
+
+
+@pytest.mark.parametrize(
+    ("argv", "text"),
+    [
+        (["run", "--connect", "udp://x:1"], "--connect: 'udp://x:1': expected udp:HOST:PORT"),
+        (["run", "--connect", "udpin:127.0.0.1:1", "--config", "nope.yaml"], "nope.yaml: file"),
+        (["upload", "nope.waypoints", "--connect", "udpin:127.0.0.1:1"], "cannot read mission"),
+        (["report", "nope.mcap"], "nope.mcap: cannot read log"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(argv, text, capsys, monkeypatch, tmp_path) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert text in one_line(capsys)
+
+
+def test_a_file_that_is_not_a_mission(tmp_path, capsys) -> None:
+    bad = tmp_path / "m.waypoints"
+    bad.write_text("QGC WPL 110\n0\t0\t0\t16\n")
+    assert main(["upload", str(bad), "--connect", "udpin:127.0.0.1:1"]) == 2
+    assert "m.waypoints:2: wrong field count" in one_line(capsys)
+
+
+def test_download_from_nobody_exits_1_after_the_timeout(tmp_path, capsys) -> None:
+    (port,) = free_udp_ports(1)
+    started = time.monotonic()
+    code = main(["download", str(tmp_path / "m.plan"), "--connect", f"udpout:127.0.0.1:{port}",
+                 "--timeout", "0.5"])  # fmt: skip
+    assert code == 1 and time.monotonic() - started < 3.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == (
+        f"selos-companion: error: no autopilot heartbeat on udpout:127.0.0.1:{port} within "
+        "0.5 s (is the autopilot running, and is the URL right?)"
+    )
+    assert not (tmp_path / "m.plan").exists()
+
+
+def test_run_against_an_unreachable_autopilot_exits_1_without_a_traceback() -> None:
+    (port,) = free_udp_ports(1)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    started = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "companion.cli", "run", "--connect", f"udpout:127.0.0.1:{port}",
+         "--connect-timeout", "1"],
+        capture_output=True, text=True, env=env, timeout=30,
+    )  # fmt: skip
+    assert proc.returncode == 1
+    assert time.monotonic() - started < 10.0
+    assert proc.stderr.strip() == (
+        f"selos-companion: error: no autopilot heartbeat on udpout:127.0.0.1:{port} within 1 s "
+        "(is the autopilot running, and is the URL right?)"
+    )
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+
+
+def test_upload_warns_about_a_mission_the_companion_will_refuse(tmp_path, capsys) -> None:
+    from companion.mission import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
+    from companion.missionfile import read_mission, write_mission
+
+    mission = read_mission(ROOT / "missions" / "paper.waypoints")
+    old = mission.items[1]
+    loiter = MissionItem(**{**{f: getattr(old, f) for f in old.__slots__},
+                            "command": MAV_CMD_NAV_LOITER_UNLIM})  # fmt: skip
+    path = tmp_path / "loiter.plan"
+    write_mission(path, Mission(home=mission.home, items=(mission.items[0], loiter)))
+    (port,) = free_udp_ports(1)
+    assert (
+        main(["upload", str(path), "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "0.3"])
+        == 1
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0] == (
+        "selos-companion: warning: selos-companion run will refuse this mission: mission: item 2: "
+        "navigation command 17 (NAV_LOITER_UNLIM) is not supported, only NAV_WAYPOINT (16)"
+    )

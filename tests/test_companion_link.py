@@ -1,0 +1,255 @@
+"""companion.link: wire <-> domain translation, the watchdogs and the command tracker."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from pymavlink.generator import mavcrc
+
+from companion import link as mav
+from companion.errors import ConfigError, MissionError
+from companion.mission import MissionItem
+
+
+def wire(msg, src=(1, 1)):
+    """`msg` as a peer would receive it: packed by (sysid, compid), parsed back."""
+    sender = mavlink.MAVLink(None, srcSystem=src[0], srcComponent=src[1])
+    frame = msg.pack(sender)
+    parsed = mavlink.MAVLink(None).parse_buffer(frame)
+    assert parsed is not None and len(parsed) == 1
+    return parsed[0]
+
+
+def frame_with_payload(msg_id: int, crc_extra: int, payload: bytes, src=(1, 1)):
+    """A MAVLink 2 frame of `payload` (extension fields included), parsed by pymavlink."""
+    header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, 0, src[0], src[1],
+                         msg_id & 0xFFFF, msg_id >> 16)  # fmt: skip
+    crc = mavcrc.x25crc(header[1:] + payload)
+    crc.accumulate([crc_extra])
+    frame = header + payload + struct.pack("<H", crc.crc)
+    parsed = mavlink.MAVLink(None).parse_buffer(bytearray(frame))
+    assert parsed is not None and len(parsed) == 1
+    return parsed[0]
+
+
+# --- setpoint ---------------------------------------------------------------------------------
+
+
+def test_setpoint_is_velocity_and_yaw_in_local_ned_with_mask_2503() -> None:
+    msg = wire(
+        mav.setpoint_message(
+            target_system=1,
+            target_component=1,
+            time_boot_ms=12_345,
+            vel_north_m_s=0.6,
+            vel_east_m_s=-0.8,
+            yaw_rad=3.5,  # wrapped on the way out
+        ),
+        src=(1, 191),
+    )
+    assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+    assert (msg.coordinate_frame, msg.type_mask) == (1, 2503)
+    assert mav.VELOCITY_YAW_TYPE_MASK == 2503
+    # mask bits: position (0-2), acceleration (6-8), yaw_rate (11) ignored; velocity, yaw used
+    used = [bit for bit in range(12) if not msg.type_mask & (1 << bit)]
+    assert used == [3, 4, 5, 9, 10]  # vx vy vz, force flag (off), yaw
+    assert (msg.target_system, msg.target_component, msg.time_boot_ms) == (1, 1, 12_345)
+    assert msg.vx == pytest.approx(0.6) and msg.vy == pytest.approx(-0.8) and msg.vz == 0.0
+    assert msg.yaw == pytest.approx(3.5 - 2 * math.pi, abs=1e-6)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_a_non_finite_setpoint_is_never_encoded(bad: float) -> None:
+    with pytest.raises(ValueError, match="non-finite setpoint"):
+        mav.setpoint_message(
+            target_system=1, target_component=1, time_boot_ms=0,
+            vel_north_m_s=0.0, vel_east_m_s=bad, yaw_rad=0.0,
+        )  # fmt: skip
+
+
+# --- telemetry decoding -----------------------------------------------------------------------
+
+
+def test_local_position_and_attitude_decode_to_si_records() -> None:
+    pos = mav.decode_local_position(
+        wire(mavlink.MAVLink_local_position_ned_message(1500, 4.0, 5.0, -1.0, 0.7, 0.7, 0.0))
+    )
+    assert pos == mav.LocalPosition(
+        1500, 4.0, 5.0, -1.0, pytest.approx(0.7), pytest.approx(0.7), 0.0
+    )
+    att = mav.decode_attitude(wire(mavlink.MAVLink_attitude_message(1500, 0, 0, -3.5, 0, 0, 0.25)))
+    assert att.time_boot_ms == 1500
+    assert att.yaw_rad == pytest.approx(2 * math.pi - 3.5, abs=1e-6)  # into (-pi, pi]
+    assert att.yaw_rate_rad_s == pytest.approx(0.25)
+
+
+def test_a_nan_position_is_a_peer_error() -> None:
+    msg = wire(mavlink.MAVLink_local_position_ned_message(10, math.nan, 0, 0, 0, 0, 0))
+    with pytest.raises(mav.PeerMessageError, match="x is not finite"):
+        mav.decode_local_position(msg)
+
+
+def test_heartbeat_tells_autopilot_mode_and_arming() -> None:
+    beat = mav.decode_heartbeat(
+        wire(mavlink.MAVLink_heartbeat_message(12, 3, 81 + 8 + 128, 4, 4, 3))
+    )
+    assert beat.is_autopilot and beat.armed and beat.mode == mav.SubMode.GUIDED
+    assert beat.guided_and_armed
+    gcs = mav.decode_heartbeat(
+        wire(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), (255, 190))
+    )
+    assert not gcs.is_autopilot
+    own = mav.decode_heartbeat(wire(mav.heartbeat_message(active=True), (1, 191)))
+    assert not own.is_autopilot  # the companion: onboard controller, autopilot INVALID
+    assert (own.mav_type, own.autopilot, own.system_status) == (18, 8, mav.MAV_STATE_ACTIVE)
+
+
+def test_mission_current_mission_id_is_read_from_the_extension_bytes() -> None:
+    # seq 3, total 6, state 3, mode 1, mission_id 0xDEADBEEF (pymavlink 2.4.50 has no field)
+    payload = struct.pack("<HHBBIII", 3, 6, 3, 1, 0xDEADBEEF, 0, 0).rstrip(b"\0")
+    msg = frame_with_payload(42, mavlink.MAVLink_mission_current_message.crc_extra, payload)
+    current = mav.decode_mission_current(msg)
+    assert current == mav.MissionCurrent(seq=3, total=6, mission_id=0xDEADBEEF)
+    # truncated by MAVLink 2 (no extensions sent): id 0, "not supported"
+    plain = wire(mavlink.MAVLink_mission_current_message(2))
+    assert mav.decode_mission_current(plain).mission_id == 0
+
+
+def test_opaque_ids_of_mission_count_and_ack() -> None:
+    count = frame_with_payload(
+        44, mavlink.MAVLink_mission_count_message.crc_extra, struct.pack("<HBBBI", 6, 1, 191, 0, 77)
+    )
+    assert (count.count, mav.mission_count_opaque_id(count)) == (6, 77)
+    ack = frame_with_payload(
+        47, mavlink.MAVLink_mission_ack_message.crc_extra, struct.pack("<BBBBI", 1, 191, 0, 0, 99)
+    )
+    assert mav.mission_ack_opaque_id(ack) == 99
+
+
+def test_origin_in_degrees_and_metres_and_refused_when_unset() -> None:
+    origin = mav.decode_origin(
+        wire(mavlink.MAVLink_gps_global_origin_message(419_794_000, 28_214_000, -5_000))
+    )
+    assert origin == mav.GeoOrigin(41.9794, 2.8214, -5.0, "GPS_GLOBAL_ORIGIN")
+    with pytest.raises(mav.PeerMessageError, match="no usable origin"):
+        mav.decode_origin(wire(mavlink.MAVLink_gps_global_origin_message(0, 0, 0)))
+
+
+def test_mission_items_int_and_legacy_float_degrees_decode_alike() -> None:
+    item = MissionItem.global_position(seq=2, lat_deg=41.9795898, lon_deg=2.8214604, alt_m=-3.0,
+                                       param2=0.8)  # fmt: skip
+    back = mav.mission_item_from_message(wire(mav.mission_item_int_message(1, 191, item)))
+    assert (back.x, back.y, back.command, back.frame) == (item.x, item.y, 16, 3)
+    assert back.param2 == pytest.approx(0.8) and back.z == -3.0  # float32 on the wire
+    legacy = mavlink.MAVLink_mission_item_message(
+        1, 191, 2, 3, 16, 0, 1, 0.0, 0.8, 0.0, 0.0, 41.9795898, 2.8214604, -3.0
+    )
+    back_legacy = mav.mission_item_from_message(wire(legacy))
+    # float32 degrees lose precision (MISSION_ITEM is deprecated for that reason): ~1 m
+    assert back_legacy.command == 16 and back_legacy.param2 == pytest.approx(0.8)
+    assert abs(back_legacy.x - item.x) < 20 and abs(back_legacy.y - item.y) < 20
+
+
+def test_a_mission_item_out_of_range_names_the_item() -> None:
+    bad = mavlink.MAVLink_mission_item_int_message(
+        1, 191, 4, 3, 16, 0, 1, 0, 0, 0, 0, 95 * 10**7, 0, 0
+    )
+    with pytest.raises(MissionError, match=r"mission item 4: latitude 95\.0 deg"):
+        mav.mission_item_from_message(wire(bad))
+
+
+def test_statustext_is_ascii_cut_to_50_bytes() -> None:
+    msg = wire(mav.statustext_message(mav.Severity.NOTICE, "é" + "x" * 60))
+    severity, text = mav.decode_statustext(msg)
+    assert severity == 5 and text == "?" + "x" * 49
+
+
+@pytest.mark.parametrize(
+    "url", ["udpin:127.0.0.1:14550", "udpout:localhost:1", "tcp:10.0.0.2:5760", "/dev/ttyACM0"]
+)
+def test_good_urls(url: str) -> None:
+    assert mav.check_url(url) == url
+
+
+@pytest.mark.parametrize("url", ["udp://127.0.0.1:5", "udpin:127.0.0.1", "udpout:h:99999", "x"])
+def test_bad_urls_are_config_errors_naming_the_option(url: str) -> None:
+    with pytest.raises(ConfigError, match="--connect"):
+        mav.check_url(url)
+
+
+# --- watchdogs --------------------------------------------------------------------------------
+
+
+def feed(wd: mav.TelemetryWatchdog, *, rate_hz: float, speedup: float, n: int, t0=0.0, w0=0.0):
+    for i in range(n):
+        wd.sample(t0 + i / rate_hz, w0 + i / (rate_hz * speedup))
+    return t0 + (n - 1) / rate_hz, w0 + (n - 1) / (rate_hz * speedup)
+
+
+def test_staleness_in_vehicle_time_at_20x() -> None:
+    # GIVEN 20 Hz samples from a vehicle running 20x faster than the wall clock
+    wd = mav.TelemetryWatchdog(0.5, min_wall_gap_s=0.1)
+    _, w_last = feed(wd, rate_hz=20, speedup=20, n=40)
+    assert wd.speedup == pytest.approx(20.0)
+    # THEN 0.1 s of wall silence is 2 s of vehicle time: stale (min wall gap reached)
+    assert wd.fresh(w_last + 0.05)
+    assert not wd.fresh(w_last + 0.11)
+
+
+def test_staleness_at_real_time_needs_the_vehicle_interval() -> None:
+    wd = mav.TelemetryWatchdog(0.5, min_wall_gap_s=0.1)
+    _, w_last = feed(wd, rate_hz=20, speedup=1, n=40)
+    assert wd.fresh(w_last + 0.45)
+    assert not wd.fresh(w_last + 0.55)
+
+
+def test_a_vehicle_time_gap_is_reported_and_resets_the_rate_estimate() -> None:
+    wd = mav.TelemetryWatchdog(0.5)
+    t_last, w_last = feed(wd, rate_hz=20, speedup=1, n=10)
+    assert wd.sample(t_last + 0.05, w_last + 0.05) is None
+    assert wd.sample(t_last + 1.05, w_last + 1.05) == pytest.approx(1.0)
+    assert wd.speedup == 1.0  # one sample since the gap: no estimate yet
+
+
+def test_never_fresh_without_samples() -> None:
+    assert not mav.TelemetryWatchdog(0.5).fresh(0.0)
+
+
+def test_peer_watch() -> None:
+    watch = mav.PeerWatch(3.0)
+    assert not watch.alive(0.0)
+    watch.beat(1.0)
+    assert watch.alive(3.9) and not watch.alive(4.1)
+
+
+def test_commands_are_resent_until_acknowledged_and_then_given_up() -> None:
+    tracker = mav.CommandTracker(1, 1, timeout_s=0.5, retries=2)
+    command = mav.set_mode(mav.SubMode.GUIDED)
+    first = tracker.submit(command, 0.0)
+    assert (first.command, first.param1, first.param2, first.confirmation) == (176, 1, 4, 0)
+    assert tracker.poll(0.4) == ([], [])
+    resent, failed = tracker.poll(0.5)
+    assert [m.confirmation for m in resent] == [1] and not failed
+    resent, _ = tracker.poll(1.0)
+    assert [m.confirmation for m in resent] == [2]
+    resent, failed = tracker.poll(1.5)
+    assert resent == [] and failed[0].describe() == "mode GUIDED: no COMMAND_ACK"
+    assert not tracker.pending(command)
+
+
+def test_an_ack_resolves_the_oldest_command_with_its_id() -> None:
+    tracker = mav.CommandTracker(1, 1, timeout_s=0.5, retries=3)
+    a = mav.set_message_interval(32, 20.0, "LOCAL_POSITION_NED")
+    b = mav.set_message_interval(30, 20.0, "ATTITUDE")
+    assert a.params[:2] == (32, 50_000)
+    tracker.submit(a, 0.0)
+    tracker.submit(b, 0.0)
+    assert tracker.on_ack(mav.CommandAck(511, 5)) is None  # IN_PROGRESS: still pending
+    outcome = tracker.on_ack(mav.CommandAck(511, 0))
+    assert outcome is not None and outcome.command == a and outcome.accepted
+    outcome = tracker.on_ack(mav.CommandAck(511, 3))
+    assert outcome is not None and outcome.describe() == "ATTITUDE at 20 Hz: UNSUPPORTED"
+    assert tracker.on_ack(mav.CommandAck(511, 0)) is None

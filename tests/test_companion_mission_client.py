@@ -1,0 +1,226 @@
+"""companion.mission_client: the mission protocol's client side, driven without sockets.
+
+A small in-test vehicle answers the client's messages (packed and parsed as on the wire);
+the tests drop, duplicate and refuse messages and move the clock by hand.
+"""
+
+from __future__ import annotations
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from companion import link as mav
+from companion.errors import LinkError, MissionError
+from companion.mission import Mission, MissionItem
+from companion.mission_client import MissionDownload, MissionUpload, TransferConfig
+
+ME = (1, 191)
+AP = (1, 1)
+
+
+def wire(msg, src):
+    frame = msg.pack(mavlink.MAVLink(None, srcSystem=src[0], srcComponent=src[1]))
+    return mavlink.MAVLink(None).parse_buffer(frame)[0]
+
+
+def paper_mission() -> Mission:
+    home = MissionItem.global_position(seq=0, lat_deg=41.9794, lon_deg=2.8214, alt_m=0.0, frame=0)
+    items = tuple(
+        MissionItem.global_position(
+            seq=i, lat_deg=41.9794 + 1e-5 * i, lon_deg=2.8214, alt_m=0.0, param2=0.5
+        )  # fmt: skip (exact in float32)
+        for i in range(1, 4)
+    )
+    return Mission(home=home, items=items)
+
+
+class Vehicle:
+    """Answers downloads from `mission` and records uploads, like ArduPilot (home counted)."""
+
+    def __init__(self, mission: Mission | None = None) -> None:
+        self.mission = mission
+        self.received: list = []
+        self.uploaded: list[MissionItem] = []
+        self.upload_count = 0
+
+    def answer(self, msg) -> list:
+        msg = wire(msg, ME)
+        self.received.append(msg)
+        kind = msg.get_type()
+        items = self.mission.all_items() if self.mission else ()
+        if kind == "MISSION_REQUEST_LIST":
+            return [wire(mav.mission_count_message(*ME, len(items), 0), AP)]
+        if kind == "MISSION_REQUEST_INT":
+            return [wire(mav.mission_item_int_message(*ME, items[msg.seq]), AP)]
+        if kind == "MISSION_COUNT":
+            self.upload_count = msg.count
+            self.uploaded = []
+            return [wire(mav.mission_request_int_message(*ME, 0, 0), AP)]
+        if kind == "MISSION_ITEM_INT":
+            self.uploaded.append(mav.mission_item_from_message(msg))
+            if len(self.uploaded) < self.upload_count:
+                return [wire(mav.mission_request_int_message(*ME, len(self.uploaded), 0), AP)]
+            return [wire(mav.mission_ack_message(*ME, mav.MissionResult.ACCEPTED, 0), AP)]
+        return []
+
+
+def pump(transfer, vehicle: Vehicle, outgoing: list, now: float = 0.0, drop=lambda m: False):
+    """Deliver messages both ways until quiet; `drop(msg)` loses a client message."""
+    while outgoing:
+        msg = outgoing.pop(0)
+        if drop(msg):
+            continue
+        for reply in vehicle.answer(msg):
+            outgoing.extend(transfer.handle(reply, now))
+
+
+def test_download_whole_mission_and_acknowledge() -> None:
+    vehicle = Vehicle(paper_mission())
+    progress = []
+    dl = MissionDownload(own=ME, target=AP, on_progress=lambda d, n: progress.append((d, n)))
+    pump(dl, vehicle, dl.start(0.0))
+    assert dl.ok and dl.mission == paper_mission()
+    assert progress == [(1, 4), (2, 4), (3, 4), (4, 4)]
+    last = vehicle.received[-1]
+    assert last.get_type() == "MISSION_ACK" and last.type == mav.MissionResult.ACCEPTED
+    assert [m.get_type() for m in vehicle.received].count("MISSION_REQUEST_INT") == 4
+
+
+def test_a_lost_item_request_is_resent_after_the_item_timeout() -> None:
+    vehicle = Vehicle(paper_mission())
+    dl = MissionDownload(own=ME, target=AP, config=TransferConfig(item_timeout_s=0.25))
+    lost = {"done": False}
+
+    def drop_first_request_of_2(msg) -> bool:
+        if msg.get_type() == "MISSION_REQUEST_INT" and msg.seq == 2 and not lost["done"]:
+            lost["done"] = True
+            return True
+        return False
+
+    pump(dl, vehicle, dl.start(0.0), drop=drop_first_request_of_2)
+    assert not dl.done
+    assert dl.poll(0.2) == []  # before the 0.25 s item timeout
+    resent = dl.poll(0.26)
+    assert [(m.get_type(), m.seq) for m in resent] == [("MISSION_REQUEST_INT", 2)]
+    pump(dl, vehicle, resent, now=0.26)
+    assert dl.ok and dl.mission == paper_mission()
+
+
+def test_no_answer_fails_after_the_retries_with_a_link_error() -> None:
+    dl = MissionDownload(own=ME, target=AP, config=TransferConfig(timeout_s=1.5, retries=5))
+    assert dl.start(0.0)[0].get_type() == "MISSION_REQUEST_LIST"
+    resends = [dl.poll(1.5 * k) for k in range(1, 7)]
+    assert [len(r) for r in resends] == [1, 1, 1, 1, 1, 0]
+    assert dl.done and isinstance(dl.error, LinkError)
+    assert str(dl.error) == (
+        "mission download: no MISSION_COUNT from 1/1 after 6 tries 1.5 s apart"
+    )
+
+
+def test_out_of_sequence_and_foreign_messages_are_ignored() -> None:
+    dl = MissionDownload(own=ME, target=AP)
+    dl.start(0.0)
+    mission = paper_mission()
+    assert dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.0)[0].seq == 0
+    # item 1 before item 0: dropped (the timeout re-requests 0)
+    assert dl.handle(wire(mav.mission_item_int_message(*ME, mission.all_items()[1]), AP), 0.0) == []
+    # item 0 for another client, and item 0 from another system: not ours
+    other = wire(mav.mission_item_int_message(255, 190, mission.home), AP)
+    assert dl.handle(other, 0.0) == []
+    assert dl.handle(wire(mav.mission_item_int_message(*ME, mission.home), (2, 1)), 0.0) == []
+    # a duplicate MISSION_COUNT (answer to a resent request list) changes nothing
+    assert dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.0) == []
+    reply = dl.handle(wire(mav.mission_item_int_message(*ME, mission.home), AP), 0.0)
+    assert [(m.get_type(), m.seq) for m in reply] == [("MISSION_REQUEST_INT", 1)]
+
+
+def test_a_legacy_mission_item_answer_is_accepted() -> None:
+    dl = MissionDownload(own=ME, target=AP)
+    dl.start(0.0)
+    dl.handle(wire(mav.mission_count_message(*ME, 1, 0), AP), 0.0)
+    legacy = mavlink.MAVLink_mission_item_message(
+        *ME, 0, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, 41.9794, 2.8214, 0.0
+    )
+    dl.handle(wire(legacy, AP), 0.0)
+    assert dl.ok and dl.mission is not None and abs(dl.mission.home.x - 419_794_000) < 20
+
+
+def test_count_zero_is_an_empty_result() -> None:
+    dl = MissionDownload(own=ME, target=AP)
+    dl.start(0.0)
+    reply = dl.handle(wire(mav.mission_count_message(*ME, 0, 0), AP), 0.0)
+    assert dl.ok and dl.mission is None and reply[0].get_type() == "MISSION_ACK"
+
+
+def test_a_refusal_while_downloading_ends_it() -> None:
+    dl = MissionDownload(own=ME, target=AP)
+    dl.start(0.0)
+    dl.handle(wire(mav.mission_ack_message(*ME, mav.MissionResult.DENIED, 0), AP), 0.0)
+    assert isinstance(dl.error, LinkError)
+    assert "answered DENIED to MISSION_REQUEST_LIST" in str(dl.error)
+
+
+def test_a_bad_item_ends_the_download_with_a_mission_error_and_cancels() -> None:
+    dl = MissionDownload(own=ME, target=AP)
+    dl.start(0.0)
+    dl.handle(wire(mav.mission_count_message(*ME, 1, 0), AP), 0.0)
+    bad = mavlink.MAVLink_mission_item_int_message(*ME, 0, 3, 16, 0, 1, 0, 0, 0, 0, 10**9, 0, 0)
+    reply = dl.handle(wire(bad, AP), 0.0)
+    assert isinstance(dl.error, MissionError) and "mission item 0: latitude" in str(dl.error)
+    assert reply[0].type == mav.MissionResult.OPERATION_CANCELLED
+
+
+def test_upload_answers_each_request_and_finishes_on_accept() -> None:
+    vehicle = Vehicle()
+    up = MissionUpload(paper_mission(), own=ME, target=AP)
+    pump(up, vehicle, up.start(0.0))
+    assert up.ok
+    assert tuple(vehicle.uploaded) == paper_mission().all_items()
+
+
+def test_upload_resends_the_count_then_the_last_item_on_timeouts() -> None:
+    up = MissionUpload(paper_mission(), own=ME, target=AP, config=TransferConfig(timeout_s=1.5))
+    assert up.start(0.0)[0].get_type() == "MISSION_COUNT"
+    assert up.poll(1.5)[0].get_type() == "MISSION_COUNT"
+    item0 = up.handle(wire(mav.mission_request_int_message(*ME, 0, 0), AP), 2.0)
+    assert item0[0].seq == 0
+    again = up.poll(3.5)
+    assert [(m.get_type(), m.seq) for m in again] == [("MISSION_ITEM_INT", 0)]
+    # a duplicate request is answered again
+    assert up.handle(wire(mav.mission_request_int_message(*ME, 0, 0), AP), 3.6)[0].seq == 0
+
+
+def test_upload_carries_on_after_invalid_sequence_like_ardupilot() -> None:
+    up = MissionUpload(paper_mission(), own=ME, target=AP)
+    up.start(0.0)
+    up.handle(wire(mav.mission_ack_message(*ME, mav.MissionResult.INVALID_SEQUENCE, 0), AP), 0.1)
+    assert not up.done
+
+
+@pytest.mark.parametrize(
+    ("result", "error", "text"),
+    [
+        (
+            mav.MissionResult.UNSUPPORTED_FRAME,
+            MissionError,
+            "answered UNSUPPORTED_FRAME after item 1",
+        ),
+        (mav.MissionResult.DENIED, LinkError, "answered DENIED after item 1"),
+    ],
+)
+def test_upload_refusals(result, error, text) -> None:
+    up = MissionUpload(paper_mission(), own=ME, target=AP)
+    up.start(0.0)
+    up.handle(wire(mav.mission_request_int_message(*ME, 0, 0), AP), 0.0)
+    up.handle(wire(mav.mission_request_int_message(*ME, 1, 0), AP), 0.0)
+    up.handle(wire(mav.mission_ack_message(*ME, result, 0), AP), 0.0)
+    assert isinstance(up.error, error) and text in str(up.error)
+
+
+def test_a_request_beyond_the_mission_fails_the_upload() -> None:
+    up = MissionUpload(paper_mission(), own=ME, target=AP)
+    up.start(0.0)
+    up.handle(wire(mav.mission_request_int_message(*ME, 9, 0), AP), 0.0)
+    assert isinstance(up.error, LinkError) and "requested item 9 of a 4-item mission" in str(
+        up.error
+    )

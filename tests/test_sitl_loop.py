@@ -1,0 +1,128 @@
+"""The full loop, bridge and companion as two processes over UDP, against offline `simulate`.
+
+`sim_bridge.demo.run_demo` (what `make demo` runs) at --speedup 5: upload, engagement,
+the paper mission to completion, report. Three checks.
+
+1. Replay. The companion's log holds every navigation sample it used and every setpoint it
+   sent. Fed through the same guidance, the samples give the logged commands exactly: the
+   companion computes what an offline run computes from the same inputs. Everything else
+   below is transport and timing.
+
+2. Offline from the same engagement. Before it is engaged the vehicle is disarmed and
+   drifts with the current (u_r = v_r = r = 0), so the SITL run from engagement on is the
+   offline initial-value problem started from the bridge's ground truth at that instant
+   (the zeroth waypoint is the engagement position in both). What remains:
+
+   | source | effect |
+   |---|---|
+   | setpoints applied at the bridge's next 20 Hz control tick | 0-50 ms more loop delay |
+   | telemetry in float32 | ~1e-6 m, m/s at 30 m: nothing |
+   | bridge telemetry jitter (its passes) | ~19 Hz rather than 20 |
+   | wall-clock stalls (machine load) | the bridge runs its backlog (up to 1.25 s of |
+   | | vehicle time) on the last setpoint, open loop |
+
+   Measured at 5x on this 2-core machine (mission time, xte RMS, xte max, energy,
+   saturation): idle (3 runs) +0.15..+0.32 s, +0.003 m, < 0.01 m, +1..+2 %, +0.01; one core
+   busy (6 runs) at most +0.71 s, 0.009 m, 0.004 m, +3.3 %, +0.015; with other test sessions
+   running (telemetry gaps up to 0.5 s of vehicle time) at worst +3.2 s, +0.023 m, +0.22 m,
+   +13 %, +0.022. The tolerances cover that worst case with a margin of about 1.5: 5 s,
+   0.05 m, 0.35 m, 20 %, 0.08. At real time (--speedup 1) the agreement is within 0.1 s,
+   0.001 m and 1 %.
+
+3. Offline exactly as `selos-bridge simulate` runs it (engaged at t = 0 at the scenario's
+   start). The SITL vehicle drifts at 1 m/s until engaged (0.3-3 s of vehicle time here),
+   so its first leg starts up to ~3 m further north-east: mission time within 5 s, xte RMS
+   within 0.1 m, and below MODEL.md §7's acceptance level of 0.35 m.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from pathlib import Path
+
+import pytest
+
+from companion.core.guidance import Guidance, GuidanceParams, NavSample
+from companion.engage import MissionPlan, plan_route
+from companion.mcaplog import read_log
+from companion.missionfile import read_mission
+from companion.report import load_runs
+from companion.runner import guidance_message
+from sim_bridge.demo import run_demo
+from sim_bridge.offline import simulate
+from sim_bridge.scenario import load_scenario
+from sim_bridge.vehicle import VehicleState
+
+ROOT = Path(__file__).resolve().parent.parent
+SAME_ENGAGEMENT = {
+    "mission_time_s": 5.0,
+    "xte_rms_m": 0.05,
+    "xte_max_m": 0.35,
+    "saturation_fraction": 0.08,
+}
+ENERGY_RTOL = 0.20
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_the_full_loop_completes_the_paper_mission_like_offline(tmp_path, paper_yaml) -> None:
+    result = run_demo(tmp_path, speedup=5.0, timeout_s=60.0, figures=False)
+    sitl = result.metrics
+    assert sitl is not None, result.problem
+    assert sitl["completed"] and (sitl["law"], sitl["sideslip"]) == ("selos_continuous", True)
+    assert result.wall_s < 60.0
+    log = read_log(tmp_path / "companion.mcap")
+
+    # 1. replay: the logged samples through the guidance give the logged commands, exactly
+    guidance = [m for _, m in log.topic("/guidance/state")]
+    setpoints = [m for _, m in log.topic("/companion/setpoint")]
+    first_route = log.topic("/mission/path")[0][1]["waypoints_ned_m"]
+    scenario = load_scenario(paper_yaml)
+    params = GuidanceParams()
+    plan = MissionPlan.from_mission(
+        read_mission(ROOT / "missions" / "paper.waypoints"),
+        scenario.origin_lat_deg,
+        scenario.origin_lon_deg,
+    )
+    route = plan_route(plan, params, from_wp=0, vehicle_ne_m=tuple(first_route[0]),
+                       first_engagement=True)  # fmt: skip
+    replay = Guidance(params, route.path)
+    samples = [m for _, m in log.topic("/vehicle/nav") if m["t_s"] >= guidance[0]["t_s"]]
+    assert len(samples) == len(guidance) == len(setpoints)
+    for nav, logged, sent in zip(samples, guidance, setpoints, strict=True):
+        out = replay.update(
+            NavSample(nav["t_s"], nav["north_m"], nav["east_m"], nav["yaw_rad"],
+                      nav["vel_north_m_s"], nav["vel_east_m_s"])
+        )  # fmt: skip
+        assert guidance_message(out, "selos_continuous") == logged
+        assert (out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad) == (
+            sent["vel_north_m_s"], sent["vel_east_m_s"], sent["yaw_rad"],
+        )  # fmt: skip
+    raw = log.mavlink
+    assert {f.direction for f in raw} == {"in", "out"}
+    sent_frames = [f for f in raw if f.direction == "out" and f.data[7:10] == bytes([84, 0, 0])]
+    assert len(sent_frames) == len(setpoints)  # SET_POSITION_TARGET_LOCAL_NED (84), each
+
+    # 2. offline from the same engagement
+    data = load_runs([tmp_path / "companion.mcap", tmp_path / "bridge.mcap"])
+    t_engage = data.guidance[0]["t_s"]
+    truth = min(data.sim_states, key=lambda s: abs(s["t_s"] - t_engage))
+    assert abs(truth["t_s"] - t_engage) <= 0.011  # /sim/state every 20 ms
+    assert (truth["u_r_m_s"], truth["v_r_m_s"], truth["r_rad_s"]) == (0.0, 0.0, 0.0)  # drifting
+    same_start = dataclasses.replace(
+        scenario, initial=VehicleState(truth["north_m"], truth["east_m"], truth["yaw_rad"])
+    )
+    offline = simulate(same_start).metrics()
+    assert offline["completed"]
+    gap = max(b["t_s"] - a["t_s"] for a, b in itertools.pairwise(samples))
+    why = f"SITL {sitl}, offline {offline}, longest telemetry gap {gap:.2f} s"
+    for key, tolerance in SAME_ENGAGEMENT.items():
+        assert sitl[key] == pytest.approx(offline[key], abs=tolerance), f"{key}: {why}"
+    assert sitl["energy_kj"] == pytest.approx(offline["energy_kj"], rel=ENERGY_RTOL), why
+
+    # 3. offline as `simulate` runs it
+    plain = simulate(scenario).metrics()
+    assert sitl["mission_time_s"] == pytest.approx(plain["mission_time_s"], abs=5.0), why
+    assert sitl["xte_rms_m"] == pytest.approx(plain["xte_rms_m"], abs=0.1), why
+    assert sitl["xte_rms_m"] < 0.35  # MODEL.md §7
