@@ -10,8 +10,10 @@ reads every link (non-blocking), handles what arrived at the current vehicle tim
 telemetry that is due, then sleeps in `select` until the next step is due but at least
 `MIN_PASS_S` (so steps are batched at high speedups) and at most `MAX_PASS_S`, waking early
 when a datagram arrives.
-If the machine cannot keep up, the backlog is capped (`MAX_LAG_S`) rather than run in a
-burst; the closing summary reports the speedup achieved.
+A pass runs at most `MAX_VEHICLE_PER_PASS_S` of vehicle time, so telemetry and setpoints
+flow at their vehicle-time rates even while catching up. If the machine cannot keep up, the
+backlog is capped (`MAX_LAG_S` of wall time, `MAX_LAG_VEHICLE_S` of vehicle time) rather
+than run in a burst; the closing summary reports the speedup achieved.
 
 The log (`--log RUN.mcap`, log time = vehicle time):
 
@@ -79,8 +81,16 @@ MIN_PASS_S: Final = 0.002
 MAX_PASS_S: Final = 0.05
 #: Most wall time of physics run in one pass before the links are served again.
 MAX_PHYSICS_PER_PASS_S: Final = 0.02
+#: Most vehicle time run in one pass: telemetry goes out and setpoints come in at least
+#: this often in vehicle time, so a batch can never swallow a 20 Hz sample or run the
+#: vehicle on a stale setpoint for long, however far behind the loop is.
+MAX_VEHICLE_PER_PASS_S: Final = 0.02
 #: Wall-clock backlog beyond which the pacing clock is moved instead of catching up.
 MAX_LAG_S: Final = 0.25
+#: Vehicle-time backlog beyond which the pacing clock is moved instead of catching up.
+#: Catching up still serves the links every `MAX_VEHICLE_PER_PASS_S`, so the companion keeps
+#: seeing telemetry; this bounds how long it sees it faster than the speedup.
+MAX_LAG_VEHICLE_S: Final = 0.5
 #: Heartbeats go out at least this often in wall time, whatever the speedup.
 HEARTBEAT_WALL_S: Final = 1.0
 #: Cost of one physics step assumed before it is measured (s).
@@ -281,13 +291,19 @@ class Bridge:
             behind = math.floor((due_sim - vehicle.t_s) / h + 1e-9)
             if duration is not None:
                 behind = min(behind, max(0, math.ceil((duration - vehicle.t_s) / h - 1e-9)))
-            lag_steps = round(MAX_LAG_S * speedup / h)
+            lag_steps = round(min(MAX_LAG_S * speedup, MAX_LAG_VEHICLE_S) / h)
             if behind > lag_steps + 1:
                 # Cannot keep up: drop the backlog, keep the pace from here.
                 self.counters["lag_rebases"] += 1
                 wall0 += (behind - lag_steps) * h / speedup
                 behind = lag_steps
-            max_steps = max(1, int(MAX_PHYSICS_PER_PASS_S / self._step_cost_s))
+            max_steps = max(
+                1,
+                min(
+                    int(MAX_PHYSICS_PER_PASS_S / self._step_cost_s),
+                    round(MAX_VEHICLE_PER_PASS_S / h),
+                ),
+            )
             n = min(behind, max_steps)
             if n > 0:
                 started = clock()
