@@ -134,7 +134,7 @@ def _progress_printer(verb: str) -> Any:
 
 
 def _signing_key(args: argparse.Namespace) -> bytes | None:
-    from companion.link import signing_key_from_text
+    from companion.config import signing_key_from_text
 
     return None if args.signing_key is None else signing_key_from_text(args.signing_key)
 

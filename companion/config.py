@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import hashlib
 import math
 import types
 import typing
@@ -146,3 +147,17 @@ def build(cls: type[T], data: Any, *, where: str, source: str) -> T:
         raise
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{source}: {where or 'top level'}: {exc}") from None
+
+
+def signing_key_from_text(text: str) -> bytes:
+    """A MAVLink 2 signing key from an option: 64 hex digits, or a passphrase hashed with
+    SHA-256 (as MAVProxy's `signing setup` takes it). Used by both processes' CLIs."""
+    stripped = text.strip()
+    if len(stripped) == 64:
+        try:
+            return bytes.fromhex(stripped)
+        except ValueError:
+            pass
+    if not stripped:
+        raise ConfigError("--signing-key: empty key")
+    return hashlib.sha256(stripped.encode("utf-8")).digest()

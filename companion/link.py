@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import contextlib
 import enum
-import hashlib
 import math
 import os
 import select
@@ -589,20 +588,6 @@ def check_url(url: str) -> str:
         f"--connect: {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
         "tcpin:HOST:PORT or a serial device"
     )
-
-
-def signing_key_from_text(text: str) -> bytes:
-    """A MAVLink 2 signing key: 64 hex digits, or a passphrase hashed with SHA-256 (as
-    MAVProxy's `signing setup` and `selos-bridge serve --signing-key` take it)."""
-    stripped = text.strip()
-    if len(stripped) == 64:
-        try:
-            return bytes.fromhex(stripped)
-        except ValueError:
-            pass
-    if not stripped:
-        raise ConfigError("--signing-key: empty key")
-    return hashlib.sha256(stripped.encode("utf-8")).digest()
 
 
 class Link:

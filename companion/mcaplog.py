@@ -59,6 +59,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from companion import __version__
+from companion.core.guidance import GuidanceOutput
 from companion.errors import SelosError
 
 SIM_STATE_TOPIC: Final = "/sim/state"
@@ -840,3 +841,22 @@ def _read_message(
         )
     schemas.setdefault(channel.topic, schema_names.get(channel.schema_id, ""))
     messages.setdefault(channel.topic, []).append((record.log_time, message))
+
+
+def guidance_message(out: GuidanceOutput, law: str) -> dict[str, Any]:
+    """A `/guidance/state` message (ARCHITECTURE.md) from one guidance output; the same
+    fields for offline, bridge (AUTO) and companion runs."""
+    return {
+        "t_s": out.t_s,
+        "leg": out.leg,
+        "finished": out.finished,
+        "cross_track_m": out.cross_track_m,
+        "along_track_m": out.along_track_m,
+        "radius_m": out.radius_m,
+        "lookahead_m": out.lookahead_m,
+        "course_cmd_rad": out.course_cmd_rad,
+        "sideslip_rad": out.sideslip_rad,
+        "heading_cmd_rad": out.heading_cmd_rad,
+        "surge_cmd_m_s": out.surge_cmd_m_s,
+        "law": law,
+    }

@@ -82,7 +82,13 @@ from companion.link import (
     source_of,
     statustext_message,
 )
-from companion.mcaplog import LogWriter, location_message, path_message, pose_message
+from companion.mcaplog import (
+    LogWriter,
+    guidance_message,
+    location_message,
+    path_message,
+    pose_message,
+)
 from companion.mission import Mission
 from companion.mission_client import MissionDownload
 
@@ -119,24 +125,6 @@ _END_MODES: Final = {
     EndMode.MANUAL: SubMode.MANUAL,
     EndMode.SURFACE: SubMode.SURFACE,
 }
-
-
-def guidance_message(out: GuidanceOutput, law: str) -> dict[str, Any]:
-    """A `/guidance/state` message (ARCHITECTURE.md; the same fields as offline runs)."""
-    return {
-        "t_s": out.t_s,
-        "leg": out.leg,
-        "finished": out.finished,
-        "cross_track_m": out.cross_track_m,
-        "along_track_m": out.along_track_m,
-        "radius_m": out.radius_m,
-        "lookahead_m": out.lookahead_m,
-        "course_cmd_rad": out.course_cmd_rad,
-        "sideslip_rad": out.sideslip_rad,
-        "heading_cmd_rad": out.heading_cmd_rad,
-        "surge_cmd_m_s": out.surge_cmd_m_s,
-        "law": law,
-    }
 
 
 def _schema(title: str, fields: dict[str, tuple[str, str]]) -> dict[str, Any]:

@@ -11,31 +11,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from companion.core.guidance import GuidanceOutput
+from companion.mcaplog import guidance_message
 from companion.metrics import metrics_from_messages
 from sim_bridge.closedloop import ClosedLoopResult, run_closed_loop
 from sim_bridge.scenario import Scenario
 
 #: Foxglove pose and location are logged at the guidance rate: enough for a track.
 NS_PER_S = 1_000_000_000
-
-
-def guidance_message(out: GuidanceOutput, law: str) -> dict[str, Any]:
-    """A `/guidance/state` message (ARCHITECTURE.md)."""
-    return {
-        "t_s": out.t_s,
-        "leg": out.leg,
-        "finished": out.finished,
-        "cross_track_m": out.cross_track_m,
-        "along_track_m": out.along_track_m,
-        "radius_m": out.radius_m,
-        "lookahead_m": out.lookahead_m,
-        "course_cmd_rad": out.course_cmd_rad,
-        "sideslip_rad": out.sideslip_rad,
-        "heading_cmd_rad": out.heading_cmd_rad,
-        "surge_cmd_m_s": out.surge_cmd_m_s,
-        "law": law,
-    }
 
 
 def run_info(scenario: Scenario) -> dict[str, Any]:

@@ -33,7 +33,6 @@ SIGINT and SIGTERM stop the loop; the log is then closed and complete.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import math
 import select
 import signal
@@ -46,9 +45,17 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, Final
 
+from companion.config import signing_key_from_text
 from companion.errors import ConfigError
 from companion.geodesy import geodetic_from_ned
-from companion.mcaplog import LogError, LogWriter, location_message, path_message, pose_message
+from companion.mcaplog import (
+    LogError,
+    LogWriter,
+    guidance_message,
+    location_message,
+    path_message,
+    pose_message,
+)
 from sim_bridge.mav_codec import (
     Decoded,
     FrameDecoder,
@@ -64,7 +71,6 @@ from sim_bridge.mav_link import LinkKind, LinkSpec, Router, UdpLink, parse_link_
 from sim_bridge.mav_telemetry import Msg, NoiseModel, Telemetry
 from sim_bridge.mav_types import VEHICLE_COMPID, VEHICLE_SYSID, Peer, Reply, SendMessage
 from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
-from sim_bridge.offline import guidance_message
 from sim_bridge.scenario import Scenario, load_scenario
 
 PROG: Final = "selos-bridge serve"
@@ -135,19 +141,6 @@ class ServeOptions:
             raise ConfigError(f"--duration: expected a number > 0, got {self.duration_s!r}")
         if self.signing_key is not None and len(self.signing_key) != 32:
             raise ConfigError("--signing-key: the key must be 32 bytes")
-
-
-def signing_key_from_text(text: str) -> bytes:
-    """64 hex digits, or a passphrase hashed with SHA-256 (MAVProxy's `signing setup`)."""
-    stripped = text.strip()
-    if len(stripped) == 64:
-        try:
-            return bytes.fromhex(stripped)
-        except ValueError:
-            pass
-    if not stripped:
-        raise ConfigError("--signing-key: empty key")
-    return hashlib.sha256(stripped.encode("utf-8")).digest()
 
 
 class _Channel:

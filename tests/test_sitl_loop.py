@@ -45,10 +45,9 @@ import pytest
 
 from companion.core.guidance import Guidance, GuidanceParams, NavSample
 from companion.engage import MissionPlan, plan_route
-from companion.mcaplog import read_log
+from companion.mcaplog import guidance_message, read_log
 from companion.missionfile import read_mission
 from companion.report import load_runs
-from companion.runner import guidance_message
 from sim_bridge.demo import run_demo
 from sim_bridge.offline import simulate
 from sim_bridge.scenario import load_scenario
