@@ -310,7 +310,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     f["unit"],
                     f["target"],
                     _fmt(f["baseline"], 1),
-                    _fmt(f["ratio"], 1) + "x",
+                    _fmt(f["ratio"], 2) + "x",
                 ]
                 for f in figures
             ],

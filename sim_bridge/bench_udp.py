@@ -1,0 +1,96 @@
+"""The UDP figures of `make bench`: the companion's telemetry-in to setpoint-out latency
+and CPU at 20 Hz, in real time, against the bridge over loopback.
+
+The run is `make demo`'s loop (`sim_bridge.demo.run_demo`) at `--speedup 1`: the paper
+mission, about 60 s of wall time. The companion measures itself (perf_counter from the
+receipt of each LOCAL_POSITION_NED datagram to the send of its setpoint; process CPU time
+over wall time) and logs it on `/companion/stats`.
+
+Baseline, measured in the same run: the bare MAVLink work of one cycle with pymavlink
+(parse the LOCAL_POSITION_NED frame, pack and send the SET_POSITION_TARGET_LOCAL_NED
+datagram on a loopback socket), with no guidance, no bookkeeping and no log: the floor any
+pymavlink companion pays.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+
+def _baseline_cycle_s(samples: int = 2000) -> float:
+    """Median wall time of parse-one-frame + pack-and-send-one-setpoint (s)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    class _Sink:
+        def write(self, _data: bytes) -> None:
+            pass
+
+    vehicle = mavlink.MAVLink(_Sink(), srcSystem=1, srcComponent=1)
+    frame = vehicle.local_position_ned_encode(1234, 1.0, 2.0, 0.0, 0.5, 0.5, 0.0).pack(vehicle)
+    parser = mavlink.MAVLink(_Sink(), srcSystem=1, srcComponent=191)
+    out = mavlink.MAVLink(_Sink(), srcSystem=1, srcComponent=191)
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sink.bind(("127.0.0.1", 0))
+        addr = sink.getsockname()
+        sink.setblocking(False)
+        times = []
+        for _ in range(samples):
+            t0 = time.perf_counter()
+            msgs = parser.parse_buffer(frame)
+            assert msgs
+            setpoint = out.set_position_target_local_ned_encode(
+                1234, 1, 1, 1, 2503, 0, 0, 0, 0.5, 0.5, 0, 0, 0, 0, 0.3, 0
+            ).pack(out)
+            sender.sendto(setpoint, addr)
+            times.append(time.perf_counter() - t0)
+            with contextlib.suppress(BlockingIOError):
+                sink.recv(512)
+        return statistics.median(times)
+    finally:
+        sender.close()
+        sink.close()
+
+
+def udp_figures(out_dir: Path) -> list[dict[str, Any]]:
+    """Run the real-time loop and return the benchmark rows."""
+    from companion.mcaplog import read_log
+    from sim_bridge.demo import run_demo
+
+    baseline_s = _baseline_cycle_s()
+    result = run_demo(out_dir, speedup=1.0, timeout_s=150.0, figures=False)
+    stats = read_log(out_dir / "companion.mcap").topic("/companion/stats")
+    if not stats:
+        raise RuntimeError(f"{out_dir / 'companion.mcap'}: no /companion/stats message")
+    final = stats[-1][1]
+    median_ms = float(final["latency_median_ms"])
+    p99_ms = float(final["latency_p99_ms"])
+    cpu = float(final["cpu_percent"])
+    completed = bool(result.metrics.get("completed"))
+    return [
+        {
+            "figure": "companion latency at 20 Hz, real time (median)",
+            "value": median_ms * 1e3,
+            "unit": f"µs (p99 {p99_ms * 1e3:.0f} µs; {final['setpoints']} setpoints)",
+            "target": "< 1000 µs",
+            "baseline": baseline_s * 1e6,
+            "ratio": baseline_s * 1e3 / median_ms,
+        },
+        {
+            "figure": "companion CPU at 20 Hz, real time",
+            "value": cpu,
+            "unit": "% of one core" + ("" if completed else " (mission NOT completed)"),
+            "target": "< 5 %",
+            "baseline": 100.0 * baseline_s * 20.0,
+            "ratio": 100.0 * baseline_s * 20.0 / cpu if cpu > 0 else float("nan"),
+        },
+    ]
