@@ -75,7 +75,7 @@ def udp_figures(out_dir: Path) -> list[dict[str, Any]]:
     median_ms = float(final["latency_median_ms"])
     p99_ms = float(final["latency_p99_ms"])
     cpu = float(final["cpu_percent"])
-    completed = bool(result.metrics.get("completed"))
+    completed = bool((result.metrics or {}).get("completed"))
     return [
         {
             "figure": "companion latency at 20 Hz, real time (median)",
