@@ -92,6 +92,9 @@ from companion.mcaplog import (
 from companion.mission import Mission
 from companion.mission_client import MissionDownload
 
+#: MISSION_CURRENT.total when the autopilot has no mission (MAVLink: UINT16_MAX).
+NO_MISSION_TOTAL = 0xFFFF
+
 #: HEARTBEAT.custom_mode stand-in while the autopilot's mode is not known (after a restart).
 UNKNOWN_MODE: Final = -1
 #: Longest sleep between two passes of the timers (s, wall).
@@ -347,7 +350,10 @@ class Runner:
             elif kind == "ATTITUDE":
                 self._on_attitude(decode_attitude(msg))
             elif kind == "MISSION_CURRENT":
-                self._on_mission_current(decode_mission_current(msg).mission_id, now)
+                current = decode_mission_current(msg)
+                self._on_mission_current(
+                    current.mission_id, now, cleared=current.total == NO_MISSION_TOTAL
+                )
             elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
                 self._on_origin(decode_origin(msg), now)
             elif kind == "COMMAND_ACK":
@@ -650,9 +656,14 @@ class Runner:
         )
         self._apply_mission()
 
-    def _on_mission_current(self, mission_id: int, now: float) -> None:
-        """MISSION_CURRENT.mission_id: 0 is "none or not supported" and is not a change."""
+    def _on_mission_current(self, mission_id: int, now: float, *, cleared: bool = False) -> None:
+        """MISSION_CURRENT.mission_id: 0 is "none or not supported" and is not a change by
+        itself; `total` = UINT16_MAX (`cleared`) says the autopilot has no mission."""
         self.mission_id_seen = mission_id
+        if cleared and self.download is None and self.mission is not None and self.mission.items:
+            self._say(Level.NOTICE, "mission cleared on the autopilot: downloading")
+            self._start_download(now)
+            return
         if mission_id == 0 or self.download is not None or self.mission_id is None:
             return
         if mission_id == self.mission_id:

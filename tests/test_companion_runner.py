@@ -113,7 +113,9 @@ class FakeAutopilot:
             self.outbox.append(parse(msg.pack(self.enc)))
 
     def mission_current(self) -> None:
-        payload = struct.pack("<HHBBI", 1, 6, 0, 0, self.mission_id)
+        # total = UINT16_MAX when there is no mission (MAVLink MISSION_CURRENT)
+        total = len(self.mission.all_items()) if self.mission and self.mission.items else 0xFFFF
+        payload = struct.pack("<HHBBI", 1, total, 0, 0, self.mission_id)
         header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, self.enc.seq, 1, 1, 42, 0)
         crc = mavcrc.x25crc(header[1:] + payload)
         crc.accumulate([mavlink.MAVLink_mission_current_message.crc_extra])
@@ -327,6 +329,23 @@ def test_a_new_mission_is_noticed_downloaded_and_followed_from_the_vehicle() -> 
     assert w.ap.set_current[-1] == 1
     w.run(80.0, until=lambda: w.phase is Phase.COMPLETE)
     assert w.phase is Phase.COMPLETE
+
+
+def test_a_mission_cleared_on_the_autopilot_stops_the_setpoints() -> None:
+    # GIVEN the companion engaged on the paper mission
+    w = World()
+    w.run(8.0)
+    assert w.phase is Phase.ENGAGED
+    # WHEN a ground station clears the mission (MISSION_CLEAR_ALL: total = UINT16_MAX, id 0)
+    w.ap.mission = Mission(home=make_mission().home)
+    w.ap.mission_id = 0
+    w.run(2.0)
+    # THEN it notices, downloads the empty mission and stops steering
+    assert w.saw("mission cleared on the autopilot: downloading")
+    assert w.phase is not Phase.ENGAGED
+    sent_before = len(w.ap.setpoints)
+    w.run(2.0)
+    assert len(w.ap.setpoints) == sent_before
 
 
 def test_a_mission_with_a_navigation_command_it_cannot_follow_is_refused() -> None:
