@@ -35,7 +35,6 @@ an autopilot that stopped heart-beating; `CommandTracker` resends commands until
 from __future__ import annotations
 
 import contextlib
-import enum
 import math
 import os
 import select
@@ -52,6 +51,11 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.errors import ConfigError, LinkError, MissionError, SelosError
+from companion.mavenums import MissionResult as MissionResult
+from companion.mavenums import Severity as Severity
+from companion.mavenums import SubMode as SubMode
+from companion.mavenums import mission_result_name as mission_result_name
+from companion.mavenums import mode_name as mode_name
 from companion.mission import MissionItem, deg_to_e7, e7_to_deg, xy_is_position
 
 # --- identities and numbers (MAVLINK.md) ------------------------------------------------------
@@ -92,69 +96,6 @@ STATUSTEXT_MAX_BYTES: Final = 50
 
 #: m per mm (LOCAL_POSITION_NED is float m; GPS_GLOBAL_ORIGIN altitude is mm).
 _M_PER_MM: Final = 1e-3
-
-
-class SubMode(enum.IntEnum):
-    """ArduSub flight modes (HEARTBEAT.custom_mode), MAVLINK.md "Identities"."""
-
-    STABILIZE = 0
-    ACRO = 1
-    ALT_HOLD = 2
-    AUTO = 3
-    GUIDED = 4
-    CIRCLE = 7
-    SURFACE = 9
-    POSHOLD = 16
-    MANUAL = 19
-
-
-def mode_name(mode: int) -> str:
-    """`GUIDED` for 4, `mode 42` for numbers ArduSub does not define."""
-    try:
-        return SubMode(mode).name
-    except ValueError:
-        return f"mode {mode}"
-
-
-class Severity(enum.IntEnum):
-    """MAV_SEVERITY of STATUSTEXT."""
-
-    EMERGENCY = 0
-    ALERT = 1
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-    DEBUG = 7
-
-
-class MissionResult(enum.IntEnum):
-    """MAV_MISSION_RESULT (MISSION_ACK.type)."""
-
-    ACCEPTED = 0
-    ERROR = 1
-    UNSUPPORTED_FRAME = 2
-    UNSUPPORTED = 3
-    NO_SPACE = 4
-    INVALID = 5
-    INVALID_PARAM1 = 6
-    INVALID_PARAM2 = 7
-    INVALID_PARAM3 = 8
-    INVALID_PARAM4 = 9
-    INVALID_PARAM5_X = 10
-    INVALID_PARAM6_Y = 11
-    INVALID_PARAM7 = 12
-    INVALID_SEQUENCE = 13
-    DENIED = 14
-    OPERATION_CANCELLED = 15
-
-
-def mission_result_name(result: int) -> str:
-    try:
-        return MissionResult(result).name
-    except ValueError:
-        return f"result {result}"
 
 
 MAV_RESULT_NAMES: Final = {

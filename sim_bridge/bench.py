@@ -306,10 +306,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             [
                 [
                     f["figure"],
-                    _fmt(f["value"], 1),
+                    f"{f['value']:.3g}",
                     f["unit"],
                     f["target"],
-                    _fmt(f["baseline"], 1),
+                    f"{f['baseline']:.3g}",
                     _fmt(f["ratio"], 2) + "x",
                 ]
                 for f in figures

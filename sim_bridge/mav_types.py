@@ -24,114 +24,22 @@ Events carry SI values as the wire has them (m, m/s, rad); nothing here is in de
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
 from typing import Final
 
+from companion.mavenums import MavResult as MavResult
+from companion.mavenums import MissionResult as MissionResult
+from companion.mavenums import MissionState as MissionState
+from companion.mavenums import MissionType as MissionType
+from companion.mavenums import Severity as Severity
+from companion.mavenums import SubMode as SubMode
+from companion.mavenums import SystemStatus as SystemStatus
 from companion.mission import MissionItem
 
 #: The vehicle's identity (MAVLINK.md "Identities"): MAVSDK only treats compid 1 as an
 #: autopilot.
 VEHICLE_SYSID: Final = 1
 VEHICLE_COMPID: Final = 1
-
-
-class SubMode(enum.IntEnum):
-    """ArduSub flight modes (`ArduSub/defines.h` control_mode_t)."""
-
-    STABILIZE = 0
-    ACRO = 1
-    ALT_HOLD = 2
-    AUTO = 3
-    GUIDED = 4
-    CIRCLE = 7
-    SURFACE = 9
-    POSHOLD = 16
-    MANUAL = 19
-
-    @property
-    def needs_position(self) -> bool:
-        """Modes ArduSub refuses without a position estimate."""
-        return self in (SubMode.AUTO, SubMode.GUIDED, SubMode.CIRCLE, SubMode.POSHOLD)
-
-    @property
-    def guided_flag(self) -> bool:
-        """Modes that set MAV_MODE_FLAG_GUIDED_ENABLED in HEARTBEAT.base_mode."""
-        return self in (SubMode.AUTO, SubMode.GUIDED, SubMode.CIRCLE, SubMode.POSHOLD)
-
-
-class MavResult(enum.IntEnum):
-    """MAV_RESULT."""
-
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-    IN_PROGRESS = 5
-    CANCELLED = 6
-
-
-class MissionResult(enum.IntEnum):
-    """MAV_MISSION_RESULT."""
-
-    ACCEPTED = 0
-    ERROR = 1
-    UNSUPPORTED_FRAME = 2
-    UNSUPPORTED = 3
-    NO_SPACE = 4
-    INVALID = 5
-    INVALID_PARAM1 = 6
-    INVALID_PARAM2 = 7
-    INVALID_PARAM3 = 8
-    INVALID_PARAM4 = 9
-    INVALID_PARAM5_X = 10
-    INVALID_PARAM6_Y = 11
-    INVALID_PARAM7 = 12
-    INVALID_SEQUENCE = 13
-    DENIED = 14
-    OPERATION_CANCELLED = 15
-
-
-class MissionType(enum.IntEnum):
-    """MAV_MISSION_TYPE (ALL only in MISSION_CLEAR_ALL)."""
-
-    MISSION = 0
-    FENCE = 1
-    RALLY = 2
-    ALL = 255
-
-
-class Severity(enum.IntEnum):
-    """MAV_SEVERITY."""
-
-    EMERGENCY = 0
-    ALERT = 1
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-    DEBUG = 7
-
-
-class SystemStatus(enum.IntEnum):
-    """MAV_STATE values the bridge reports."""
-
-    STANDBY = 3
-    ACTIVE = 4
-    CRITICAL = 5
-
-
-class MissionState(enum.IntEnum):
-    """MISSION_STATE (MISSION_CURRENT.mission_state)."""
-
-    UNKNOWN = 0
-    NO_MISSION = 1
-    NOT_STARTED = 2
-    ACTIVE = 3
-    PAUSED = 4
-    COMPLETE = 5
 
 
 @dataclass(frozen=True, slots=True)

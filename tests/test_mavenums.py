@@ -1,0 +1,31 @@
+"""The shared MAVLink enumerations carry the wire values of pymavlink's dialect."""
+
+from __future__ import annotations
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from companion.mavenums import MavResult, MissionResult, MissionType, Severity, SubMode
+
+
+@pytest.mark.parametrize(
+    ("enum_type", "prefix"),
+    [
+        (MavResult, "MAV_RESULT_"),
+        (MissionResult, "MAV_MISSION_"),
+        (MissionType, "MAV_MISSION_TYPE_"),
+        (Severity, "MAV_SEVERITY_"),
+    ],
+)
+def test_values_match_pymavlink(enum_type, prefix: str) -> None:
+    for member in enum_type:
+        if member is MavResult.CANCELLED:
+            # MAV_RESULT_CANCELLED = 6 is in common.xml but not in pymavlink 2.4.50's dialect
+            assert mavlink.MAV_RESULT_COMMAND_LONG_ONLY == 7
+            continue
+        assert getattr(mavlink, prefix + member.name) == member.value, member
+
+
+def test_ardusub_mode_numbers() -> None:
+    for member in SubMode:
+        assert mavlink.enums["SUB_MODE"][member.value].name == f"SUB_MODE_{member.name}"
