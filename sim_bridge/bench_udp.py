@@ -61,6 +61,46 @@ def _baseline_cycle_s(samples: int = 2000) -> float:
         sink.close()
 
 
+def bridge_speedup(requested: float = 20.0, wall_s: float = 6.0) -> float:
+    """The vehicle time / wall time a `serve --speedup X` achieves, from time_boot_ms as a
+    ground station sees it (median-free: first and last ATTITUDE over `wall_s`)."""
+    import subprocess
+    import sys
+
+    from pymavlink import mavutil
+
+    from sim_bridge.demo import ROOT, child_env, free_udp_ports
+
+    (port,) = free_udp_ports(1)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim_bridge.cli", "serve", str(ROOT / "missions" / "paper.yaml"),
+         "--link", f"udpin:127.0.0.1:{port}", "--speedup", f"{requested:g}"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=child_env(),
+    )  # fmt: skip
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
+    try:
+        deadline = time.monotonic() + 20.0
+        first = None
+        while first is None and time.monotonic() < deadline:
+            gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
+            first = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
+        if first is None:
+            raise RuntimeError("the bridge did not answer")
+        t0 = time.monotonic()
+        last = first
+        while time.monotonic() - t0 < wall_s:
+            msg = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
+            if msg is not None:
+                last = msg
+            gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
+        wall = time.monotonic() - t0
+        return float((last.time_boot_ms - first.time_boot_ms) / 1000.0 / wall)
+    finally:
+        gcs.close()
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
 def udp_figures(out_dir: Path) -> list[dict[str, Any]]:
     """Run the real-time loop and return the benchmark rows."""
     from companion.mcaplog import read_log
@@ -76,7 +116,16 @@ def udp_figures(out_dir: Path) -> list[dict[str, Any]]:
     p99_ms = float(final["latency_p99_ms"])
     cpu = float(final["cpu_percent"])
     completed = bool((result.metrics or {}).get("completed"))
+    achieved = bridge_speedup(20.0)
     return [
+        {
+            "figure": "bridge --speedup 20, achieved",
+            "value": achieved,
+            "unit": "x (vehicle time / wall time, from time_boot_ms)",
+            "target": ">= 20x",
+            "baseline": 20.0,
+            "ratio": 20.0 / achieved,
+        },
         {
             "figure": "companion latency at 20 Hz, real time (median)",
             "value": median_ms * 1e3,

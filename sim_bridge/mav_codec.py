@@ -330,10 +330,13 @@ class FrameDecoder:
                 counters["bad_frames"] += 1
                 i += 1
                 continue
-            i += length
             if isinstance(msg, mavlink2.MAVLink_unknown):
+                # An unknown id has no CRC extra, so nothing vouches for its length: it may
+                # be a stray header swallowing the start of a real frame. Resynchronise.
                 counters["unknown_ids"] += 1
+                i += 1
                 continue
+            i += length
             if self._signing is not None:
                 refused = self._signing.accept(frame)
                 if refused is not None:

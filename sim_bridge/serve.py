@@ -93,10 +93,11 @@ MAX_PHYSICS_PER_PASS_S: Final = 0.02
 MAX_VEHICLE_PER_PASS_S: Final = 0.02
 #: Wall-clock backlog beyond which the pacing clock is moved instead of catching up.
 MAX_LAG_S: Final = 0.25
-#: Vehicle-time backlog beyond which the pacing clock is moved instead of catching up.
+#: Vehicle-time backlog beyond which the pacing clock is moved instead of catching up (at
+#: high speedups, where `MAX_LAG_S` of wall time would be a long stretch of vehicle time).
 #: Catching up still serves the links every `MAX_VEHICLE_PER_PASS_S`, so the companion keeps
-#: seeing telemetry; this bounds how long it sees it faster than the speedup.
-MAX_LAG_VEHICLE_S: Final = 0.5
+#: seeing telemetry and answering it; this bounds how long it sees it faster than asked.
+MAX_LAG_VEHICLE_S: Final = 5.0
 #: Heartbeats go out at least this often in wall time, whatever the speedup.
 HEARTBEAT_WALL_S: Final = 1.0
 #: Cost of one physics step assumed before it is measured (s).

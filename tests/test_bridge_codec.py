@@ -9,7 +9,7 @@ import struct
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -118,6 +118,7 @@ def test_signed_links_take_only_correctly_signed_new_frames() -> None:
 
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=600), st.integers(0, 3))
+@example(b"\xfd\x00\x00\x00\x00\x00", 0)  # a stray header whose id is unknown
 def test_no_input_makes_the_decoder_raise(data: bytes, where: int) -> None:
     # random bytes, alone or around a valid frame: never an exception, never a lost frame
     dec = FrameDecoder(new_mavlink(1, 1))
