@@ -11,6 +11,10 @@ guidance:
   sideslip: true               # crab-angle feedback, paper (33)
   sideslip_tau_s: 1.0          # low-pass of the measured crab angle
   first_leg_from: vehicle      # vehicle: the position at engagement is waypoint 0 (paper)
+  velocity_setpoint: surge     # surge: body-x of the velocity = (18)'s surge, for vehicles
+                               # whose autopilot maps it to surge (underactuated, the SITL
+                               # Girona 500); course: U_d along chi_d, for a fully actuated
+                               # ArduSub (BlueROV2), best with sideslip: false
 link:
   system_id: null              # null: the first autopilot heard
   telemetry_rate_hz: 20        # LOCAL_POSITION_NED and ATTITUDE; one setpoint per sample

@@ -297,3 +297,21 @@ def test_one_step_is_invariant_under_rotation_and_translation(law, theta, shift,
     assert b.cross_track_m == pytest.approx(a.cross_track_m, abs=tol)
     assert ssa(b.heading_cmd_rad - a.heading_cmd_rad - theta) == pytest.approx(0.0, abs=1e-6)
     assert b.surge_cmd_m_s == pytest.approx(a.surge_cmd_m_s, abs=1e-9)
+
+
+def test_course_velocity_setpoint_is_the_speed_along_the_course() -> None:
+    # MAVLINK.md's recommendation for a fully actuated vehicle: U_d at chi_d
+    from companion.core.guidance import VelocitySetpoint
+
+    p = GuidanceParams(velocity_setpoint=VelocitySetpoint.COURSE, speed_m_s=0.5)
+    _, out = step(p, NORTH_LEG, sample(0, 10, 0.3, 0.4, 0.2, 0.9))
+    assert math.hypot(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s) == pytest.approx(0.5)
+    assert math.atan2(out.vel_east_cmd_m_s, out.vel_north_cmd_m_s) == pytest.approx(
+        out.course_cmd_rad
+    )
+    # the default (surge) keeps (18)'s floor in the body-x component instead
+    _, out = step(GuidanceParams(speed_m_s=0.5), NORTH_LEG, sample(0, 10, 0.3, 0.4, 0.2, 0.9))
+    h = out.heading_cmd_rad
+    assert out.vel_north_cmd_m_s * math.cos(h) + out.vel_east_cmd_m_s * math.sin(h) == (
+        pytest.approx(out.surge_cmd_m_s)
+    )

@@ -23,8 +23,8 @@ Inputs (`NavSample`):
 | vel_north_m_s, vel_east_m_s | m/s | NED, over ground | ground velocity (DVL / EKF) |
 
 Outputs (`GuidanceOutput`): course command chi_d, heading command psi_cmd = chi_d - beta_f,
-surge command u_d (ground surge, paper (18)), and the setpoint ground velocity in NED whose
-body-x component at psi_cmd is u_d.
+surge command u_d (ground surge, paper (18)), and the setpoint ground velocity in NED
+(`VelocitySetpoint`: by default the one whose body-x component at psi_cmd is u_d).
 """
 
 from __future__ import annotations
@@ -79,6 +79,21 @@ class FirstLeg(enum.Enum):
     FIRST_WAYPOINT = "first_waypoint"  # join leg wp1 -> wp2 directly (pure path following)
 
 
+class VelocitySetpoint(enum.Enum):
+    """How the setpoint's ground velocity is built (MAVLINK.md "Setpoints").
+
+    `surge` (default): the desired ground velocity (u_d, v) in the commanded heading's axes,
+    rotated to NED. Its body-x component at psi_cmd is exactly paper (18)'s u_d with the
+    steerage floor, which an underactuated vehicle (the Girona 500, or any autopilot that
+    maps the velocity's body-x component to surge) tracks; its direction is close to chi_d.
+    `course`: U_d along chi_d, MAVLINK.md's recommendation for a fully actuated ArduSub
+    vehicle, whose own velocity loop then holds the ground track.
+    """
+
+    SURGE = "surge"
+    COURSE = "course"
+
+
 class EndBehaviour(enum.Enum):
     """What the guidance commands once the last waypoint is reached."""
 
@@ -105,6 +120,7 @@ class GuidanceParams:
     | sideslip_tau_s | s | low-pass time constant of beta (MODEL.md §3) |
     | sideslip_min_speed_m_s | m/s | below this ground speed beta is 0; full from twice it |
     | steerage_speed_m_s | m/s | floor of the surge command (MODEL.md §3) |
+    | velocity_setpoint | - | `surge` or `course` (`VelocitySetpoint`) |
     """
 
     law: Law = Law.SELOS_CONTINUOUS
@@ -124,6 +140,7 @@ class GuidanceParams:
     steerage_speed_m_s: float = 0.2
     first_leg_from: FirstLeg = FirstLeg.VEHICLE
     end_behaviour: EndBehaviour = EndBehaviour.STOP_HOLD_HEADING
+    velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
 
     def __post_init__(self) -> None:
         problems = admissibility_problems(self)
@@ -457,8 +474,15 @@ def guidance_step(
         surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
         sway_cmd = sway_f
     surge = max(surge, min(p.steerage_speed_m_s, speed_cmd))
-    cos_h = math.cos(heading)
-    sin_h = math.sin(heading)
+    if p.velocity_setpoint is VelocitySetpoint.COURSE:
+        vel_north = speed_cmd * math.cos(course)
+        vel_east = speed_cmd * math.sin(course)
+    else:
+        # Ground velocity (u_d, v) in the commanded heading's body axes, rotated to NED.
+        cos_h = math.cos(heading)
+        sin_h = math.sin(heading)
+        vel_north = surge * cos_h - sway_cmd * sin_h
+        vel_east = surge * sin_h + sway_cmd * cos_h
     new_state = GuidanceState(
         leg=leg_index,
         t_prev_s=t,
@@ -480,10 +504,8 @@ def guidance_step(
         sideslip_rad=beta_f if law.uses_ground_velocity else beta_hat,
         heading_cmd_rad=heading,
         surge_cmd_m_s=surge,
-        # Ground velocity (u_d, v) in the commanded heading's body axes, rotated to NED:
-        # its body-x component at psi_cmd is u_d (MAVLINK.md: velocity + yaw setpoint).
-        vel_north_cmd_m_s=surge * cos_h - sway_cmd * sin_h,
-        vel_east_cmd_m_s=surge * sin_h + sway_cmd * cos_h,
+        vel_north_cmd_m_s=vel_north,
+        vel_east_cmd_m_s=vel_east,
     )
 
 
