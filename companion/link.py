@@ -441,10 +441,31 @@ def arm(armed: bool) -> Command:
     )
 
 
-def statustext_message(severity: Severity, text: str) -> Any:
-    """STATUSTEXT: ASCII (what ground stations and pymavlink decode), cut to 50 bytes."""
-    raw = text.encode("ascii", "replace")[:STATUSTEXT_MAX_BYTES]
-    return mavlink.MAVLink_statustext_message(severity=int(severity), text=raw)
+#: Longest text sent as chunks (MAVLink 2 STATUSTEXT `id` / `chunk_seq`): 5 chunks.
+STATUSTEXT_MAX_CHUNKS: Final = 5
+
+
+def statustext_messages(severity: Severity, text: str, text_id: int) -> list[Any]:
+    """STATUSTEXT for `text` in ASCII (what ground stations and pymavlink decode).
+
+    Up to 50 bytes: one message with id 0. Longer: MAVLink 2 chunks, all with `text_id`
+    (1-65535) and chunk_seq 0, 1, ...; a text that fills its last chunk exactly gets an
+    empty terminating chunk (MAVLink's STATUSTEXT). QGroundControl and MAVProxy reassemble
+    them; an older client shows the chunks as separate lines, none lost.
+    """
+    raw = text.encode("ascii", "replace")[: STATUSTEXT_MAX_BYTES * STATUSTEXT_MAX_CHUNKS]
+    if len(raw) <= STATUSTEXT_MAX_BYTES:
+        return [mavlink.MAVLink_statustext_message(severity=int(severity), text=raw)]
+    chunks = [raw[i : i + STATUSTEXT_MAX_BYTES] for i in range(0, len(raw), STATUSTEXT_MAX_BYTES)]
+    if len(chunks[-1]) == STATUSTEXT_MAX_BYTES:
+        chunks.append(b"")
+    ident = (text_id - 1) % 0xFFFF + 1
+    return [
+        mavlink.MAVLink_statustext_message(
+            severity=int(severity), text=chunk, id=ident, chunk_seq=seq
+        )
+        for seq, chunk in enumerate(chunks)
+    ]
 
 
 def mission_set_current_message(target_system: int, target_component: int, seq: int) -> Any:

@@ -80,7 +80,7 @@ from companion.link import (
     set_mode,
     setpoint_message,
     source_of,
-    statustext_message,
+    statustext_messages,
 )
 from companion.mcaplog import (
     LogWriter,
@@ -292,6 +292,7 @@ class Runner:
         self._samples_since_check = 0
         self._t_at_check_s: float | None = None
         self._last_said: dict[str, float] = {}
+        self._statustext_id = 0  # id of the last chunked STATUSTEXT (MAVLink 2)
         self._last_output: GuidanceOutput | None = None
         self._id_at_download = 0
         self._raw: list[tuple[int, bytes, str]] = []
@@ -799,7 +800,9 @@ class Runner:
             self._last_said[key] = now
         self.report(f"[{self.t_s:8.2f} s] {level.name.lower()}: {text}")
         if send and self.autopilot is not None:
-            self.link.send(statustext_message(_SEVERITY[level], f"selos: {text}"))
+            self._statustext_id += 1
+            for msg in statustext_messages(_SEVERITY[level], f"selos: {text}", self._statustext_id):
+                self.link.send(msg)
         if self.log is not None:
             self.log.write(
                 "/companion/event",

@@ -161,10 +161,27 @@ def test_a_mission_item_out_of_range_names_the_item() -> None:
         mav.mission_item_from_message(wire(bad))
 
 
-def test_statustext_is_ascii_cut_to_50_bytes() -> None:
-    msg = wire(mav.statustext_message(mav.Severity.NOTICE, "é" + "x" * 60))
+def test_short_statustext_is_one_ascii_message() -> None:
+    (msg,) = mav.statustext_messages(mav.Severity.NOTICE, "é" + "x" * 20, 7)
+    msg = wire(msg)
     severity, text = mav.decode_statustext(msg)
-    assert severity == 5 and text == "?" + "x" * 49
+    assert severity == 5 and text == "?" + "x" * 20
+    assert (msg.id, msg.chunk_seq) == (0, 0)
+
+
+def test_long_statustext_is_sent_in_chunks_nothing_lost() -> None:
+    # GIVEN a refusal that names its item past byte 50 (what review found cut off)
+    text = "selos: no mission to follow: refused: mission: item 3: NAV_LOITER_UNLIM (17)"
+    msgs = [wire(m) for m in mav.statustext_messages(mav.Severity.ERROR, text, 9)]
+    # THEN two chunks with one id, in order, that reassemble to the whole text
+    assert [(m.id, m.chunk_seq) for m in msgs] == [(9, 0), (9, 1)]
+    assert "".join(mav.decode_statustext(m)[1] for m in msgs) == text
+
+
+def test_statustext_filling_its_last_chunk_gets_a_terminator() -> None:
+    msgs = [wire(m) for m in mav.statustext_messages(mav.Severity.INFO, "y" * 100, 1)]
+    assert [m.chunk_seq for m in msgs] == [0, 1, 2]
+    assert mav.decode_statustext(msgs[-1])[1] == ""
 
 
 @pytest.mark.parametrize(
