@@ -696,10 +696,13 @@ class TelemetryWatchdog:
     `fresh(wall_s)` converts the wall time since the last sample into vehicle time with the
     observed rate of the vehicle clock (`speedup`, e.g. 20 for a bridge at --speedup 20),
     and calls the data stale beyond `stale_after_s`, but never before `min_wall_gap_s` of
-    wall time (scheduling jitter would otherwise trip it at high speed-ups).
+    wall time. A simulator that stalls for a moment stalls its vehicle clock too, so a short
+    wall-time silence at a high speed-up is no vehicle-time gap; 0.3 s of wall silence is
+    more than such stalls (up to ~0.1 s seen on a loaded machine). Staleness only decides
+    what is reported: setpoints go out one per sample, so none are sent without telemetry.
     """
 
-    def __init__(self, stale_after_s: float, *, min_wall_gap_s: float = 0.1, window: int = 40):
+    def __init__(self, stale_after_s: float, *, min_wall_gap_s: float = 0.3, window: int = 40):
         self.stale_after_s = stale_after_s
         self.min_wall_gap_s = min_wall_gap_s
         self._history: deque[tuple[float, float]] = deque(maxlen=window)

@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 import statistics
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Final
@@ -92,6 +93,12 @@ from companion.mcaplog import (
 from companion.mission import Mission
 from companion.mission_client import MissionDownload
 
+#: Latencies kept for the statistics: the last 100,000 setpoints (83 min at 20 Hz).
+LATENCY_WINDOW = 100_000
+#: MISSION_CURRENT is asked for at this rate (Hz).
+MISSION_CURRENT_RATE_HZ = 1.0
+#: MAVLink message id of MISSION_CURRENT.
+MSG_ID_MISSION_CURRENT = 42
 #: MISSION_CURRENT.total when the autopilot has no mission (MAVLink: UINT16_MAX).
 NO_MISSION_TOTAL = 0xFFFF
 
@@ -204,7 +211,8 @@ class RunStats:
     """What the run measured about itself (the closing summary)."""
 
     setpoints: int = 0
-    latencies_s: list[float] = field(default_factory=list)
+    #: the most recent setpoints' latencies (bounded: a long dive must not grow memory)
+    latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
     cpu_s: float = 0.0
     wall_s: float = 0.0
     bad_frames: int = 0
@@ -472,6 +480,16 @@ class Runner:
             (MSG_ID_ATTITUDE, "ATTITUDE"),
         ):
             self.link.send(self.commands.submit(set_message_interval(msg_id, rate, label), now))
+        # MISSION_CURRENT carries mission_id, how a new upload is noticed: do not rely on the
+        # port's default stream rates for it (MAVLINK.md: >= 1 Hz).
+        self.link.send(
+            self.commands.submit(
+                set_message_interval(
+                    MSG_ID_MISSION_CURRENT, MISSION_CURRENT_RATE_HZ, "MISSION_CURRENT"
+                ),
+                now,
+            )
+        )
         self._request_origin(now)
         self._next_rate_check_s = now + RATE_CHECK_S
         self._samples_since_check = 0

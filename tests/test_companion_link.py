@@ -206,6 +206,14 @@ def feed(wd: mav.TelemetryWatchdog, *, rate_hz: float, speedup: float, n: int, t
     return t0 + (n - 1) / rate_hz, w0 + (n - 1) / (rate_hz * speedup)
 
 
+def test_a_short_wall_stall_at_20x_is_not_stale_by_default() -> None:
+    # a simulator pausing 0.15 s pauses its vehicle clock too (review: false warnings)
+    wd = mav.TelemetryWatchdog(0.5)
+    _, w_last = feed(wd, rate_hz=20, speedup=20, n=40)
+    assert wd.fresh(w_last + 0.15)
+    assert not wd.fresh(w_last + 0.31)
+
+
 def test_staleness_in_vehicle_time_at_20x() -> None:
     # GIVEN 20 Hz samples from a vehicle running 20x faster than the wall clock
     wd = mav.TelemetryWatchdog(0.5, min_wall_gap_s=0.1)
