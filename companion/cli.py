@@ -299,8 +299,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         _err(f"error: {exc}")
         return 2 if isinstance(exc, ValueError) else 1
     except OSError as exc:
-        _err(f"error: {exc.strerror or exc}")
-        return 1
+        # a file the user named (a log or output path) that cannot be written: bad input
+        where = f"{exc.filename}: " if exc.filename else ""
+        _err(f"error: {where}{exc.strerror or exc}")
+        return 2 if exc.filename else 1
     except KeyboardInterrupt:
         return 130
     return code

@@ -97,3 +97,15 @@ def test_upload_warns_about_a_mission_the_companion_will_refuse(tmp_path, capsys
         "selos-companion: warning: selos-companion run will refuse this mission: mission: item 2: "
         "navigation command 17 (NAV_LOITER_UNLIM) is not supported, only NAV_WAYPOINT (16)"
     )
+
+
+def test_an_unwritable_log_path_is_bad_input_naming_the_path(tmp_path, capsys) -> None:
+    (port,) = free_udp_ports(1)
+    missing_dir = tmp_path / "no" / "such"
+    code = main(
+        ["run", "--connect", f"udpin:127.0.0.1:{port}", "--log", str(missing_dir / "x.mcap"),
+         "--connect-timeout", "0.5"]
+    )  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and str(missing_dir) in err[0] and "No such file" in err[0]
