@@ -100,12 +100,14 @@ def test_upload_warns_about_a_mission_the_companion_will_refuse(tmp_path, capsys
 
 
 def test_an_unwritable_log_path_is_bad_input_naming_the_path(tmp_path, capsys) -> None:
+    # a folder is made when missing; a path under a plain file cannot be
     (port,) = free_udp_ports(1)
-    missing_dir = tmp_path / "no" / "such"
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
     code = main(
-        ["run", "--connect", f"udpin:127.0.0.1:{port}", "--log", str(missing_dir / "x.mcap"),
+        ["run", "--connect", f"udpin:127.0.0.1:{port}", "--log", str(blocker / "x.mcap"),
          "--connect-timeout", "0.5"]
     )  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert len(err) == 1 and str(missing_dir) in err[0] and "No such file" in err[0]
+    assert len(err) == 1 and str(blocker) in err[0] and "Not a directory" in err[0]
