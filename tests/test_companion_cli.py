@@ -110,4 +110,4 @@ def test_an_unwritable_log_path_is_bad_input_naming_the_path(tmp_path, capsys) -
     )  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert len(err) == 1 and str(blocker) in err[0] and "Not a directory" in err[0]
+    assert len(err) == 1 and err[0].startswith(f"selos-companion: error: {blocker}")
