@@ -219,7 +219,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     logs = [Path(p) for p in args.logs]
     out = Path(args.out) if args.out is not None else logs[0].parent
     result = make_report(logs, out, figures=not args.no_figures)
-    if args.json:
+    if args.json and result.metrics is not None:
         print(json.dumps(result.metrics, allow_nan=False))
     elif result.metrics is not None:
         print(f"{', '.join(str(p) for p in logs)}:")
@@ -232,7 +232,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
         _err(f"wrote {path}")
     if result.metrics_path is not None:
         _err(f"wrote {result.metrics_path}")
-    return 0
+    # No metrics (a bridge log of a GUIDED run alone has no guidance to measure from): the
+    # figures are written, but a script asking for metrics must not read success.
+    return 0 if result.metrics is not None else 1
 
 
 # --- parser -------------------------------------------------------------------------------------

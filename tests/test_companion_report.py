@@ -100,3 +100,17 @@ def test_cli_report_on_a_file_that_is_not_a_log_is_bad_input(tmp_path, capsys) -
     assert main(["report", str(bad), "--no-figures"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("selos-companion: error: ") and "x.mcap" in err[0]
+
+
+def test_cli_report_without_metrics_exits_1_and_says_why(tmp_path, capsys) -> None:
+    # a bridge log of a GUIDED run alone: ground truth and the path, no guidance
+    from companion.cli import main
+    from companion.mcaplog import LogWriter
+
+    log = tmp_path / "bridge.mcap"
+    with LogWriter(log, metadata={"source": "test"}) as w:
+        w.write("/mission/path", 0, {"waypoints_ned_m": [[0.0, 0.0], [10.0, 0.0]]})
+    assert main(["report", str(log), "--json", "--no-figures"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "no metrics: the log has no /guidance/state" in captured.err
