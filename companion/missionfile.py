@@ -525,7 +525,7 @@ def waypoints_ned_from_mission(
     *,
     source: str | None = None,
 ) -> tuple[list[NedWaypoint], list[str]]:
-    """The NED waypoints of `mission` for offline guidance, and warnings for skipped items.
+    """The NED waypoints of `mission` for the guidance, and warnings for skipped items.
 
     Items after home, in order:
 
@@ -561,7 +561,7 @@ def waypoints_ned_from_mission(
             if item.x == 0 and item.y == 0:
                 raise MissionError(
                     f"{where}: NAV_WAYPOINT at lat/lon 0/0 means 'here' on ArduPilot, "
-                    "which offline guidance cannot resolve; give its coordinates"
+                    "which this guidance cannot resolve; give its coordinates"
                 )
             north_m, east_m = ned_from_geodetic(
                 item.lat_deg,
@@ -592,7 +592,7 @@ def waypoints_ned_from_mission(
         else:
             warnings.append(
                 f"{where}: command {describe_command(item.command)} skipped "
-                "(not a navigation command; offline guidance ignores it)"
+                "(not a navigation command; the guidance ignores it)"
             )
     if not waypoints:
         raise MissionError(f"{prefix}the mission has no NAV_WAYPOINT items")

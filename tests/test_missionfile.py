@@ -525,7 +525,7 @@ def test_change_speed_applies_to_the_following_legs() -> None:
         "m.plan: item 5: DO_CHANGE_SPEED with speed -1 m/s leaves the speed unchanged",
         "m.plan: item 7: DO_CHANGE_SPEED of speed type 2 (climb/descent) ignored",
         "m.plan: item 9: command 183 (DO_SET_SERVO) skipped (not a navigation command; "
-        "offline guidance ignores it)",
+        "the guidance ignores it)",
     ]
     assert waypoints[0] == NedWaypoint(*waypoints[0])  # a tuple: unpacks as (n, e, r, s)
     north_m, east_m, _, _ = waypoints[0]
