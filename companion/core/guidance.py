@@ -94,12 +94,6 @@ class VelocitySetpoint(enum.Enum):
     COURSE = "course"
 
 
-class EndBehaviour(enum.Enum):
-    """What the guidance commands once the last waypoint is reached."""
-
-    STOP_HOLD_HEADING = "stop_hold_heading"  # surge 0, hold the heading at completion
-
-
 @dataclass(frozen=True, slots=True)
 class GuidanceParams:
     """Guidance law and gains. Defaults are the paper's §6 values (MODEL.md §4).
@@ -139,7 +133,6 @@ class GuidanceParams:
     sideslip_min_speed_m_s: float = 0.05
     steerage_speed_m_s: float = 0.2
     first_leg_from: FirstLeg = FirstLeg.VEHICLE
-    end_behaviour: EndBehaviour = EndBehaviour.STOP_HOLD_HEADING
     velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
 
     def __post_init__(self) -> None:
