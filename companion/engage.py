@@ -211,10 +211,21 @@ class Follower:
     # --- inputs -------------------------------------------------------------------------------
 
     def set_plan(
-        self, plan: MissionPlan | None, *, why: str = "", level: Level = Level.ERROR
+        self,
+        plan: MissionPlan | None,
+        *,
+        why: str = "",
+        level: Level = Level.ERROR,
+        reframed: bool = False,
     ) -> list[Event]:
         """A newly downloaded mission (None: refused or empty, said at `level`); `why` says
-        what happened."""
+        what happened. `reframed`: the same mission re-expressed about a new EKF origin, so
+        the progress is kept and the current leg re-planned from the vehicle."""
+        if reframed and plan is not None and self.plan is not None and len(plan) == len(self.plan):
+            self.plan = plan
+            self.route = None
+            self._guidance = None
+            return [Event(Level.NOTICE, "EKF origin changed: waypoints moved, progress kept")]
         if plan is None:
             was_steering = self.phase in (Phase.ENGAGED, Phase.COMPLETE)
             if self.plan is not None:

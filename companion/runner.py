@@ -575,6 +575,7 @@ class Runner:
             self._events(self.follower.on_restart())
             self.mission_id = None
             self.mission = None
+            self.origin = None  # the new boot's EKF origin may differ: wait for it
             self.download = None  # its answers would come from the old boot's mission
             self._reconnect(now)
         elif last is None or time_boot_ms > last:
@@ -673,7 +674,7 @@ class Runner:
             + (" (changed)" if replaced else ""),
             send=False,
         )
-        self._apply_mission()
+        self._apply_mission(reframed=replaced)
 
     def _on_mission_current(self, mission_id: int, now: float, *, cleared: bool = False) -> None:
         """MISSION_CURRENT.mission_id: 0 is "none or not supported" and is not a change by
@@ -721,8 +722,9 @@ class Runner:
             return
         self._apply_mission()
 
-    def _apply_mission(self) -> None:
-        """Convert the downloaded mission about the origin and hand it to the follower."""
+    def _apply_mission(self, *, reframed: bool = False) -> None:
+        """Convert the downloaded mission about the origin and hand it to the follower
+        (`reframed`: the same mission about a new origin)."""
         if self.origin is None or self.mission_id is None:
             return  # both are needed; whichever comes second calls again
         if self.mission is None or not self.mission.items:
@@ -738,7 +740,7 @@ class Runner:
         for warning in plan.warnings:
             self._say(Level.WARNING, warning, send=False)
         why = f"id {self.mission_id}" if self.mission_id else ""
-        self._events(self.follower.set_plan(plan, why=why))
+        self._events(self.follower.set_plan(plan, why=why, reframed=reframed))
 
     # --- engagement and end -----------------------------------------------------------------------
 

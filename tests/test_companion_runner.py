@@ -332,6 +332,21 @@ def test_a_new_mission_is_noticed_downloaded_and_followed_from_the_vehicle() -> 
     assert w.phase is Phase.COMPLETE
 
 
+def test_a_changed_ekf_origin_keeps_the_progress() -> None:
+    # GIVEN the companion engaged and past its first waypoint
+    w = World()
+    w.run(60.0, until=lambda: w.runner.follower.progress >= 2)
+    progress = w.runner.follower.progress
+    assert progress >= 2
+    # WHEN the autopilot announces a new EKF origin (e.g. GPS fix after HOME_POSITION)
+    w.ap.send(mavlink.MAVLink_gps_global_origin_message(419_795_000, 28_214_000, 0))
+    w.run(1.0)
+    # THEN the same mission is re-expressed about it and followed on from the same leg
+    assert w.saw("EKF origin changed: waypoints moved, progress kept")
+    assert w.runner.follower.progress >= progress
+    assert w.phase is Phase.ENGAGED
+
+
 def test_a_mission_cleared_on_the_autopilot_stops_the_setpoints() -> None:
     # GIVEN the companion engaged on the paper mission
     w = World()
