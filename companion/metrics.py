@@ -54,6 +54,19 @@ def distances_to_polyline(
     return best
 
 
+def _trapezoid_weights(t_s: np.ndarray) -> np.ndarray:
+    """Time weights of samples for a time average (trapezoid rule): an RMS over time, not
+    over samples, so unevenly spaced samples (a companion's pose log) are not biased.
+    Equal weights when the samples carry no time span."""
+    if len(t_s) < 2 or t_s[-1] <= t_s[0]:
+        return np.ones(len(t_s))
+    gaps = np.diff(t_s)
+    weights = np.zeros(len(t_s))
+    weights[:-1] += 0.5 * gaps
+    weights[1:] += 0.5 * gaps
+    return weights
+
+
 def _column(messages: Sequence[Mapping[str, Any]], key: str) -> np.ndarray:
     values = [m[key] if m.get(key) is not None else math.nan for m in messages]
     return np.asarray(values, dtype=float)
@@ -95,10 +108,11 @@ def compute_metrics(
     if not window.any():
         raise ValueError("no position samples between engagement and the end of the run")
     dist = distances_to_polyline(north[window], east[window], path_ne_m)
+    weights = _trapezoid_weights(t[window])
     metrics: dict[str, Any] = {
         "completed": t_complete is not None,
         "mission_time_s": None if t_complete is None else t_complete - t_engage,
-        "xte_rms_m": float(math.sqrt(float(np.mean(dist * dist)))),
+        "xte_rms_m": float(math.sqrt(float(np.sum(weights * dist * dist) / np.sum(weights)))),
         "xte_max_m": float(np.max(dist)),
         "energy_kj": None,
         "saturation_fraction": None,

@@ -23,7 +23,9 @@ saturates for any heading error above about 0.1 degree. In `paper` mode that is 
 In `shaped` mode (default) r_ref is the square-root controller of psi_t with the same
 linear slope K_e / K_r near zero and a deceleration the actuator can deliver
 (`yaw_accel_fraction` of tau_N_max / m33) further out, so the vehicle arrives at the
-commanded heading without overshoot and the saturated loop cannot limit-cycle.
+commanded heading without overshoot and the saturated loop cannot limit-cycle. Near zero
+error the shaped loop is the paper's (same poles); `yaw_rate_gain_max_per_s` can bound
+K_r below 146 1/s for a smoother torque (40 1/s: poles -20 +- 21.5j, 5 % overshoot).
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ class AutopilotGains:
     | k_u | 1/s | surge gain, (42) |
     | yaw_mode | - | `paper` or `shaped` (see the module) |
     | yaw_accel_fraction | 1 | share of tau_N_max / m33 the shaped reference may use |
+    | yaw_rate_gain_max_per_s | 1/s | bound on K_r in `shaped` mode (None: K_r itself) |
     """
 
     lam: float = 120.0
@@ -67,7 +70,7 @@ class AutopilotGains:
     k_u: float = 25.0
     yaw_mode: YawMode = YawMode.SHAPED
     yaw_accel_fraction: float = 0.5
-    yaw_rate_gain_max_per_s: float = 40.0
+    yaw_rate_gain_max_per_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("lam", "k_d", "k_psi", "k_u"):
@@ -78,10 +81,19 @@ class AutopilotGains:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        bound = self.yaw_rate_gain_max_per_s
+        if bound is not None and not (math.isfinite(bound) and bound > 0.0):
+            raise ValueError(f"yaw_rate_gain_max_per_s must be a finite number > 0, got {bound!r}")
         if not (0.0 < self.yaw_accel_fraction <= 1.0):
             raise ValueError(
                 f"yaw_accel_fraction must be in (0, 1], got {self.yaw_accel_fraction!r}"
             )
+
+    @property
+    def k_rate_shaped(self) -> float:
+        """The rate gain of the `shaped` mode: K_r, bounded by `yaw_rate_gain_max_per_s`."""
+        bound = self.yaw_rate_gain_max_per_s
+        return self.k_rate if bound is None else min(self.k_rate, bound)
 
     @property
     def k_rate(self) -> float:
@@ -179,7 +191,7 @@ def inner_loops(
     else:
         accel = g.yaw_accel_fraction * vp.tau_n_max_nm / vp.m33
         r_ref = sqrt_controller(psi_t, g.k_heading / k_rate, accel)
-        r_dot_cmd = min(k_rate, g.yaw_rate_gain_max_per_s) * (r_ref - r)
+        r_dot_cmd = g.k_rate_shaped * (r_ref - r)
     d11 = vp.x_u + vp.x_uu * abs(u_r)
     d22 = vp.y_v + vp.y_vv * abs(v_r)
     d33 = vp.n_r + vp.n_rr * abs(r)

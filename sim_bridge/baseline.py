@@ -76,7 +76,7 @@ def plant_step_numpy(
     """One RK4 step of x = [N, E, psi, u_r, v_r, r] with the inner loops in every stage."""
     M = np.array([[vp.m11, 0.0, 0.0], [0.0, vp.m22, vp.m23], [0.0, vp.m23, vp.m33]])
     accel = g.yaw_accel_fraction * vp.tau_n_max_nm / vp.m33
-    k_rate = min(g.k_rate, g.yaw_rate_gain_max_per_s)
+    k_rate = g.k_rate_shaped
 
     def f(x: np.ndarray) -> np.ndarray:
         psi = x[2]

@@ -298,7 +298,11 @@ def test_yaw_rate_only_spin_outlives_the_velocity_timeout(scenario: Scenario) ->
     run(v, 5.0)
     assert v.setpoint.vel_north_m_s == 0.0 and v.setpoint.vel_east_m_s == 0.0
     assert ssa(v.nav().yaw_rad - turned) == pytest.approx(0.2 * 5.0, abs=0.15)
-    assert v.state.r_rad_s == pytest.approx(0.2, abs=0.03)
+    # still spinning at the commanded rate (averaged: the heading target moves in 20 Hz
+    # steps, so the instantaneous rate ripples within each control tick)
+    before = v.nav().yaw_rad
+    run(v, 1.0)
+    assert ssa(v.nav().yaw_rad - before) == pytest.approx(0.2, abs=0.01)
 
 
 def test_yaw_with_yaw_rate_turns_at_most_at_that_rate(scenario: Scenario) -> None:

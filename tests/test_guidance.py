@@ -87,6 +87,14 @@ def test_sideslip_filter_is_first_order_with_its_time_constant() -> None:
     assert out.sideslip_rad == pytest.approx((1 - math.exp(-0.5)) * math.pi / 4)
 
 
+def test_after_a_long_gap_the_filter_forgets_the_stale_crab() -> None:
+    # 10 s without samples (a telemetry pause): the exact low-pass covers 1 - exp(-10)
+    p = GuidanceParams(sideslip_tau_s=1.0)
+    state, _ = step(p, NORTH_LEG, sample(0, 10, 0, 0, 1.0, 0.0))
+    _, out = step(p, NORTH_LEG, sample(10.0, 11, 0, 0, 1.0, 1.0), state)
+    assert out.sideslip_rad == pytest.approx((1 - math.exp(-10.0)) * math.pi / 4)
+
+
 def test_no_crab_angle_below_the_minimum_speed() -> None:
     p = GuidanceParams()
     _, out = step(p, NORTH_LEG, sample(0, 10, 0, 0, 0.0, 0.01))

@@ -426,8 +426,10 @@ def test_chunks_are_flushed_every_second_of_log_time(tmp_path: Path) -> None:
 
 
 CHILD = """
-import sys, time
+import signal, sys, time
 from companion.mcaplog import LogWriter
+# a process started in the background inherits SIGINT ignored; this one wants it
+signal.signal(signal.SIGINT, signal.default_int_handler)
 with LogWriter(sys.argv[1], metadata={"run": "child"}) as log:
     log.register("/t", "test.T", {"type": "object", "properties": {"i": {"type": "integer"}}})
     for i in range(25):

@@ -59,6 +59,19 @@ def test_rms_max_completion_and_window() -> None:
     assert m["xte_max_m"] == pytest.approx(1.0)
 
 
+def test_rms_is_over_time_not_over_samples() -> None:
+    # 1 m off from 0 to 9 s sampled once a second, 3 m off from 10 to 11 s sampled ten
+    # times a second. Over time (trapezoid on d^2): 9 * 1 + (1 + 9) / 2 + 1 * 9 = 23 m^2 s
+    # in 11 s; over samples it would be sqrt((10 + 11 * 9) / 21) = 2.28 m.
+    times = [float(i) for i in range(11)] + [10.0 + 0.1 * k for k in range(1, 11)]
+    east = [1.0] * 10 + [3.0] * 11
+    sims = [state(t, 5.0, e) for t, e in zip(times, east)]
+    m = compute_metrics(
+        path_ne_m=[[0.0, 0.0], [20.0, 0.0]], guidance=guidance(times), sim_states=sims
+    )
+    assert m["xte_rms_m"] == pytest.approx((23.0 / 11.0) ** 0.5)
+
+
 def test_energy_and_saturation_fraction() -> None:
     # 100 N at 1 m/s for 1 s, then 10 N m at 0.5 rad/s for 1 s: 100 J + 5 J
     sims = [

@@ -124,6 +124,24 @@ def test_paper_yaw_law_cancels_the_model_and_has_the_papers_poles(girona) -> Non
     assert r_dot == pytest.approx(g.k_heading * e - g.k_rate * 0.01)
 
 
+def test_shaped_yaw_law_is_the_papers_near_zero_error(girona) -> None:
+    g = AutopilotGains()  # shaped, no rate-gain bound
+    assert g.yaw_mode is YawMode.SHAPED and g.k_rate_shaped == g.k_rate
+    s = VehicleState(0, 0, 0.0, 1.0, 0.2, 0.001)
+    e = 1e-6  # inside the linear zone of the square-root reference
+    tx, tn = autopilot_tau(girona, g, s, AutopilotCommand(1.0, e), 0.0, 0.0)
+    r_dot = derivatives(girona, 0.0, 1.0, 0.2, 0.001, tx, tn, 0.0, 0.0)[5]
+    assert r_dot == pytest.approx(g.k_heading * e - g.k_rate * 0.001)
+    bounded = AutopilotGains(yaw_rate_gain_max_per_s=40.0)
+    assert bounded.k_rate_shaped == 40.0
+
+
+@pytest.mark.parametrize("bad", [0.0, -5.0, math.nan, math.inf])
+def test_rate_gain_bound_is_validated(bad: float) -> None:
+    with pytest.raises(ValueError, match="yaw_rate_gain_max_per_s must be a finite number > 0"):
+        AutopilotGains(yaw_rate_gain_max_per_s=bad)
+
+
 def test_sqrt_controller_is_continuous_at_the_knee() -> None:
     p, a = 21.5, 2.0
     knee = a / p**2

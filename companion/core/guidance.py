@@ -46,8 +46,8 @@ from companion.core.radius import (
     selos_continuous_min_a,
 )
 
-#: Longest time step the filters and integrators integrate over at once. A longer gap
-#: (telemetry pause, autopilot restart) is treated as this long, so states cannot jump.
+#: Longest time step the ILOS / ALOS integrators integrate over at once. A longer gap
+#: (telemetry pause) is treated as this long, so their states cannot jump.
 MAX_GUIDANCE_DT_S = 0.5
 
 
@@ -374,7 +374,11 @@ def guidance_step(
         raise ValueError(f"non-finite navigation sample: {sample!r}")
 
     first = state.t_prev_s is None
-    dt = 0.0 if first else min(max(t - state.t_prev_s, 0.0), MAX_GUIDANCE_DT_S)  # type: ignore[operator]
+    # Time since the previous sample, never negative (an autopilot restart). The low-pass
+    # filters take it whole (exact for any dt: after a long gap they forget stale data);
+    # the ILOS / ALOS integrators take at most MAX_GUIDANCE_DT_S of it.
+    elapsed = 0.0 if first else max(t - state.t_prev_s, 0.0)  # type: ignore[operator]
+    dt = min(elapsed, MAX_GUIDANCE_DT_S)
 
     # Ground velocity in body axes (MODEL.md §1): u, v over ground.
     cos_yaw = math.cos(yaw)
@@ -401,7 +405,7 @@ def guidance_step(
         beta_f = beta
         sway_f = v_ground
     else:
-        gain = 1.0 - math.exp(-dt / p.sideslip_tau_s)
+        gain = 1.0 - math.exp(-elapsed / p.sideslip_tau_s)
         beta_f = ssa(state.beta_f_rad + gain * ssa(beta - state.beta_f_rad))
         sway_f = state.sway_f_m_s + gain * (v_ground - state.sway_f_m_s)
 

@@ -91,7 +91,8 @@ def radius_selos(abs_y_m: float, r_min_m: float, a: float) -> float:
 def radius_selos_continuous(abs_y_m: float, r_min_m: float, a: float, c_m: float) -> float:
     """Continuous SELOS, paper (30): a sigmoid blend of R_min and a |y_e| of slope 1/c.
 
-    R >= |y_e| for every |y_e| only if a >= 1 + c/(2 R_min) (MODEL.md §3);
+    R >= |y_e| for every |y_e| if a >= 1 + c/(2 R_min) (MODEL.md §3: sufficient, not
+    necessary, so the validation is conservative);
     `selos_continuous_admissible` checks that bound.
     """
     offset = abs_y_m - r_min_m
