@@ -268,8 +268,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     print("sweep throughput: 1,000 paper-mission runs ...", flush=True)
     sweep_dir = out / "paper_1000"
-    if (sweep_dir / "results.csv").exists():
-        (sweep_dir / "results.csv").unlink()  # a throughput measurement must run them all
+    # A report must describe the code as it is: start every sweep afresh (a sweep's resume
+    # would keep rows computed by an older version under the same run ids).
+    for name in ("paper_1000", "laws", "rmin_realistic_yaw"):
+        (out / name / "results.csv").unlink(missing_ok=True)
     grid = load_grid(MISSIONS / "grids" / "paper_1000.yaml")
     t0 = time.perf_counter()
     ran, _ = run_sweep(grid, sweep_dir, executor)
