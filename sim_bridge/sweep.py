@@ -4,7 +4,8 @@ A grid names scenario files, guidance variants, current directions, parameter va
 seeds; their cartesian product is the set of runs. Each run is described by a `RunSpec`
 (plain data, picklable, with a stable id), executed by `run_spec` (a pure function of the
 spec), and written as one CSV row the moment it finishes. Rerunning the same command skips
-every run id already in the CSV, so an interrupted sweep resumes where it stopped.
+every run id already in the CSV, so an interrupted sweep resumes where it stopped. Run ids
+name the run, not the code that ran it: after changing the code, use a new `--out`.
 
 Grid file:
 
