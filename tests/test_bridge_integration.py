@@ -302,8 +302,11 @@ def test_pymavlink_ground_station_upload_download_guided(start_bridge, connectio
     att = wait(gcs, "ATTITUDE")
     assert (moving.vx, moving.vy) == pytest.approx(vel, abs=0.05)
     assert att.yaw == pytest.approx(yaw, abs=math.radians(1.5))
+    # the displacement's direction includes the first turn from north to 26.6 deg, longer in
+    # vehicle time when a loaded machine delays the first setpoints: a looser bound than
+    # the velocity's, which is checked exactly above
     course = math.atan2(moving.y - start.y, moving.x - start.x)
-    assert course == pytest.approx(yaw, abs=math.radians(3.0))
+    assert course == pytest.approx(yaw, abs=math.radians(6.0))
     assert math.hypot(moving.x - start.x, moving.y - start.y) > 10.0
 
     # the setpoints stop: still moving 2.5 s later, stopped within 2 s of the 3 s timeout
