@@ -101,6 +101,7 @@ from sim_bridge.mav_types import (
     StatusText,
     TimesyncReply,
     TimesyncRequest,
+    UnsupportedTarget,
 )
 
 MAVError = mavlink2.MAVError
@@ -419,6 +420,8 @@ def to_event(msg: Any) -> Event | None:
             yaw_rad=msg.yaw,
             yaw_rate_rad_s=msg.yaw_rate,
         )
+    if kind == "SET_POSITION_TARGET_GLOBAL_INT":
+        return UnsupportedTarget(kind)
     if kind == "SET_ATTITUDE_TARGET":
         q = tuple(float(v) for v in msg.q)
         return AttitudeTarget(msg.type_mask, (q[0], q[1], q[2], q[3]), msg.thrust)

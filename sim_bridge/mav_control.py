@@ -101,6 +101,7 @@ class DropReason(enum.Enum):
     BAD_ATTITUDE_MASK = "att/thrust ignored"
     NON_FINITE = "non-finite"
     BAD_QUATERNION = "zero quaternion"
+    UNSUPPORTED = "unsupported message"
 
 
 class TargetKind(enum.Enum):

@@ -207,6 +207,14 @@ class MissionSetCurrent:
     seq: int
 
 
+@dataclass(frozen=True, slots=True)
+class UnsupportedTarget:
+    """A setpoint message the bridge does not follow (SET_POSITION_TARGET_GLOBAL_INT):
+    counted and reported as dropped rather than ignored in silence."""
+
+    kind: str
+
+
 Event = (
     Heartbeat
     | PingRequest
@@ -219,6 +227,7 @@ Event = (
     | RequestDataStream
     | PositionTarget
     | AttitudeTarget
+    | UnsupportedTarget
     | MissionCount
     | MissionItemIn
     | MissionRequest

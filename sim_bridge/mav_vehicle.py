@@ -106,6 +106,7 @@ from sim_bridge.mav_types import (
     SystemStatus,
     TimesyncReply,
     TimesyncRequest,
+    UnsupportedTarget,
 )
 from sim_bridge.plant import NO_THRUST, Setpoint, plant_step
 from sim_bridge.vehicle import VehicleState
@@ -358,6 +359,8 @@ class VehicleCore:
             return replies
         if isinstance(event, PositionTarget | AttitudeTarget):
             return self._on_target(event, wall_s)
+        if isinstance(event, UnsupportedTarget):
+            return self._drop(DropReason.UNSUPPORTED, wall_s)
         if isinstance(event, CommandRequest):
             result, extra = self._on_command(event, peer)
             return [Reply(peer, CommandAck(event.command, result)), *extra]

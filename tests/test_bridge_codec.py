@@ -351,3 +351,16 @@ def test_link_urls(url: str, spec: LinkSpec) -> None:
 def test_bad_link_urls(url: str, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         parse_link_url(url)
+
+
+def test_a_global_int_setpoint_becomes_an_unsupported_target() -> None:
+    # counted and reported as dropped by the vehicle, not ignored in silence
+    from sim_bridge.mav_codec import to_event
+    from sim_bridge.mav_types import UnsupportedTarget
+
+    gcs = new_mavlink(255, 190)
+    frame = gcs.set_position_target_global_int_encode(
+        0, 1, 1, 6, 0b0000_1111_1111_1000, 419794000, 28214000, 0, 0, 0, 0, 0, 0, 0, 0, 0
+    ).pack(gcs)
+    (decoded,) = FrameDecoder(new_mavlink(1, 1)).decode_datagram(bytes(frame))
+    assert to_event(decoded.msg) == UnsupportedTarget("SET_POSITION_TARGET_GLOBAL_INT")

@@ -52,6 +52,7 @@ from sim_bridge.mav_types import (
     SystemStatus,
     TimesyncReply,
     TimesyncRequest,
+    UnsupportedTarget,
 )
 from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
 from sim_bridge.scenario import Scenario, load_scenario
@@ -381,10 +382,13 @@ def test_any_bit_of_a_group_ignores_the_whole_group() -> None:
         (AttitudeTarget(1 << 7, (1.0, 0.0, 0.0, 0.0), 0.5), DropReason.BAD_ATTITUDE_MASK),
         (AttitudeTarget(1 << 6, (1.0, 0.0, 0.0, 0.0), 0.5), DropReason.BAD_ATTITUDE_MASK),
         (AttitudeTarget(0, (0.0, 0.0, 0.0, 0.0), 0.5), DropReason.BAD_QUATERNION),
+        (UnsupportedTarget("SET_POSITION_TARGET_GLOBAL_INT"), DropReason.UNSUPPORTED),
     ],
 )
 def test_bad_setpoints_are_dropped_and_counted(
-    scenario: Scenario, setpoint: PositionTarget | AttitudeTarget, reason: DropReason
+    scenario: Scenario,
+    setpoint: PositionTarget | AttitudeTarget | UnsupportedTarget,
+    reason: DropReason,
 ) -> None:
     v = guided_armed(scenario)
     replies = v.handle(setpoint, COMPANION, 10.0)
