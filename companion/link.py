@@ -51,11 +51,20 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.errors import ConfigError, LinkError, MissionError, SelosError
+from companion.mavenums import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_REQUEST_MESSAGE,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+)
 from companion.mavenums import MissionResult as MissionResult
 from companion.mavenums import Severity as Severity
 from companion.mavenums import SubMode as SubMode
 from companion.mavenums import mission_result_name as mission_result_name
 from companion.mavenums import mode_name as mode_name
+from companion.mission import MAV_FRAME_LOCAL_NED as MAV_FRAME_LOCAL_NED
 from companion.mission import MissionItem, deg_to_e7, e7_to_deg, xy_is_position
 
 # --- identities and numbers (MAVLINK.md) ------------------------------------------------------
@@ -73,14 +82,7 @@ MAV_TYPE_ONBOARD_CONTROLLER: Final = 18
 MAV_AUTOPILOT_INVALID: Final = 8
 MAV_STATE_STANDBY: Final = 3
 MAV_STATE_ACTIVE: Final = 4
-MAV_MODE_FLAG_SAFETY_ARMED: Final = 128
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: Final = 1
-MAV_FRAME_LOCAL_NED: Final = 1
 
-MAV_CMD_DO_SET_MODE: Final = 176
-MAV_CMD_COMPONENT_ARM_DISARM: Final = 400
-MAV_CMD_SET_MESSAGE_INTERVAL: Final = 511
-MAV_CMD_REQUEST_MESSAGE: Final = 512
 
 MSG_ID_ATTITUDE: Final = 30
 MSG_ID_LOCAL_POSITION_NED: Final = 32

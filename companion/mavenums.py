@@ -7,6 +7,25 @@ pymavlink's ardupilotmega dialect.
 from __future__ import annotations
 
 import enum
+from typing import Final
+
+# MAV_CMD numbers of the commands the two processes exchange (mission commands: mission.py).
+MAV_CMD_DO_SET_MISSION_CURRENT: Final = 224
+MAV_CMD_MISSION_START: Final = 300
+MAV_CMD_COMPONENT_ARM_DISARM: Final = 400
+MAV_CMD_GET_HOME_POSITION: Final = 410
+MAV_CMD_GET_MESSAGE_INTERVAL: Final = 510
+MAV_CMD_SET_MESSAGE_INTERVAL: Final = 511
+MAV_CMD_REQUEST_MESSAGE: Final = 512
+MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: Final = 520
+MAV_CMD_DO_SET_MODE: Final = 176
+
+# MAV_MODE_FLAG bits of HEARTBEAT.base_mode.
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: Final = 1
+MAV_MODE_FLAG_GUIDED_ENABLED: Final = 8
+MAV_MODE_FLAG_STABILIZE_ENABLED: Final = 16
+MAV_MODE_FLAG_MANUAL_INPUT_ENABLED: Final = 64
+MAV_MODE_FLAG_SAFETY_ARMED: Final = 128
 
 
 class SubMode(enum.IntEnum):

@@ -49,8 +49,6 @@ from companion.errors import LinkError, MissionError
 from companion.geodesy import geodetic_from_ned
 from companion.link import (
     COMPANION_COMPONENT_ID,
-    MAV_CMD_COMPONENT_ARM_DISARM,
-    MAV_CMD_DO_SET_MODE,
     MSG_ID_ATTITUDE,
     MSG_ID_GPS_GLOBAL_ORIGIN,
     MSG_ID_HOME_POSITION,
@@ -83,6 +81,7 @@ from companion.link import (
     source_of,
     statustext_messages,
 )
+from companion.mavenums import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE
 from companion.mcaplog import (
     LogWriter,
     guidance_message,

@@ -58,6 +58,17 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.errors import MissionError
+from companion.mavenums import (
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED as MODE_FLAG_CUSTOM_MODE_ENABLED,
+)
+from companion.mavenums import MAV_MODE_FLAG_GUIDED_ENABLED as MODE_FLAG_GUIDED_ENABLED
+from companion.mavenums import (
+    MAV_MODE_FLAG_MANUAL_INPUT_ENABLED as MODE_FLAG_MANUAL_INPUT_ENABLED,
+)
+from companion.mavenums import MAV_MODE_FLAG_SAFETY_ARMED as MODE_FLAG_SAFETY_ARMED
+from companion.mavenums import (
+    MAV_MODE_FLAG_STABILIZE_ENABLED as MODE_FLAG_STABILIZE_ENABLED,
+)
 from companion.mission import (
     MAX_LAT_E7,
     MAX_LON_E7,
@@ -109,12 +120,6 @@ MAVError = mavlink2.MAVError
 MAV_TYPE_SUBMARINE: Final = 12
 MAV_AUTOPILOT_ARDUPILOTMEGA: Final = 3
 MAVLINK_VERSION: Final = 3
-# MAV_MODE_FLAG
-MODE_FLAG_CUSTOM_MODE_ENABLED: Final = 1
-MODE_FLAG_GUIDED_ENABLED: Final = 8
-MODE_FLAG_STABILIZE_ENABLED: Final = 16
-MODE_FLAG_MANUAL_INPUT_ENABLED: Final = 64
-MODE_FLAG_SAFETY_ARMED: Final = 128
 #: HEARTBEAT.base_mode of ArduSub in any mode, disarmed (81).
 BASE_MODE: Final = (
     MODE_FLAG_CUSTOM_MODE_ENABLED | MODE_FLAG_STABILIZE_ENABLED | MODE_FLAG_MANUAL_INPUT_ENABLED

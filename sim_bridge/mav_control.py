@@ -59,16 +59,16 @@ from companion.mission import (
     GLOBAL_FRAMES,
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_BODY_NED,
+    MAV_FRAME_BODY_OFFSET_NED,
+    MAV_FRAME_LOCAL_NED,
+    MAV_FRAME_LOCAL_OFFSET_NED,
     Mission,
     describe_command,
 )
 from sim_bridge.mav_types import AttitudeTarget, PositionTarget
 from sim_bridge.plant import NO_THRUST, Setpoint
 
-MAV_FRAME_LOCAL_NED: Final = 1
-MAV_FRAME_LOCAL_OFFSET_NED: Final = 7
-MAV_FRAME_BODY_NED: Final = 8
-MAV_FRAME_BODY_OFFSET_NED: Final = 9
 SETPOINT_FRAMES: Final = frozenset(
     {MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED}
 )

@@ -46,6 +46,21 @@ from typing import TYPE_CHECKING, Final
 
 from companion.core.guidance import GuidanceOutput, GuidanceParams, NavSample
 from companion.geodesy import geodetic_from_ned
+from companion.mavenums import MAV_CMD_COMPONENT_ARM_DISARM as CMD_COMPONENT_ARM_DISARM
+from companion.mavenums import MAV_CMD_DO_SET_MISSION_CURRENT as CMD_DO_SET_MISSION_CURRENT
+from companion.mavenums import MAV_CMD_DO_SET_MODE as CMD_DO_SET_MODE
+from companion.mavenums import MAV_CMD_GET_HOME_POSITION as CMD_GET_HOME_POSITION
+from companion.mavenums import MAV_CMD_GET_MESSAGE_INTERVAL as CMD_GET_MESSAGE_INTERVAL
+from companion.mavenums import MAV_CMD_MISSION_START as CMD_MISSION_START
+from companion.mavenums import (
+    MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES as CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+)
+from companion.mavenums import MAV_CMD_REQUEST_MESSAGE as CMD_REQUEST_MESSAGE
+from companion.mavenums import MAV_CMD_SET_MESSAGE_INTERVAL as CMD_SET_MESSAGE_INTERVAL
+from companion.mavenums import (
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED as MODE_FLAG_CUSTOM_MODE_ENABLED,
+)
+from companion.mission import MAV_CMD_DO_CHANGE_SPEED as CMD_DO_CHANGE_SPEED
 from companion.mission import MAV_FRAME_GLOBAL, MissionItem
 from sim_bridge.closedloop import nav_sample, sim_state_message
 from sim_bridge.current import CurrentModel
@@ -115,20 +130,8 @@ if TYPE_CHECKING:  # the scenario loader reads files; the core only needs the ty
     from sim_bridge.scenario import Scenario
 
 # MAV_CMD ids handled here.
-CMD_DO_SET_MODE: Final = 176
-CMD_COMPONENT_ARM_DISARM: Final = 400
-CMD_SET_MESSAGE_INTERVAL: Final = 511
-CMD_GET_MESSAGE_INTERVAL: Final = 510
-CMD_REQUEST_MESSAGE: Final = 512
-CMD_GET_HOME_POSITION: Final = 410
-CMD_REQUEST_AUTOPILOT_CAPABILITIES: Final = 520
-CMD_DO_SET_MISSION_CURRENT: Final = 224
-CMD_MISSION_START: Final = 300
-CMD_DO_CHANGE_SPEED: Final = 178
 #: The SET_MODE message is acknowledged as "command" 11 (its message id), like ArduPilot.
 SET_MODE_MESSAGE_ID: Final = 11
-#: MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: DO_SET_MODE p1 / SET_MODE.base_mode must carry it.
-MODE_FLAG_CUSTOM_MODE_ENABLED: Final = 1
 
 #: Seconds without heartbeats from SYSID_MYGCS before the GCS failsafe (ArduSub: 5 s).
 GCS_FAILSAFE_TIMEOUT_S: Final = 5.0

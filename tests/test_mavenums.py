@@ -29,3 +29,12 @@ def test_values_match_pymavlink(enum_type, prefix: str) -> None:
 def test_ardusub_mode_numbers() -> None:
     for member in SubMode:
         assert mavlink.enums["SUB_MODE"][member.value].name == f"SUB_MODE_{member.name}"
+
+
+def test_command_and_mode_flag_numbers_match_pymavlink() -> None:
+    import companion.mavenums as enums
+
+    names = [n for n in dir(enums) if n.startswith(("MAV_CMD_", "MAV_MODE_FLAG_"))]
+    assert len(names) >= 14
+    for name in names:
+        assert getattr(mavlink, name) == getattr(enums, name), name
