@@ -34,7 +34,7 @@ _SATURATION_RTOL = 1e-6
 def distances_to_polyline(
     north_m: np.ndarray, east_m: np.ndarray, polyline_ne_m: Sequence[Sequence[float]]
 ) -> np.ndarray:
-    """Distance of every point to the polyline (vectorised `geometry.distance_to_polyline`)."""
+    """Distance of every point to the polyline (segments closed; a lone point if one)."""
     pts = np.asarray(polyline_ne_m, dtype=float).reshape(-1, 2)
     if len(pts) == 1:
         single: np.ndarray = np.hypot(north_m - pts[0, 0], east_m - pts[0, 1])

@@ -10,11 +10,9 @@ velocity at the vehicle's heading, heading target = yaw; MAVLINK.md "Setpoints")
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from companion.core.guidance import (
-    FirstLeg,
     GuidanceOutput,
     GuidanceParams,
     GuidanceState,
@@ -169,16 +167,8 @@ class ClosedLoopResult:
     t_engage_s: float
     t_complete_s: float | None
 
-    @property
-    def completed(self) -> bool:
-        return self.t_complete_s is not None
 
-
-def run_closed_loop(
-    cfg: ClosedLoopConfig,
-    *,
-    on_guidance: Callable[[GuidanceOutput], None] | None = None,
-) -> ClosedLoopResult:
+def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     """Run the closed loop from t = 0 (engagement) until completion or `duration_s`.
 
     Each physics step: `plant_step` integrates the vehicle and its (continuous) inner
@@ -215,8 +205,6 @@ def run_closed_loop(
         if k % every == 0:
             g_state, out = guidance_step(gp, path, g_state, nav_sample(t, s, (cn, ce)))
             outputs.append(out)
-            if on_guidance is not None:
-                on_guidance(out)
             setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
             if out.finished and t_complete is None:
                 t_complete = t
@@ -242,7 +230,6 @@ def run_closed_loop(
 __all__ = [
     "ClosedLoopConfig",
     "ClosedLoopResult",
-    "FirstLeg",
     "Setpoint",
     "SimTrace",
     "nav_sample",

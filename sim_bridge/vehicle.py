@@ -172,15 +172,3 @@ def rk4_step(
         v_r_m_s=v0 + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
         r_rad_s=r0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
     )
-
-
-def body_current(
-    yaw_rad: float, current_north_m_s: float, current_east_m_s: float
-) -> tuple[float, float]:
-    """(u_c, v_c): the current in body axes (MODEL.md §1)."""
-    c = math.cos(yaw_rad)
-    s = math.sin(yaw_rad)
-    return (
-        current_north_m_s * c + current_east_m_s * s,
-        -current_north_m_s * s + current_east_m_s * c,
-    )

@@ -60,30 +60,3 @@ class Leg:
         along = dn * self.cos_alpha + de * self.sin_alpha
         cross = -dn * self.sin_alpha + de * self.cos_alpha
         return along, cross
-
-
-def distance_to_segment(
-    north_m: float, east_m: float, a_ne_m: tuple[float, float], b_ne_m: tuple[float, float]
-) -> float:
-    """Euclidean distance from a point to the closed segment a-b (a point if a == b)."""
-    dn = b_ne_m[0] - a_ne_m[0]
-    de = b_ne_m[1] - a_ne_m[1]
-    length_sq = dn * dn + de * de
-    pn = north_m - a_ne_m[0]
-    pe = east_m - a_ne_m[1]
-    if length_sq <= 0.0:
-        return math.hypot(pn, pe)
-    t = min(max((pn * dn + pe * de) / length_sq, 0.0), 1.0)
-    return math.hypot(pn - t * dn, pe - t * de)
-
-
-def distance_to_polyline(
-    north_m: float, east_m: float, polyline_ne_m: tuple[tuple[float, float], ...]
-) -> float:
-    """Distance from a point to a polyline (the metric of ARCHITECTURE.md)."""
-    if len(polyline_ne_m) == 1:
-        return math.hypot(north_m - polyline_ne_m[0][0], east_m - polyline_ne_m[0][1])
-    return min(
-        distance_to_segment(north_m, east_m, polyline_ne_m[i], polyline_ne_m[i + 1])
-        for i in range(len(polyline_ne_m) - 1)
-    )

@@ -69,9 +69,6 @@ class Law(enum.Enum):
         return self not in (Law.ILOS, Law.ALOS)
 
 
-ELOS_FAMILY = (Law.SELOS, Law.SELOS_CONTINUOUS, Law.ELOS, Law.ELOS_LINEAR, Law.ELOS_EXPONENTIAL)
-
-
 class FirstLeg(enum.Enum):
     """Where the first leg starts (ARCHITECTURE.md, `guidance.first_leg_from`)."""
 
