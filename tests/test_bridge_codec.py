@@ -153,6 +153,10 @@ def test_mutated_frames_never_raise() -> None:
                 break
         for d in dec.decode_datagram(bytes(buf)):
             to_event(d.msg)  # decoded mutants (rare) must translate too
+    # the mutants were seen and sorted, and the decoder still decodes a good frame after them
+    assert dec.counters["bad_frames"] + dec.counters["truncated"] > 1000
+    (good,) = dec.decode_datagram(HEARTBEAT)
+    assert good.raw == HEARTBEAT
 
 
 # --- wire -> domain -----------------------------------------------------------------------------

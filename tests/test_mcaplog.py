@@ -559,6 +559,8 @@ def test_write_rejects_what_the_contract_does_not_allow(
 
 def test_run_info_is_open_ended(log: LogWriter) -> None:
     log.write(RUN_INFO_TOPIC, 0, {"anything": "else"})
+    log.close()
+    assert read_log(log.path).topic(RUN_INFO_TOPIC) == [(0, {"anything": "else"})]
 
 
 @pytest.mark.parametrize(
