@@ -289,6 +289,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         }
     )
 
+    if importlib.util.find_spec("distributed") is not None:
+        from sim_bridge.sweep_dask import DaskExecutor
+
+        print("the same 1,000 runs on a local Dask cluster ...", flush=True)
+        dask_dir = out / "paper_1000_dask"
+        (dask_dir / "results.csv").unlink(missing_ok=True)
+        # the cluster's start-up (about 3 s) is part of what a user waits for
+        t0 = time.perf_counter()
+        with DaskExecutor(local_workers=args.workers) as dask:
+            run_sweep(grid, dask_dir, dask)
+        dask_wall = time.perf_counter() - t0
+        figures.append(
+            {
+                "figure": f"the same sweep on a Dask LocalCluster ({args.workers} processes)",
+                "value": dask_wall,
+                "unit": "s wall, cluster start included",
+                "target": "<= 1.10 x the process pool",
+                "baseline": sweep_wall,
+                "ratio": sweep_wall / dask_wall,
+            }
+        )
+
     udp_rows: list[dict[str, Any]] = []
     if not args.skip_udp and importlib.util.find_spec("sim_bridge.bench_udp") is not None:
         print("UDP loop: companion latency and CPU at 20 Hz, real time ...", flush=True)

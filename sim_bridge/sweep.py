@@ -20,11 +20,13 @@ Grid file:
 | repeats | int | copies of every run (for timing sweeps), default 1 |
 
 Executors. `run_sweep` takes any object with `map_unordered(fn, specs) -> iterator of
-results` (the `Executor` protocol). `ProcessExecutor` (local worker processes) and
-`SerialExecutor` ship here; a cluster engine plugs in by implementing the same method, for
-example with Dask distributed: `futures = client.map(fn, specs)` and
-`for f in distributed.as_completed(futures): yield f.result()`. Grids, specs, rows and
-the resume logic do not change.
+results` (the `Executor` protocol). `ProcessExecutor` (local worker processes, the default)
+and `SerialExecutor` ship here, `DaskExecutor` (`sim_bridge/sweep_dask.py`: `--scheduler
+tcp://HOST:PORT` for an existing Dask cluster, `--dask-local N` for a local one) beside it.
+Grids, specs, rows and the resume logic are the same for all of them.
+
+Progress: on a terminal, a tqdm bar on stderr with the rate and the time left; otherwise a
+plain line at every tenth of the runs and at the end.
 """
 
 from __future__ import annotations
@@ -188,7 +190,8 @@ def load_grid(path: str | Path) -> Grid:
     for scenario_file in scenarios:
         if not isinstance(scenario_file, str):
             raise ConfigError(f"{source}: scenarios: expected file names, got {scenario_file!r}")
-        scenario_path = p.parent / scenario_file
+        # absolute, so that workers started elsewhere (a Dask cluster) find the file
+        scenario_path = (p.parent / scenario_file).resolve()
         base = load_scenario(scenario_path)  # fail early, once per file
         has_current = base.current.speed_m_s > 0.0
         has_variation = base.current.varies
@@ -315,7 +318,7 @@ def done_run_ids(csv_path: Path) -> set[str]:
 
 
 class Progress:
-    """A one-line progress bar on stderr."""
+    """Sweep progress on stderr: a tqdm bar on a terminal, plain lines otherwise."""
 
     def __init__(self, total: int, stream: TextIO = sys.stderr) -> None:
         self.total = total
@@ -324,30 +327,37 @@ class Progress:
         self.stream = stream
         self.t0 = time.monotonic()
         self.tty = stream.isatty()
-        self._last = -1.0
+        self._bar: Any = None
+        if self.tty:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, unit="run", file=stream, dynamic_ncols=True)
 
     def update(self, ok: bool) -> None:
         self.done += 1
         self.failed += 0 if ok else 1
-        now = time.monotonic()
-        if not (self.tty and now - self._last > 0.2) and self.done not in (
-            self.total,
-            *range(0, self.total, max(1, self.total // 10)),
-        ):
+        if self._bar is not None:
+            if not ok:
+                self._bar.set_postfix(failed=self.failed, refresh=False)
+            self._bar.update(1)
+            if self.done == self.total:
+                self._bar.close()
             return
-        self._last = now
-        elapsed = now - self.t0
+        if self.done not in (self.total, *range(0, self.total, max(1, self.total // 10))):
+            return
+        elapsed = time.monotonic() - self.t0
         rate = self.done / elapsed if elapsed > 0 else 0.0
         eta = (self.total - self.done) / rate if rate > 0 else 0.0
-        width = 30
-        filled = round(width * self.done / self.total) if self.total else width
         line = (
-            f"[{'#' * filled}{'-' * (width - filled)}] {self.done}/{self.total} runs"
-            f"  {rate:.1f}/s  ETA {eta:.0f} s" + (f"  {self.failed} failed" if self.failed else "")
+            f"{self.done}/{self.total} runs  {rate:.1f}/s  {eta:.0f} s left"
+            + (f"  {self.failed} failed" if self.failed else "")
         )
-        end = "\r" if self.tty and self.done < self.total else "\n"
-        self.stream.write(line + end)
+        self.stream.write(line + "\n")
         self.stream.flush()
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
 
 
 def run_sweep(
@@ -369,11 +379,15 @@ def run_sweep(
         if new_file:
             writer.writerow(COLUMNS)
             fh.flush()
-        for row in executor.map_unordered(run_spec, todo):
-            writer.writerow([_cell(row.get(c)) for c in COLUMNS])
-            fh.flush()
+        try:
+            for row in executor.map_unordered(run_spec, todo):
+                writer.writerow([_cell(row.get(c)) for c in COLUMNS])
+                fh.flush()
+                if bar is not None:
+                    bar.update(not row["error"])
+        finally:
             if bar is not None:
-                bar.update(not row["error"])
+                bar.close()
     return len(todo), len(grid.specs) - len(todo)
 
 
@@ -384,16 +398,29 @@ def read_results(csv_path: Path) -> list[dict[str, str]]:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     grid = load_grid(args.grid)
-    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise ConfigError(f"--workers: expected an integer >= 1, got {workers}")
-    executor: Executor = SerialExecutor() if workers == 1 else ProcessExecutor(workers)
     out = Path(args.out)
-    t0 = time.monotonic()
-    ran, skipped = run_sweep(grid, out, executor, progress=not args.quiet)
+    if args.scheduler is not None or args.dask_local is not None:
+        if args.workers is not None:
+            raise ConfigError("--workers: not with --scheduler or --dask-local")
+        if args.scheduler is not None and args.dask_local is not None:
+            raise ConfigError("--scheduler and --dask-local: give one of them")
+        from sim_bridge.sweep_dask import DaskExecutor
+
+        with DaskExecutor(scheduler=args.scheduler, local_workers=args.dask_local) as dask:
+            where = f"on {dask.description}"
+            t0 = time.monotonic()
+            ran, skipped = run_sweep(grid, out, dask, progress=not args.quiet)
+    else:
+        workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+        if workers < 1:
+            raise ConfigError(f"--workers: expected an integer >= 1, got {workers}")
+        executor: Executor = SerialExecutor() if workers == 1 else ProcessExecutor(workers)
+        where = f"with {workers} workers"
+        t0 = time.monotonic()
+        ran, skipped = run_sweep(grid, out, executor, progress=not args.quiet)
     wall = time.monotonic() - t0
     print(
-        f"{grid.name}: {ran} runs in {wall:.1f} s with {workers} workers"
+        f"{grid.name}: {ran} runs in {wall:.1f} s {where}"
         + (f" ({skipped} already done)" if skipped else "")
         + f"; results in {out / 'results.csv'}"
     )
@@ -405,5 +432,11 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("grid", help="grid YAML file")
     p.add_argument("--out", required=True, metavar="DIR", help="results folder (resumable)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster"
+    )
+    p.add_argument(
+        "--dask-local", type=int, metavar="N", help="run on a local Dask cluster of N processes"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_sweep)
