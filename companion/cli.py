@@ -19,6 +19,7 @@ import argparse
 import json
 import signal
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -58,6 +59,19 @@ def _system_id(text: str) -> int:
 # --- run ----------------------------------------------------------------------------------------
 
 
+def timestamped_log_path(folder: Path, now_s: float | None = None) -> Path:
+    """A new log file in `folder` named by the UTC start time (`companion-20261215T153000Z.mcap`;
+    `-1`, `-2`, ... when a file of that second exists), so a restarted service never
+    overwrites the log of the run before."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(now_s))
+    path = folder / f"companion-{stamp}.mcap"
+    n = 0
+    while path.exists():
+        n += 1
+        path = folder / f"companion-{stamp}-{n}.mcap"
+    return path
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from companion.companion_config import load_companion_config
     from companion.link import COMPANION_COMPONENT_ID, Link
@@ -80,11 +94,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     log = None
+    log_path = args.log if args.log_dir is None else str(timestamped_log_path(Path(args.log_dir)))
     try:
-        if args.log is not None:
-            Path(args.log).parent.mkdir(parents=True, exist_ok=True)
+        if log_path is not None:
+            Path(log_path).parent.mkdir(parents=True, exist_ok=True)
             log = LogWriter(
-                args.log,
+                log_path,
                 metadata={
                     "source": "selos-companion run",
                     "connect": args.connect,
@@ -247,7 +262,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="follow the autopilot's mission with SELOS guidance")
     p.add_argument("--connect", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14551")
     p.add_argument("--config", metavar="FILE.yaml", help="companion configuration")
-    p.add_argument("--log", metavar="RUN.mcap", help="write an MCAP log")
+    logs = p.add_mutually_exclusive_group()
+    logs.add_argument("--log", metavar="RUN.mcap", help="write an MCAP log")
+    logs.add_argument(
+        "--log-dir",
+        metavar="DIR",
+        help="write the MCAP log into DIR, a new file named by the start time (for services)",
+    )
     p.add_argument(
         "--engage", action="store_true", help="request GUIDED and arm (once per autopilot boot)"
     )

@@ -28,7 +28,7 @@ TEXT_SUFFIXES = {".py", ".md", ".yaml", ".yml", ".toml", ".plan", ".waypoints", 
 DOC_NAME = re.compile(r"(?<![\w/.-])([A-Z][A-Z_]+\.md)\b")
 #: Paths into the repository's own top-level folders.
 REPO_PATH = re.compile(
-    r"(?<![\w./-])((?:companion|sim_bridge|missions|tests|docs|\.ci)/[\w./-]*\w)"
+    r"(?<![\w./-])((?:companion|sim_bridge|missions|tests|docs|deploy|\.ci)/[\w./-]*\w)"
 )
 MD_LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
 #: Paths relative to the file that holds them (`../paper.yaml` in a grid, `../shared/...`).
