@@ -10,7 +10,8 @@
 Exit codes (ARCHITECTURE.md): 0 success, 2 bad input (file, option, config, a mission the
 vehicle refuses), 1 runtime failure (no autopilot, a transfer that times out), 130 if
 interrupted during upload/download. `run` stops cleanly on SIGINT / SIGTERM (exit 0).
-Only this module maps exceptions to exit codes.
+`companion.cliutil.run_main` maps exceptions to exit codes (one place, shared with
+`selos-bridge`).
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from companion.errors import LinkError, MissionError, SelosError
+from companion.cliutil import Parser, run_main
+from companion.errors import LinkError, MissionError
 
 PROG = "selos-companion"
 SIGNING_HELP = "MAVLink 2 signing: 64 hex digits, or a passphrase (SHA-256)"
@@ -241,7 +243,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    parser = Parser(prog=PROG, description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("run", help="follow the autopilot's mission with SELOS guidance")
@@ -292,22 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        code: int = args.func(args)
-    except SelosError as exc:
-        # ConfigError, MissionError, LogError are ValueErrors: bad input. LinkError: runtime.
-        _err(f"error: {exc}")
-        return 2 if isinstance(exc, ValueError) else 1
-    except OSError as exc:
-        # a file the user named (a log or output path) that cannot be written: bad input
-        where = f"{exc.filename}: " if exc.filename else ""
-        _err(f"error: {where}{exc.strerror or exc}")
-        return 2 if exc.filename else 1
-    except KeyboardInterrupt:
-        return 130
-    return code
+    return run_main(PROG, build_parser, argv)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """`selos-bridge`: offline simulation, the paper's figures, and the SITL vehicle.
 
 Exit codes (ARCHITECTURE.md): 0 success, 2 bad input (one line naming the file and key),
-1 runtime failure. Only this module maps exceptions to exit codes.
+1 runtime failure; `companion.cliutil.run_main` maps exceptions to them (one place, shared
+with `selos-companion`).
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from companion.cliutil import Parser, run_main
 from companion.core.guidance import Law
-from companion.errors import ConfigError, MissionError, SelosError
 
 PROG = "selos-bridge"
 
@@ -69,7 +70,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    parser = Parser(prog=PROG, description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("simulate", help="offline closed loop, faster than real time")
@@ -92,19 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        code: int = args.func(args)
-    except (ConfigError, MissionError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except SelosError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 130
-    return code
+    return run_main(PROG, build_parser, argv)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.config import build, load_yaml
-from companion.core.guidance import GuidanceParams
+from companion.core.guidance import GuidanceParams, build_path
 from companion.errors import ConfigError, MissionError
 from sim_bridge.autopilot import AutopilotGains
 from sim_bridge.closedloop import ClosedLoopConfig
@@ -266,6 +266,27 @@ def _waypoints_from_mission(
     )
 
 
+def _check_path(
+    waypoints: Waypoints,
+    guidance: GuidanceParams,
+    initial: InitialSection,
+    key: str,
+    source: str,
+) -> None:
+    """The guidance core's own check that the waypoints form a path under these options
+    (`first_leg_from: first_waypoint` needs two), made here so that it names the file."""
+    try:
+        build_path(
+            waypoints.points_ne_m,
+            first_leg_from=guidance.first_leg_from,
+            vehicle_ne_m=(initial.north_m, initial.east_m),
+            acceptance_radii_m=waypoints.acceptance_radii_m,
+            speeds_m_s=waypoints.speeds_m_s,
+        )
+    except ValueError as exc:
+        raise ConfigError(f"{source}: {key}: {exc}") from None
+
+
 def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], source: str) -> None:
     """Set dotted keys (`guidance.r_min_m`, `current.direction_deg`, `duration_s`) in the
     scenario's raw data before validation, so overridden values are checked like the file's.
@@ -345,6 +366,8 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
         or not (0 < duration <= 1e6)
     ):
         raise ConfigError(f"{source}: duration_s: expected a number in (0, 1e6], got {duration!r}")
+    _check_path(waypoints, guidance, initial, "waypoints_ned_m" if "waypoints_ned_m" in data
+                else "mission", source)  # fmt: skip
     return Scenario(
         name=name,
         source=p,

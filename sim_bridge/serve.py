@@ -589,14 +589,15 @@ def run_serve(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """`python -m sim_bridge.serve ...` (the same options as `selos-bridge serve`)."""
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
-    configure_parser(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run_serve(args)
-    except ConfigError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+    from companion.cliutil import Parser, run_main
+
+    def build() -> argparse.ArgumentParser:
+        parser = Parser(prog=PROG, description=__doc__.splitlines()[0])
+        configure_parser(parser)
+        parser.set_defaults(func=run_serve)
+        return parser
+
+    return run_main(PROG, build, argv)
 
 
 if __name__ == "__main__":

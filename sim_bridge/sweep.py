@@ -400,10 +400,22 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 1 <= value <= 1024:
+        raise argparse.ArgumentTypeError(f"expected an integer in 1..1024, got {value}")
+    return value
+
+
 def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser("sweep", help="run a grid of offline scenarios in parallel")
     p.add_argument("grid", help="grid YAML file")
     p.add_argument("--out", required=True, metavar="DIR", help="results folder (resumable)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
+    p.add_argument(
+        "--workers", type=_workers, default=None, help="worker processes (default: cores)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)
