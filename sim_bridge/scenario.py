@@ -220,6 +220,7 @@ def _load_vehicle(spec: Any, base_dir: Path, source: str) -> tuple[str, dict[str
         )
     vf = build(VehicleFile, load_yaml(path), where="", source=str(path))
     values = {f.name: getattr(vf, f.name) for f in dataclasses.fields(VehicleParams)}
+    build(VehicleParams, values, where="", source=str(path))  # the file's own ranges
     return vf.name, values
 
 
@@ -252,10 +253,13 @@ def _waypoints_from_mission(
         raise ConfigError(f"{source}: mission: expected a file path")
     path = base_dir / spec
     try:
-        mission = read_mission(path)
-        legs, warnings = waypoints_ned_from_mission(mission, origin.lat_deg, origin.lon_deg)
+        mission = read_mission(path)  # its errors name the file and line
     except MissionError as exc:
         raise ConfigError(f"{source}: mission: {exc}") from None
+    try:
+        legs, warnings = waypoints_ned_from_mission(mission, origin.lat_deg, origin.lon_deg)
+    except MissionError as exc:
+        raise ConfigError(f"{source}: mission: {path}: {exc}") from None
     if not legs:
         raise ConfigError(f"{source}: mission: {path} has no waypoints")
     return Waypoints(
