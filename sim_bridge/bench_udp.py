@@ -61,9 +61,13 @@ def _baseline_cycle_s(samples: int = 2000) -> float:
         sink.close()
 
 
-def bridge_speedup(requested: float = 20.0, wall_s: float = 6.0) -> float:
+def bridge_speedup(requested: float = 20.0, wall_s: float = 6.0, setpoint_hz: float = 0.0) -> float:
     """The vehicle time / wall time a `serve --speedup X` achieves, from time_boot_ms as a
-    ground station sees it (median-free: first and last ATTITUDE over `wall_s`)."""
+    ground station sees it (median-free: first and last ATTITUDE over `wall_s`).
+
+    With `setpoint_hz` > 0 the client also puts the vehicle in GUIDED, arms it and streams
+    velocity setpoints at that wall rate (what `tests/test_bridge_integration.py` checks
+    for correctness under load; the rate it achieves is measured here, not there)."""
     import subprocess
     import sys
 
@@ -86,13 +90,31 @@ def bridge_speedup(requested: float = 20.0, wall_s: float = 6.0) -> float:
             first = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
         if first is None:
             raise RuntimeError("the bridge did not answer")
+        if setpoint_hz > 0:
+            gcs.mav.command_long_send(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0)  # GUIDED
+            gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # arm
+            first = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=5.0) or first
         t0 = time.monotonic()
         last = first
+        beat = t0
+        n = 0
         while time.monotonic() - t0 < wall_s:
-            msg = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
-            if msg is not None:
-                last = msg
-            gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
+            if setpoint_hz > 0:
+                gcs.mav.set_position_target_local_ned_send(
+                    0, 1, 1, 1, 2503, 0, 0, 0, 0.8, 0, 0, 0, 0, 0, 0.3, 0
+                )
+                n += 1
+                while (msg := gcs.recv_match(blocking=False)) is not None:
+                    if msg.get_type() == "ATTITUDE":
+                        last = msg
+                time.sleep(max(0.0, t0 + n / setpoint_hz - time.monotonic()))
+            else:
+                msg = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
+                if msg is not None:
+                    last = msg
+            if time.monotonic() - beat >= 0.5:
+                gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
+                beat = time.monotonic()
         wall = time.monotonic() - t0
         return float((last.time_boot_ms - first.time_boot_ms) / 1000.0 / wall)
     finally:
@@ -117,6 +139,7 @@ def udp_figures(out_dir: Path) -> list[dict[str, Any]]:
     cpu = float(final["cpu_percent"])
     completed = bool((result.metrics or {}).get("completed"))
     achieved = bridge_speedup(20.0)
+    loaded = bridge_speedup(20.0, setpoint_hz=200.0)
     return [
         {
             "figure": "bridge --speedup 20, achieved",
@@ -125,6 +148,14 @@ def udp_figures(out_dir: Path) -> list[dict[str, Any]]:
             "target": ">= 20x",
             "baseline": 20.0,
             "ratio": 20.0 / achieved,
+        },
+        {
+            "figure": "bridge --speedup 20 in GUIDED, 200 Hz (wall) of setpoints",
+            "value": loaded,
+            "unit": "x (vehicle time / wall time, from time_boot_ms)",
+            "target": ">= 19x (within 5 %)",
+            "baseline": 20.0,
+            "ratio": 20.0 / loaded,
         },
         {
             "figure": "companion latency at 20 Hz, real time (median)",

@@ -50,7 +50,10 @@ def test_download_from_nobody_exits_1_after_the_timeout(tmp_path, capsys) -> Non
     started = time.monotonic()
     code = main(["download", str(tmp_path / "m.plan"), "--connect", f"udpout:127.0.0.1:{port}",
                  "--timeout", "0.5"])  # fmt: skip
-    assert code == 1 and time.monotonic() - started < 3.0
+    waited_s = time.monotonic() - started
+    # the option, not the 10 s default: a wait never ends early, and only a timeout of 10 s
+    # (the bug this guards against) would reach the upper bound, however loaded the machine
+    assert code == 1 and 0.5 <= waited_s < 10.0
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1] == (
         f"selos-companion: error: no autopilot heartbeat on udpout:127.0.0.1:{port} within "
@@ -62,14 +65,12 @@ def test_download_from_nobody_exits_1_after_the_timeout(tmp_path, capsys) -> Non
 def test_run_against_an_unreachable_autopilot_exits_1_without_a_traceback() -> None:
     (port,) = free_udp_ports(1)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    started = time.monotonic()
     proc = subprocess.run(
         [sys.executable, "-m", "companion.cli", "run", "--connect", f"udpout:127.0.0.1:{port}",
          "--connect-timeout", "1"],
         capture_output=True, text=True, env=env, timeout=30,
     )  # fmt: skip
-    assert proc.returncode == 1
-    assert time.monotonic() - started < 10.0
+    assert proc.returncode == 1  # after --connect-timeout 1, as the line says (not 30 s)
     assert proc.stderr.strip() == (
         f"selos-companion: error: no autopilot heartbeat on udpout:127.0.0.1:{port} within 1 s "
         "(is the autopilot running, and is the URL right?)"

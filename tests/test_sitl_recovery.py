@@ -102,6 +102,8 @@ class Sitl:
         gcs_port, self.companion_port = free_udp_ports(2)
         self.gcs_port = gcs_port
         self.gcs = mav.Link(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
+        self.vehicle_s = 0.0  # the bridge's clock, as last heard on the ground station's link
+        self.acks: list[Any] = []
         self.relay = Relay(self.companion_port) if relay else None
         self.companion = self._spawn(
             "companion",
@@ -135,17 +137,43 @@ class Sitl:
     def stop_bridge(self) -> None:
         assert self.bridge.stop() == 0
 
+    def drain(self, timeout_s: float = 0.0) -> None:
+        """Read everything waiting on the ground station's socket (at 20x the bridge's
+        telemetry fills a kernel buffer in about a second of wall time, after which it
+        drops what comes next, a COMMAND_ACK included): keep the vehicle clock and the
+        acknowledgements."""
+        for msg, _ in self.gcs.poll(timeout_s):
+            if msg.get_srcSystem() != 1 or msg.get_srcComponent() != 1:
+                continue
+            if hasattr(msg, "time_boot_ms"):
+                self.vehicle_s = msg.time_boot_ms / 1000.0
+            if msg.get_type() == "COMMAND_ACK":
+                self.acks.append(msg)
+
     def until(self, predicate: Callable[[dict[str, Any]], bool]) -> dict[str, Any]:
-        """The first companion status for which `predicate` holds (fails at the deadline)."""
+        """The first companion status for which `predicate` holds (fails at the deadline);
+        the ground station's socket is read all the while."""
         while True:
             remaining = self.deadline - time.monotonic()
             assert remaining > 0, "out of time"
-            line = self.companion.wait_line(lambda s: status(s) is not None, remaining)
-            assert line is not None, self.companion.last_error()
+            self.drain()
+            line = self.companion.wait_line(lambda s: status(s) is not None, min(remaining, 0.05))
+            if line is None:
+                assert self.companion.popen.poll() is None, self.companion.last_error()
+                continue
             st = status(line)
             assert st is not None
             if predicate(st):
                 return st
+
+    def wait_vehicle_time(self, seconds: float) -> None:
+        """Let `seconds` of the vehicle's clock (time_boot_ms on the ground station's link)
+        pass, however fast the loaded machine lets the bridge run."""
+        self.drain()
+        start = self.vehicle_s
+        while self.vehicle_s < start + seconds:
+            assert time.monotonic() < self.deadline, "out of time"
+            self.drain(0.05)
 
     def upload(self, mission: Mission) -> None:
         # a udpin link answers whoever spoke last: hear the bridge first
@@ -153,13 +181,19 @@ class Sitl:
         run_transfer(self.gcs, MissionUpload(mission, own=(255, 190), target=(1, 1)))
 
     def command(self, command: mav.Command) -> int:
-        """Send a COMMAND_LONG as the ground station; the COMMAND_ACK's result."""
-        self.gcs.send(command.message(1, 1, 0))
+        """Send a COMMAND_LONG as the ground station (resent after 1 s without an answer, as a
+        ground station does); the COMMAND_ACK's result."""
+        self.drain()
+        self.acks.clear()
         end = time.monotonic() + 5.0
         while time.monotonic() < end:
-            for msg, _ in self.gcs.poll(0.05):
-                if msg.get_type() == "COMMAND_ACK" and msg.command == command.command:
-                    return int(msg.result)
+            self.gcs.send(command.message(1, 1, 0))
+            resend = time.monotonic() + 1.0
+            while time.monotonic() < min(resend, end):
+                self.drain(0.05)
+                for ack in self.acks:
+                    if ack.command == command.command:
+                        return int(ack.result)
         raise AssertionError(f"no COMMAND_ACK for {command.label}")
 
     def finish(self) -> None:
@@ -228,7 +262,7 @@ def test_pilot_takeover_stops_setpoints_and_return_to_guided_resumes(sitl) -> No
     s.until(lambda st: wp(st, 2) and st["phase"] == "engaged")
     assert s.command(mav.set_mode(mav.SubMode.MANUAL)) == 0
     s.until(lambda st: st["phase"] == "suspended")
-    time.sleep(0.3)  # 6 s of vehicle time under the pilot
+    s.wait_vehicle_time(6.0)  # under the pilot
     assert s.command(mav.set_mode(mav.SubMode.GUIDED)) == 0
     s.until(complete)
     s.finish()
@@ -290,7 +324,7 @@ def test_a_telemetry_pause_stops_the_setpoints_and_the_vehicle(sitl) -> None:
     assert s.relay is not None
     s.relay.paused.set()
     s.until(lambda st: st.get("stale") is True)
-    time.sleep(0.4)  # about 10 s of vehicle time in all: well past the 3 s setpoint timeout
+    s.wait_vehicle_time(8.0)  # with the stale detection, about 10 s: past the 3 s timeout
     s.relay.paused.clear()
     s.until(lambda st: st.get("stale") is False and st["phase"] == "engaged")
     s.until(complete)
@@ -356,7 +390,7 @@ def test_a_mission_with_an_unsupported_navigation_command_is_refused(sitl) -> No
         "no mission to follow: refused: mission: item 3: navigation command 17 "
         "(NAV_LOITER_UNLIM) is not supported, only NAV_WAYPOINT (16)"
     )
-    time.sleep(0.3)
+    s.wait_vehicle_time(6.0)  # time for a setpoint or a mode request, if there were one
     s.finish()
     frames_in = raw_frames(s.tmp / "bridge1.mcap", "in")
     from_companion = [m for _, m in frames_in if m.get_srcComponent() == 191]
