@@ -275,6 +275,9 @@ class MissionServer:
         return Reply(peer, MissionAckOut(result, mission_type, mission_id))
 
     def _store(self, mission_type: MissionType, items: tuple[MissionItem, ...]) -> None:
+        # whatever is stored now, a resent last item of an earlier upload no longer
+        # describes it: it must not be ACCEPTED again with that upload's id
+        self._completed = None
         self._stores[mission_type] = items
         self._ids[mission_type] = mission_checksum(items)
         if mission_type is MissionType.MISSION:

@@ -10,7 +10,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
 from companion.mission import Mission, MissionItem
@@ -378,17 +378,23 @@ _PEERS = st.sampled_from([GCS, OTHER])
 
 
 @st.composite
-def _events(draw: st.DrawFn, paper: Mission) -> tuple[object, Peer, float]:
+def _events(
+    draw: st.DrawFn, paper: Mission, next_seq: dict[Peer, int]
+) -> tuple[object, Peer, float]:
+    """One event. Items mostly carry the sequence number the peer's upload is at
+    (`next_seq`), so that uploads from either client do complete, interleaved with
+    stray, duplicate and out-of-order ones."""
     items = paper.all_items()
-    kind = draw(st.integers(0, 6))
+    kind = draw(st.integers(0, 10))
     peer = draw(_PEERS)
-    dt = draw(st.sampled_from([0.0, 0.3, 1.2, 9.0]))
+    dt = draw(st.sampled_from([0.0, 0.0, 0.0, 0.3, 0.3, 1.2, 9.0]))
     if kind == 0:
-        return MissionCount(draw(st.integers(0, 8)), draw(st.sampled_from([0, 0, 1, 9]))), peer, dt
-    if kind in (1, 2):
+        mission_type = draw(st.sampled_from([0, 0, 0, 1, 9]))
+        return MissionCount(draw(st.integers(0, 6)), mission_type), peer, dt
+    if kind in (1, 2, 7, 8, 9, 10):
         item = draw(st.sampled_from(items))
-        seq = draw(st.integers(0, 8))
-        return item_event(replace(item, seq=seq), int_form=kind == 1), peer, dt
+        seq = draw(st.one_of(st.just(next_seq[peer]), st.just(next_seq[peer]), st.integers(0, 8)))
+        return item_event(replace(item, seq=seq), int_form=kind != 2), peer, dt
     if kind == 3:
         return MissionRequest(draw(st.integers(0, 8)), 0, draw(st.booleans())), peer, dt
     if kind == 4:
@@ -398,36 +404,79 @@ def _events(draw: st.DrawFn, paper: Mission) -> tuple[object, Peer, float]:
     return "poll", peer, dt
 
 
+def _content(item: MissionItem) -> tuple[object, ...]:
+    """What a client means by an item (the vehicle renumbers and sets `current` itself)."""
+    return (item.frame, item.command, item.autocontinue, item.param1, item.param2, item.param3,
+            item.param4, item.x, item.y, item.z)  # fmt: skip
+
+
+class _Client:
+    """What one client has sent in its current mission upload: the items the protocol
+    takes, one per sequence number in order (a duplicate or a wrong sequence number is
+    not taken; a new MISSION_COUNT starts over)."""
+
+    def __init__(self) -> None:
+        self.count: int | None = None
+        self.taken: list[MissionItem] = []
+
+    def on_count(self, count: int) -> None:
+        self.count, self.taken = count, []
+
+    def on_item(self, item: MissionItem) -> None:
+        if self.count is not None and item.seq == len(self.taken) < self.count:
+            self.taken.append(item)
+
+    def mission(self) -> list[tuple[object, ...]]:
+        """The mission this client uploaded, home (item 0) left out as the vehicle does."""
+        assert self.count is not None and len(self.taken) == self.count, "ACCEPTED too early"
+        return [_content(i) for i in self.taken[1:]]
+
+
 @settings(max_examples=200, deadline=None)
 @given(data=st.data())
 def test_random_traffic_never_corrupts_the_stored_mission(data: st.DataObject) -> None:
     # GIVEN a stored mission and arbitrary protocol traffic from two clients (wrong sequence
     # numbers, stray items, restarts, cancellations, timeouts), THEN the stored mission is at
-    # every moment either the previous one or exactly what one client completely uploaded,
-    # and its id always matches its content.
+    # every moment either the previous one or, from the moment the vehicle answers a client
+    # ACCEPTED, exactly the items that client sent in that upload; its id always matches
+    # its content, and the ACCEPTED carries that id.
     paper = read_mission(PAPER)
     server = MissionServer(home_item(*ORIGIN))
     upload(server, paper.all_items())
     now = 0.0
-    accepted: list[tuple[MissionItem, ...]] = [paper.items]
-    sent: dict[Peer, list[MissionItem]] = {GCS: [], OTHER: []}
+    expected = [_content(i) for i in paper.items]
+    clients = {GCS: _Client(), OTHER: _Client()}
+    uploads = {GCS: 0, OTHER: 0}
+    clients[GCS].on_count(len(paper.all_items()))  # the upload above
+    for item in paper.all_items():
+        clients[GCS].on_item(item)
     for _ in range(data.draw(st.integers(1, 40))):
-        event, peer, dt = data.draw(_events(paper))
+        event, peer, dt = data.draw(
+            _events(paper, {p: len(c.taken) for p, c in clients.items()})
+        )
         now += dt
         if event == "poll":
-            server.poll(now)
+            replies = server.poll(now)
         else:
-            if isinstance(event, MissionCount):
-                sent[peer] = []
+            if isinstance(event, MissionCount) and event.mission_type == 0:
+                clients[peer].on_count(event.count)
             if isinstance(event, MissionItemIn) and event.item is not None:
-                sent[peer].append(event.item)
+                clients[peer].on_item(event.item)
             replies = server.handle(event, peer, now)  # type: ignore[arg-type]
-            if any(
-                isinstance(r.body, MissionAckOut) and r.body.result is MissionResult.ACCEPTED
-                for r in replies
+        for r in replies:
+            body = r.body
+            if (
+                isinstance(body, MissionAckOut)
+                and body.result is MissionResult.ACCEPTED
+                and body.mission_type == 0
             ):
-                accepted.append(server.mission.items)
+                expected = clients[r.to].mission()
+                uploads[r.to] += bool(expected)
+                assert body.mission_id in (None, 0, server.mission_id())
         stored = server.mission.items
-        assert stored in accepted
+        assert [_content(i) for i in stored] == expected
         assert server.mission_id() == mission_checksum(stored)
         assert all(item.seq == i for i, item in enumerate(server.items(MissionType.MISSION)))
+    # steer the search towards traffic that completes uploads (about a quarter of the
+    # examples complete one of more than a home item from either client)
+    target(float(sum(uploads.values())), label="completed uploads")
