@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main
-from companion.mcaplog import LogWriter, path_message, pose_message
+from companion.mcaplog import LogWriter, path_message, pose_message, read_log
 from companion.report import compute, load_runs, make_report
 from sim_bridge.offline import simulate, write_log
 from sim_bridge.scenario import load_scenario
@@ -79,13 +79,21 @@ def test_a_new_mission_is_measured_from_its_engagement(tmp_path) -> None:
     assert segments == 2 and metrics["mission_time_s"] == pytest.approx(5.0)
 
 
-def test_a_log_without_guidance_has_figures_but_no_metrics(tmp_path) -> None:
-    path = tmp_path / "b.mcap"
-    with LogWriter(path) as log:
-        log.write("/mission/path", 0, path_message([[0, 0], [10, 0]]))
-        log.write("/vehicle/pose", 0, pose_message(0.0, 0.0, 0.0, 0.0, 0.0))
-    report = make_report([path], tmp_path, figures=False)
+def test_a_log_without_guidance_has_figures_but_no_metrics(offline_log, tmp_path) -> None:
+    # what a bridge logs of a GUIDED run: ground truth, the path, the pose, no guidance (the
+    # offline run's log without its /guidance/state)
+    run = read_log(offline_log[0])
+    path = tmp_path / "bridge.mcap"
+    with LogWriter(path, metadata={"source": "test"}) as log:
+        for topic in ("/run/info", "/mission/path", "/sim/state", "/vehicle/pose"):
+            for t_ns, msg in run.topic(topic):
+                log.write(topic, t_ns, msg)
+    report = make_report([path], tmp_path / "out")
     assert report.metrics is None and "no /guidance/state" in (report.problem or "")
+    assert report.metrics_path is None and not (tmp_path / "out" / "metrics.json").exists()
+    names = sorted(p.name for p in report.figures)
+    assert names == ["cross_track.png", "heading.png", "inputs.png", "speeds.png", "track.png"]
+    assert all(p.stat().st_size > 10_000 for p in report.figures)
 
 
 def test_cli_report_prints_json_metrics(offline_log, tmp_path, capsys) -> None:
