@@ -1,22 +1,27 @@
-"""companion.runner against an in-process fake ArduSub: deterministic, no sockets.
+"""companion.runner against the bridge's simulated ArduSub in-process: deterministic, no sockets.
 
-The fake autopilot speaks real MAVLink frames (packed and parsed by pymavlink), tracks
-velocity setpoints perfectly, and keeps its own boot clock; the tests advance it and the
-companion's wall clock together, 50 ms per step (real time), and break it on purpose:
-pilot takeover, autopilot restart, telemetry pause, new mission, unusable mission,
-nobody there.
+The vehicle is `sim_bridge.mav_vehicle.VehicleCore`, the one `selos-bridge serve` runs (modes,
+arming, GUIDED with its timeouts, the mission protocol, telemetry rates, the Girona 500's
+dynamics in the paper's current), behind `sim_bridge.loopback.LoopbackLink`: real MAVLink 2
+frames both ways, on a clock the test advances. Each step runs 50 ms of vehicle time and
+moves the companion's wall clock by as much; then the tests break things on purpose:
+pilot takeover, autopilot restart, telemetry pause, new mission, cleared mission, unusable
+mission, GUIDED refused (no position estimate yet), arming refused, nobody there.
+
+Faults the bridge's vehicle cannot produce are injected into the link, each saying why: a
+refused arm (the simulated vehicle always arms), a new EKF origin (its origin is the
+scenario's), a NaN position (it never sends one).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import struct
-from collections import deque
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from pymavlink.generator import mavcrc
 
 from companion import link as mav
 from companion.companion_config import CompanionConfig
@@ -25,10 +30,21 @@ from companion.errors import LinkError
 from companion.geodesy import geodetic_from_ned
 from companion.mission import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
 from companion.runner import Runner
+from sim_bridge.loopback import LoopbackLink
+from sim_bridge.mav_types import SubMode
+from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
+from sim_bridge.scenario import Scenario, load_scenario
 
+ROOT = Path(__file__).resolve().parent.parent
 LAT0, LON0 = 41.9794, 2.8214
 PAPER_NE = [(10.0, 5.0), (14.0, 22.0), (21.0, 22.0), (26.0, 8.0), (32.0, 17.5)]
-STEP_MS = 50
+STEP_S = 0.05
+MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_MISSION_CURRENT = 30, 32, 42
+
+
+@pytest.fixture(scope="module")
+def paper_scenario() -> Scenario:
+    return load_scenario(ROOT / "missions" / "paper.yaml")
 
 
 def make_mission(points=PAPER_NE, loiter_at: int | None = None) -> Mission:
@@ -43,139 +59,6 @@ def make_mission(points=PAPER_NE, loiter_at: int | None = None) -> Mission:
     return Mission(home=home, items=tuple(items))
 
 
-def parse(frame: bytes):
-    msgs = mavlink.MAVLink(None).parse_buffer(bytearray(frame))
-    assert msgs is not None and len(msgs) == 1
-    return msgs[0]
-
-
-class FakeAutopilot:
-    """Enough of ArduSub for the companion (MAVLINK.md), with a perfect velocity loop."""
-
-    def __init__(self, mission: Mission | None = None, *, mission_id: int = 1234) -> None:
-        self.enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-        self.mission = mission
-        self.mission_id = mission_id
-        self.outbox: deque = deque()
-        self.paused = False
-        self.gps_origin = True
-        self.received: list = []
-        self.setpoints: list[tuple[int, object]] = []
-        self.set_current: list[int] = []
-        self.boot()
-
-    def boot(self) -> None:
-        self.boot_ms = 0
-        self.mode = mav.SubMode.MANUAL
-        self.armed = False
-        self.intervals: dict[int, int] = {}
-        self.north, self.east, self.yaw = 4.0, 5.0, 0.0
-        self.target = None
-        self.target_ms = -10_000
-
-    # -- from the companion
-    def receive(self, msg) -> None:
-        if self.paused:
-            return
-        self.received.append(msg)
-        kind = msg.get_type()
-        items = self.mission.all_items() if self.mission else ()
-        if kind == "COMMAND_LONG":
-            result = 0
-            if msg.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
-                self.intervals[int(msg.param1)] = int(msg.param2)
-            elif msg.command == mav.MAV_CMD_REQUEST_MESSAGE:
-                if int(msg.param1) == 49 and self.gps_origin:
-                    self.send(mavlink.MAVLink_gps_global_origin_message(419_794_000, 28_214_000, 0))
-                elif int(msg.param1) == 242:
-                    self.send(mavlink.MAVLink_home_position_message(
-                        419_794_000, 28_214_000, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0))  # fmt: skip
-                elif int(msg.param1) == 49:
-                    result = 4  # FAILED: no origin
-            elif msg.command == mav.MAV_CMD_DO_SET_MODE:
-                self.mode = int(msg.param2)
-            elif msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
-                self.armed = msg.param1 > 0.5
-            self.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, 1, 191))
-        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
-            self.setpoints.append((self.boot_ms, msg))
-            if self.mode == mav.SubMode.GUIDED and self.armed:
-                self.target, self.target_ms = msg, self.boot_ms
-        elif kind == "MISSION_REQUEST_LIST":
-            self.send(mavlink.MAVLink_mission_count_message(1, 191, len(items), 0))
-        elif kind == "MISSION_REQUEST_INT":
-            self.send(mav.mission_item_int_message(1, 191, items[msg.seq]))
-        elif kind == "MISSION_SET_CURRENT":
-            self.set_current.append(msg.seq)
-
-    def send(self, msg) -> None:
-        if not self.paused:
-            self.outbox.append(parse(msg.pack(self.enc)))
-
-    def mission_current(self) -> None:
-        # total = UINT16_MAX when there is no mission (MAVLink MISSION_CURRENT)
-        total = len(self.mission.all_items()) if self.mission and self.mission.items else 0xFFFF
-        payload = struct.pack("<HHBBI", 1, total, 0, 0, self.mission_id)
-        header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, self.enc.seq, 1, 1, 42, 0)
-        crc = mavcrc.x25crc(header[1:] + payload)
-        crc.accumulate([mavlink.MAVLink_mission_current_message.crc_extra])
-        self.enc.seq = (self.enc.seq + 1) % 256
-        if not self.paused:
-            self.outbox.append(parse(header + payload + struct.pack("<H", crc.crc)))
-
-    # -- the vehicle's time
-    def advance(self) -> None:
-        self.boot_ms += STEP_MS
-        dt = STEP_MS / 1000.0
-        tgt = self.target
-        if tgt is not None and self.boot_ms - self.target_ms <= 3000 and self.mode == 4:
-            self.north += tgt.vx * dt
-            self.east += tgt.vy * dt
-            self.yaw = tgt.yaw
-            vn, ve = tgt.vx, tgt.vy
-        else:
-            vn = ve = 0.0
-        t = self.boot_ms
-        if t % 1000 == 0:
-            base = 81 + (8 if self.mode == 4 else 0) + (128 if self.armed else 0)
-            self.send(mavlink.MAVLink_heartbeat_message(12, 3, base, self.mode, 4, 3))
-        if t % 500 == 0:
-            self.mission_current()
-        for msg_id, default_ms in ((30, 100), (32, 300)):  # ATTITUDE first, like the bridge
-            interval_ms = self.intervals.get(msg_id, default_ms * 1000) // 1000
-            if t % max(interval_ms, STEP_MS) == 0:
-                if msg_id == 30:
-                    self.send(mavlink.MAVLink_attitude_message(t, 0, 0, self.yaw, 0, 0, 0))
-                else:
-                    self.send(mavlink.MAVLink_local_position_ned_message(
-                        t, self.north, self.east, 0.0, vn, ve, 0.0))  # fmt: skip
-
-
-class FakeLink:
-    url = "fake:autopilot"
-
-    def __init__(self, ap: FakeAutopilot) -> None:
-        self.ap = ap
-        self.bad_frames = 0
-        self._src = 1
-
-    @property
-    def source_system(self) -> int:
-        return self._src
-
-    def set_source_system(self, sysid: int) -> None:
-        self._src = sysid
-
-    def send(self, msg) -> None:
-        self.ap.receive(
-            parse(msg.pack(mavlink.MAVLink(None, srcSystem=self._src, srcComponent=191)))
-        )
-
-    def poll(self, timeout_s: float):
-        while self.ap.outbox:
-            yield self.ap.outbox.popleft(), 0.0
-
-
 class Clock:
     def __init__(self) -> None:
         self.t = 100.0
@@ -184,162 +67,309 @@ class Clock:
         return self.t
 
 
-class World:
-    """The fake autopilot, the companion, their clocks, and what the companion said."""
+class RefusingArm(LoopbackLink):
+    """A fake in front of the real vehicle, because the bridge's vehicle always arms: while
+    `refuse` is set, COMMAND_LONG ARM is answered FAILED (as ArduSub answers a failed
+    pre-arm check) and never reaches the vehicle."""
 
-    def __init__(self, mission=None, *, engage=True, config=None, **ap_kwargs) -> None:
-        self.ap = FakeAutopilot(make_mission() if mission is None else mission, **ap_kwargs)
+    refuse = True
+
+    def send(self, msg) -> None:
+        if (
+            self.refuse
+            and msg.get_type() == "COMMAND_LONG"
+            and msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM
+        ):
+            self.received.append((self.vehicle.t_s, msg))
+            self.inject(mavlink.MAVLink_command_ack_message(msg.command, 4, 0, 0, 1, 191))
+            return
+        super().send(msg)
+
+
+class World:
+    """The bridge's vehicle, the companion, their clocks, and what the companion said."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        mission: Mission | None = None,
+        *,
+        engage: bool = True,
+        config: CompanionConfig | None = None,
+        link_class: type[LoopbackLink] = LoopbackLink,
+        **options,
+    ) -> None:
+        self.scenario = scenario
+        self.options = VehicleOptions(**options)
         self.clock = Clock()
+        self.link = link_class(VehicleCore(scenario, self.options), wall=self.clock)
+        self.mission = make_mission() if mission is None else mission
+        self.link.gcs_upload(self.mission)
         self.said: list[str] = []
         self.runner = Runner(
             config or CompanionConfig(),
-            FakeLink(self.ap),
+            self.link,
             auto_engage=engage,
             report=self.said.append,
             clock=self.clock,
         )
 
+    @property
+    def vehicle(self) -> VehicleCore:
+        return self.link.vehicle
+
     def run(self, seconds: float, until=None) -> None:
-        for _ in range(round(seconds * 1000 / STEP_MS)):
-            self.ap.advance()
-            self.clock.t += STEP_MS / 1000.0
+        for _ in range(round(seconds / STEP_S)):
+            self.link.advance(STEP_S)
+            self.clock.t += STEP_S
             self.runner.step(0.0)
             if until is not None and until():
                 return
+
+    def reboot(self) -> None:
+        """A new boot: clock from 0, MANUAL, disarmed, default rates, at the start; the
+        mission re-uploaded (what a real ArduSub keeps in its storage)."""
+        self.link.reboot(VehicleCore(self.scenario, self.options))
+        self.link.gcs_upload(self.mission)
 
     def saw(self, text: str) -> bool:
         return any(text in line for line in self.said)
 
     def sent(self, kind: str, command: int | None = None) -> list:
         return [
-            m for m in self.ap.received
+            m for _, m in self.link.received
             if m.get_type() == kind and (command is None or m.command == command)
         ]  # fmt: skip
+
+    def setpoints(self) -> list[tuple[float, object]]:
+        """(vehicle time of receipt, message) of every setpoint the vehicle got."""
+        return [
+            (t, m) for t, m in self.link.received if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+        ]
+
+    def intervals(self, since: int = 0) -> dict[int, int]:
+        """The message intervals the companion asked for (SET_MESSAGE_INTERVAL), by id, in
+        the messages the vehicle received from index `since` on."""
+        return {
+            int(m.param1): int(m.param2)
+            for _, m in self.link.received[since:]
+            if m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL
+        }
+
+    def set_current(self) -> list[int]:
+        return [m.seq for m in self.sent("MISSION_SET_CURRENT")]
 
     @property
     def phase(self) -> Phase:
         return self.runner.follower.phase
 
 
-def test_finds_asks_downloads_engages_and_streams_one_setpoint_per_sample() -> None:
-    w = World()
+def test_finds_asks_downloads_engages_and_streams_one_setpoint_per_sample(paper_scenario) -> None:
+    w = World(paper_scenario)
     w.run(2.0)
     # 20 Hz (MAVLINK.md: 10-20 Hz); MISSION_CURRENT at 1 Hz for its mission_id
-    assert w.ap.intervals == {32: 50_000, 30: 50_000, 42: 1_000_000}
-    assert (w.ap.mode, w.ap.armed) == (mav.SubMode.GUIDED, True)  # --engage
-    assert w.phase is Phase.ENGAGED and w.ap.set_current[0] == 1
+    assert w.intervals() == {
+        MSG_LOCAL_POSITION_NED: 50_000, MSG_ATTITUDE: 50_000, MSG_MISSION_CURRENT: 1_000_000
+    }  # fmt: skip
+    assert (w.vehicle.mode, w.vehicle.armed) == (SubMode.GUIDED, True)  # --engage
+    assert w.phase is Phase.ENGAGED and w.set_current()[0] == 1
     assert any(m.text == "selos: engaged: 5 waypoints" for m in w.sent("STATUSTEXT"))
-    n_before = len(w.ap.setpoints)
+    n_before = len(w.setpoints())
     w.run(1.0)
     # one setpoint per LOCAL_POSITION_NED sample: 20 per second of vehicle time, all alike
-    assert len(w.ap.setpoints) - n_before == 20
-    assert {(m.type_mask, m.coordinate_frame) for _, m in w.ap.setpoints} == {(2503, 1)}
-    assert all(math.isfinite(m.vx + m.vy + m.yaw) for _, m in w.ap.setpoints)
+    setpoints = w.setpoints()
+    assert len(setpoints) - n_before == 20
+    assert {(m.type_mask, m.coordinate_frame) for _, m in setpoints} == {(2503, 1)}
+    assert all(math.isfinite(m.vx + m.vy + m.yaw) for _, m in setpoints)
     # the setpoint answers the sample of the same vehicle time (its time_boot_ms)
-    assert all(m.time_boot_ms == t for t, m in w.ap.setpoints)
+    assert all(m.time_boot_ms == round(t * 1000) for t, m in setpoints)
+    # ... and the vehicle follows it: GUIDED, no setpoint dropped
+    assert sum(w.vehicle.drops.values()) == 0
     w.run(80.0, until=lambda: w.phase is Phase.COMPLETE)
-    assert w.phase is Phase.COMPLETE and w.ap.set_current == [1, 2, 3, 4, 5]
+    assert w.phase is Phase.COMPLETE and w.set_current() == [1, 2, 3, 4, 5]
     assert any("mission complete" in m.text for m in w.sent("STATUSTEXT"))
+    # the Girona 500 reached the last waypoint (within its acceptance radius)
+    n, e = w.vehicle.state.north_m, w.vehicle.state.east_m
+    assert math.hypot(n - PAPER_NE[-1][0], e - PAPER_NE[-1][1]) < 0.8 + 0.1
+    assert 50.0 < w.vehicle.t_s < 70.0  # the paper mission's 60 s
     # end: stop and hold heading (default), still streamed
     w.run(1.0)
-    _, last = w.ap.setpoints[-1]
-    assert (last.vx, last.vy) == (0.0, 0.0) and len(w.sent("SET_POSITION_TARGET_LOCAL_NED")) > 0
+    _, last = w.setpoints()[-1]
+    assert (last.vx, last.vy) == (0.0, 0.0)
 
 
-def test_without_engage_it_waits_for_the_pilot() -> None:
-    w = World(engage=False)
+def test_without_engage_it_waits_for_the_pilot(paper_scenario) -> None:
+    w = World(paper_scenario, engage=False)
     w.run(3.0)
-    assert w.phase is Phase.READY and not w.ap.setpoints
+    assert w.phase is Phase.READY and not w.setpoints()
     assert not w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE)
-    w.ap.mode, w.ap.armed = mav.SubMode.GUIDED, True  # the pilot engages
-    w.run(1.05)
-    assert w.phase is Phase.ENGAGED and w.ap.setpoints
+    assert not w.sent("COMMAND_LONG", mav.MAV_CMD_COMPONENT_ARM_DISARM)
+    # the pilot engages (the RC switch: no message on the companion's link)
+    assert w.vehicle.set_mode(SubMode.GUIDED.value).name == "ACCEPTED"
+    w.vehicle.arm()
+    w.run(1.05)  # the next HEARTBEAT says so
+    assert w.phase is Phase.ENGAGED and w.setpoints()
 
 
-def test_pilot_takeover_stops_setpoints_at_once_and_return_resumes() -> None:
-    w = World()
+def test_guided_refused_without_a_position_is_asked_again_until_accepted(paper_scenario) -> None:
+    # GIVEN a vehicle whose EKF has no position for its first 5 s (ArduSub refuses GUIDED
+    # then, and has no GPS_GLOBAL_ORIGIN to give)
+    w = World(paper_scenario, ekf_delay_s=5.0)
+    w.run(4.5)
+    # THEN the companion says so, keeps asking, sends no setpoint, and meanwhile takes
+    # HOME_POSITION as the origin of local NED
+    assert w.saw("the autopilot refused mode GUIDED")
+    assert w.saw("no GPS_GLOBAL_ORIGIN: using HOME_POSITION as the origin of local NED")
+    assert w.vehicle.mode is SubMode.MANUAL and w.phase is not Phase.ENGAGED
+    assert not w.setpoints()
+    asked = len(w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE))
+    assert asked >= 3  # once per engage.retry_s (1 s), each resent until acknowledged
+    # WHEN the position arrives, the next request is accepted and the mission followed
+    w.run(3.0, until=lambda: w.phase is Phase.ENGAGED)
+    assert w.phase is Phase.ENGAGED and w.vehicle.mode is SubMode.GUIDED
+    assert 5.0 <= w.vehicle.t_s <= 6.5
+    assert min(t for t, _ in w.setpoints()) >= 5.0
+    w.run(80.0, until=lambda: w.phase is Phase.COMPLETE)
+    assert w.phase is Phase.COMPLETE
+
+
+def test_a_refused_arm_is_reported_and_nothing_is_streamed(paper_scenario) -> None:
+    w = World(paper_scenario, link_class=RefusingArm)
+    w.run(3.0)
+    assert w.saw("the autopilot refused arm")
+    assert w.vehicle.mode is SubMode.GUIDED and not w.vehicle.armed
+    assert w.phase is not Phase.ENGAGED and not w.setpoints()
+    assert len(w.sent("COMMAND_LONG", mav.MAV_CMD_COMPONENT_ARM_DISARM)) >= 2  # asked again
+    # the pre-arm problem goes away: the next request arms it and the mission is followed
+    w.link.refuse = False
+    w.run(3.0, until=lambda: w.phase is Phase.ENGAGED)
+    assert w.vehicle.armed and w.phase is Phase.ENGAGED
+    w.run(80.0, until=lambda: w.phase is Phase.COMPLETE)
+    assert w.phase is Phase.COMPLETE
+
+
+def test_pilot_takeover_stops_setpoints_at_once_and_return_resumes(paper_scenario) -> None:
+    w = World(paper_scenario)
     w.run(6.0)
     assert w.phase is Phase.ENGAGED
-    w.ap.mode = mav.SubMode.MANUAL  # the pilot takes over; the next heartbeat says so
+    w.vehicle.set_mode(SubMode.MANUAL.value)  # the pilot takes over; the next heartbeat says so
     w.run(1.0)
     assert w.phase is Phase.SUSPENDED and w.saw("pilot has control (mode MANUAL)")
-    takeover_ms = w.ap.boot_ms
+    takeover_s = w.vehicle.t_s
     modes_before = len(w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE))
     w.run(3.0)
-    assert not [t for t, _ in w.ap.setpoints if t > takeover_ms]
+    assert not [t for t, _ in w.setpoints() if t > takeover_s]
     assert len(w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE)) == modes_before  # no fighting
-    w.ap.north += 5.0  # the pilot moved it off the leg
-    w.ap.mode = mav.SubMode.GUIDED
+    # the pilot moved it 5 m north, off the leg (no pilot input exists in the simulation)
+    w.vehicle.state = dataclasses.replace(w.vehicle.state, north_m=w.vehicle.state.north_m + 5.0)
+    w.vehicle.set_mode(SubMode.GUIDED.value)
     w.run(1.0)
     assert w.phase is Phase.ENGAGED and w.saw("resumed towards waypoint")
     route = w.runner.follower.route
     assert route is not None
-    assert route.path.waypoints_ne_m[0] == pytest.approx((w.ap.north, w.ap.east), abs=1.0)
+    # re-planned from where the vehicle was when it resumed (it moved on a little since)
+    assert route.path.waypoints_ne_m[0] == pytest.approx(
+        (w.vehicle.state.north_m, w.vehicle.state.east_m), abs=1.5
+    )
     w.run(90.0, until=lambda: w.phase is Phase.COMPLETE)
     assert w.phase is Phase.COMPLETE
 
 
-def test_autopilot_restart_mid_mission_is_noticed_and_the_mission_resumed() -> None:
-    w = World()
+def test_autopilot_restart_mid_mission_is_noticed_and_the_mission_resumed(paper_scenario) -> None:
+    w = World(paper_scenario)
     w.run(30.0)
     assert w.phase is Phase.ENGAGED
     progress = w.runner.follower.progress
     assert progress >= 1
     t_before = w.runner.t_s
     downloads = len(w.sent("MISSION_REQUEST_LIST"))
-    w.ap.boot()  # a reboot: clock from 0, MANUAL, disarmed, default rates, mission kept
+    before_reboot = len(w.link.received)
+    assert w.intervals(since=before_reboot) == {}
+    w.reboot()
     w.run(3.0)
     assert w.saw("autopilot restarted (its clock went back)")
-    assert w.ap.intervals == {32: 50_000, 30: 50_000, 42: 1_000_000}  # asked again
+    assert w.intervals(since=before_reboot) == {  # the new boot was asked for its rates
+        MSG_LOCAL_POSITION_NED: 50_000, MSG_ATTITUDE: 50_000, MSG_MISSION_CURRENT: 1_000_000
+    }  # fmt: skip
     assert len(w.sent("MISSION_REQUEST_LIST")) > downloads  # downloaded again
-    assert (w.ap.mode, w.ap.armed) == (mav.SubMode.GUIDED, True)  # --engage: a new boot
+    assert (w.vehicle.mode, w.vehicle.armed) == (SubMode.GUIDED, True)  # --engage: a new boot
     assert w.phase is Phase.ENGAGED and w.runner.follower.progress == progress
     assert w.runner.t_s > t_before  # the companion's clock kept going
     w.run(120.0, until=lambda: w.phase is Phase.COMPLETE)
     assert w.phase is Phase.COMPLETE
 
 
-def test_a_telemetry_pause_stops_setpoints_and_they_resume_on_the_same_path() -> None:
-    w = World()
+def test_a_telemetry_pause_stops_setpoints_and_they_resume_on_the_same_path(
+    paper_scenario,
+) -> None:
+    w = World(paper_scenario)
     w.run(5.0)
     route = w.runner.follower.route
-    w.ap.paused = True  # the link drops everything, both ways
+    w.link.paused = True  # the link drops everything, both ways
     w.run(2.0)
     assert w.runner._stale and w.saw("telemetry stale: no setpoints until it returns")
-    w.ap.paused = False
-    n_before = len(w.ap.setpoints)
+    w.link.paused = False
+    n_before = len(w.setpoints())
     w.run(1.0)
     assert w.saw("telemetry back after 2.0 s")
-    assert len(w.ap.setpoints) - n_before == 20
+    assert len(w.setpoints()) - n_before == 20
     assert w.runner.follower.route is route  # not re-planned: the same path
     assert w.phase is Phase.ENGAGED
 
 
-def test_a_new_mission_is_noticed_downloaded_and_followed_from_the_vehicle() -> None:
-    w = World()
+def ground_surge_m_s(vehicle: VehicleCore) -> float:
+    """The vehicle's speed over ground along its bow."""
+    nav = vehicle.nav()
+    return nav.vel_north_m_s * math.cos(nav.yaw_rad) + nav.vel_east_m_s * math.sin(nav.yaw_rad)
+
+
+def test_a_long_pause_lets_the_autopilot_stop_the_vehicle(paper_scenario) -> None:
+    # the companion stops streaming when telemetry is stale; the autopilot's own 3 s
+    # setpoint timeout (the bridge's GUIDED controller) then stops the vehicle over ground
+    w = World(paper_scenario)
+    w.run(8.0)
+    assert ground_surge_m_s(w.vehicle) > 0.5
+    w.link.paused = True
+    last_setpoint_s = w.setpoints()[-1][0]
+    w.run(6.0)
+    assert w.vehicle.t_s - last_setpoint_s > 3.0 + 2.0
+    assert abs(ground_surge_m_s(w.vehicle)) < 0.05
+    w.link.paused = False
+    n_before = len(w.setpoints())
+    w.run(2.0)
+    assert w.phase is Phase.ENGAGED and len(w.setpoints()) - n_before == 40
+    w.run(90.0, until=lambda: w.phase is Phase.COMPLETE)  # and it gets going again
+    assert w.phase is Phase.COMPLETE
+
+
+def test_a_new_mission_is_noticed_downloaded_and_followed_from_the_vehicle(
+    paper_scenario,
+) -> None:
+    w = World(paper_scenario)
     w.run(8.0)
     assert w.runner.follower.progress >= 1
-    w.ap.mission = make_mission([(n + 20.0, e - 10.0) for n, e in PAPER_NE[:3]])
-    w.ap.mission_id = 999
-    w.run(1.0)
-    assert w.saw("mission changed on the autopilot (id 999): downloading")
-    assert w.saw("new mission of 3 waypoints (id 999): following it from waypoint 1")
+    w.link.gcs_upload(make_mission([(n + 20.0, e - 10.0) for n, e in PAPER_NE[:3]]))
+    new_id = w.vehicle.mission.mission_id()
+    w.run(1.5)
+    assert w.saw(f"mission changed on the autopilot (id {new_id}): downloading")
+    assert w.saw(f"new mission of 3 waypoints (id {new_id}): following it from waypoint 1")
     route = w.runner.follower.route
     assert route is not None and len(route.path.legs) == 3
     assert route.path.waypoints_ne_m[1] == pytest.approx((30.0, -5.0), abs=0.01)
-    assert w.ap.set_current[-1] == 1
+    assert w.set_current()[-1] == 1
     w.run(80.0, until=lambda: w.phase is Phase.COMPLETE)
     assert w.phase is Phase.COMPLETE
 
 
-def test_a_changed_ekf_origin_keeps_the_progress() -> None:
+def test_a_changed_ekf_origin_keeps_the_progress(paper_scenario) -> None:
     # GIVEN the companion engaged and past its first waypoint
-    w = World()
+    w = World(paper_scenario)
     w.run(60.0, until=lambda: w.runner.follower.progress >= 2)
     progress = w.runner.follower.progress
     assert progress >= 2
-    # WHEN the autopilot announces a new EKF origin (e.g. GPS fix after HOME_POSITION)
-    w.ap.send(mavlink.MAVLink_gps_global_origin_message(419_795_000, 28_214_000, 0))
+    # WHEN the autopilot announces a new EKF origin (e.g. GPS fix after HOME_POSITION;
+    # injected: the simulated vehicle's origin is the scenario's and never moves)
+    w.link.inject(mavlink.MAVLink_gps_global_origin_message(419_795_000, 28_214_000, 0))
     w.run(1.0)
     # THEN the same mission is re-expressed about it and followed on from the same leg
     assert w.saw("EKF origin changed: waypoints moved, progress kept")
@@ -347,68 +377,81 @@ def test_a_changed_ekf_origin_keeps_the_progress() -> None:
     assert w.phase is Phase.ENGAGED
 
 
-def test_a_mission_cleared_on_the_autopilot_stops_the_setpoints() -> None:
+def test_a_mission_cleared_on_the_autopilot_stops_the_setpoints(paper_scenario) -> None:
     # GIVEN the companion engaged on the paper mission
-    w = World()
+    w = World(paper_scenario)
     w.run(8.0)
     assert w.phase is Phase.ENGAGED
     # WHEN a ground station clears the mission (MISSION_CLEAR_ALL: total = UINT16_MAX, id 0)
-    w.ap.mission = Mission(home=make_mission().home)
-    w.ap.mission_id = 0
+    w.link.gcs_clear()
     w.run(2.0)
     # THEN it notices, downloads the empty mission and stops steering
     assert w.saw("mission cleared on the autopilot: downloading")
     assert w.phase is not Phase.ENGAGED
-    sent_before = len(w.ap.setpoints)
+    sent_before = len(w.setpoints())
     w.run(2.0)
-    assert len(w.ap.setpoints) == sent_before
+    assert len(w.setpoints()) == sent_before
 
 
-def test_a_mission_with_a_navigation_command_it_cannot_follow_is_refused() -> None:
-    w = World(make_mission(loiter_at=3))
+def test_a_mission_with_a_navigation_command_it_cannot_follow_is_refused(paper_scenario) -> None:
+    w = World(paper_scenario, make_mission(loiter_at=3))
     w.run(3.0)
     assert w.saw(
         "no mission to follow: refused: mission: item 3: navigation command 17 "
         "(NAV_LOITER_UNLIM) is not supported, only NAV_WAYPOINT (16)"
     )
-    assert w.phase is Phase.NO_MISSION and not w.ap.setpoints
+    assert w.phase is Phase.NO_MISSION and not w.setpoints()
     assert not w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE)  # nothing to engage for
     assert any(m.severity == mav.Severity.ERROR for m in w.sent("STATUSTEXT"))
+    assert w.vehicle.mode is SubMode.MANUAL and not w.vehicle.armed
 
 
-def test_home_position_is_the_origin_when_there_is_no_gps_global_origin() -> None:
-    w = World()
-    w.ap.gps_origin = False
-    w.run(4.0)
-    assert w.saw("no GPS_GLOBAL_ORIGIN: using HOME_POSITION as the origin of local NED")
-    assert w.phase is Phase.ENGAGED
-
-
-def test_bad_telemetry_is_reported_and_skipped() -> None:
-    w = World()
+def test_bad_telemetry_is_reported_and_skipped(paper_scenario) -> None:
+    w = World(paper_scenario)
     w.run(2.0)
-    w.ap.send(mavlink.MAVLink_local_position_ned_message(w.ap.boot_ms + 1, math.nan, 0, 0, 0, 0, 0))
-    n_before = len(w.ap.setpoints)
+    # injected: the simulated vehicle never sends a NaN position
+    t_ms = round(w.vehicle.t_s * 1000) + 1
+    w.link.inject(mavlink.MAVLink_local_position_ned_message(t_ms, math.nan, 0, 0, 0, 0, 0))
+    n_before = len(w.setpoints())
     w.run(0.05)
     assert w.saw(
         "ignored a bad LOCAL_POSITION_NED from the autopilot: LOCAL_POSITION_NED: x is not"
     )
-    assert len(w.ap.setpoints) == n_before + 1  # the next good sample is answered
+    assert len(w.setpoints()) == n_before + 1  # the next good sample is answered
+
+
+class Silent:
+    """Nobody on the other end: a link that only records what it is given (no vehicle can
+    be silent, so this one is not the bridge's)."""
+
+    url = "fake:autopilot"
+    bad_frames = 0
+    source_system = 1
+
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+        self.sent: list = []
+
+    def set_source_system(self, sysid: int) -> None:
+        self.source_system = sysid
+
+    def send(self, msg) -> None:
+        frame = msg.pack(mavlink.MAVLink(None, srcSystem=self.source_system, srcComponent=191))
+        self.sent.extend(mavlink.MAVLink(None).parse_buffer(bytearray(frame)) or [])
+
+    def poll(self, timeout_s):
+        self.clock.t += 0.25
+        return iter(())
 
 
 def test_an_unreachable_autopilot_ends_the_run_with_a_link_error() -> None:
-    class Silent(FakeLink):
-        def poll(self, timeout_s):
-            clock.t += 0.25
-            return iter(())
-
     clock = Clock()
-    link = Silent(FakeAutopilot())
+    link = Silent(clock)
     config = CompanionConfig()
     config = replace(config, link=replace(config.link, connect_timeout_s=2.0))
     runner = Runner(config, link, clock=clock)
     with pytest.raises(LinkError, match=r"no autopilot heartbeat on fake:autopilot within 2 s"):
         runner.run(lambda: False)
-    beats = [m for m in link.ap.received if m.get_type() == "HEARTBEAT"]
+    beats = [m for m in link.sent if m.get_type() == "HEARTBEAT"]
     assert len(beats) == 2  # 1 Hz while waiting (a udpin autopilot learns our address)
     assert (beats[0].type, beats[0].get_srcComponent()) == (18, 191)
