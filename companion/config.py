@@ -18,6 +18,7 @@ import dataclasses
 import enum
 import hashlib
 import math
+import re
 import types
 import typing
 from collections.abc import Mapping
@@ -36,7 +37,8 @@ class DuplicateKeyError(yaml.MarkedYAMLError):
 
 
 class UniqueKeyLoader(yaml.SafeLoader):
-    """`yaml.SafeLoader` that refuses a key given twice in one mapping, naming it and its line."""
+    """`yaml.SafeLoader` that refuses a key given twice in one mapping, naming it and its line,
+    and reads `1e-3` as a number (YAML 1.2; PyYAML's YAML 1.1 makes it the string '1e-3')."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: dict[Any, int] = {}
@@ -54,6 +56,13 @@ class UniqueKeyLoader(yaml.SafeLoader):
                 )
             seen[key] = line
         return super().construct_mapping(node, deep=deep)
+
+
+UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:

@@ -54,7 +54,9 @@ def _summary(name: str, m: dict[str, Any], log: str | None) -> str:
         f"  mission time   {m['mission_time_s']:.2f} s" if m["completed"] else "  mission time   -",
         f"  xte rms / max  {m['xte_rms_m']:.3f} m / {m['xte_max_m']:.3f} m",
         f"  energy         {m['energy_kj']:.2f} kJ",
-        f"  saturation     {100 * m['saturation_fraction']:.1f} % of the time",
+        "  saturation     -"  # no time between engagement and completion to measure
+        if m["saturation_fraction"] is None
+        else f"  saturation     {100 * m['saturation_fraction']:.1f} % of the time",
     ]
     if log is not None:
         lines.append(f"  log            {log}")

@@ -35,6 +35,10 @@ from sim_bridge.current import CurrentModel
 from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
 
 VEHICLES_DIR = Path(__file__).with_name("vehicles")
+#: Smallest physics step a scenario may ask for (s).
+MIN_STEP_S = 1e-4
+#: Slowest guidance a scenario may ask for (Hz): at least one update per second.
+MIN_GUIDANCE_RATE_HZ = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,11 +115,15 @@ class SimSection:
     stop_at_completion: bool = True
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.step_s <= MAX_STEP_S:
-            raise ValueError(f"step_s must be in (0, {MAX_STEP_S}] s, got {self.step_s!r}")
-        if not 0.0 < self.guidance_rate_hz <= 1.0 / self.step_s:
+        # Bounds a finite run can use: below MIN_STEP_S a run of minutes is billions of
+        # steps; below MIN_GUIDANCE_RATE_HZ the guidance hardly ever runs.
+        if not MIN_STEP_S <= self.step_s <= MAX_STEP_S:
             raise ValueError(
-                f"guidance_rate_hz must be in (0, {1.0 / self.step_s:g}], "
+                f"step_s must be in [{MIN_STEP_S:g}, {MAX_STEP_S}] s, got {self.step_s!r}"
+            )
+        if not MIN_GUIDANCE_RATE_HZ <= self.guidance_rate_hz <= 1.0 / self.step_s:
+            raise ValueError(
+                f"guidance_rate_hz must be in [{MIN_GUIDANCE_RATE_HZ:g}, {1.0 / self.step_s:g}], "
                 f"got {self.guidance_rate_hz!r}"
             )
 

@@ -76,6 +76,14 @@ CASES: list[Case] = [
      "s.yaml: sim: step_s must be in"),
     ("bridge", ["simulate", "{d}/s.yaml"],
      {"s.yaml": scenario("sim: {guidance_rate_hz: 1000}\n")}, "s.yaml: sim: guidance_rate_hz"),
+    # ... values no finite run can use (1e-300 is a number: YAML 1.2's exponent form)
+    ("bridge", ["simulate", "{d}/s.yaml"], {"s.yaml": scenario("sim: {step_s: 1e-300}\n")},
+     "s.yaml: sim: step_s must be in [0.0001, 0.01] s, got 1e-300"),
+    ("bridge", ["simulate", "{d}/s.yaml"],
+     {"s.yaml": scenario("sim: {guidance_rate_hz: 1e-3}\n")},
+     "s.yaml: sim: guidance_rate_hz must be in [1, 100], got 0.001"),
+    ("bridge", ["simulate", "{d}/s.yaml"], {"s.yaml": scenario("guidance: {speed_m_s: 1e300}\n")},
+     "error: non-finite navigation sample"),  # the core's own check, as the one line
     ("bridge", ["simulate", "{d}/s.yaml"], {"s.yaml": scenario("autopilot: {yaw_mode: pid}\n")},
      "s.yaml: autopilot.yaw_mode: expected one of"),
     ("bridge", ["simulate", "{d}/s.yaml"],
@@ -359,3 +367,18 @@ def test_a_bug_is_one_line_naming_its_type(monkeypatch, capsys) -> None:
     assert bridge_cli.main(["figures"]) == 1
     (line,) = capsys.readouterr().err.splitlines()
     assert line == "selos-bridge: internal error: KeyError: 'lost' (SELOS_TRACEBACK=1 shows where)"
+
+
+def test_exponent_numbers_are_numbers_and_an_empty_run_prints_a_summary(
+    tmp_path: Path, capsys
+) -> None:
+    # `1e-2` is a number (PyYAML alone reads it as a string), and a mission already done at
+    # engagement (its one waypoint is where the vehicle starts) has no saturation to show
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        "origin: {lat_deg: 41.9794, lon_deg: 2.8214}\nwaypoints_ned_m: [[0, 0]]\n"
+        "sim: {step_s: 1e-2}\nduration_s: 5e0\n"
+    )
+    assert bridge_cli.main(["simulate", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "completed" in out and "  saturation     -" in out

@@ -77,7 +77,7 @@ def test_guidance_and_sideslip_overrides(paper_yaml, capsys) -> None:
         (GOOD.replace("origin: {lat_deg: 41.9794, lon_deg: 2.8214}\n", ""), r"origin: missing"),
         (GOOD + "vehicle: nautilus\n", r"s\.yaml: vehicle: 'nautilus' is neither a built-in"),
         (GOOD.replace("[[10, 0], [10, 10]]", "[[10, 0], [10]]"), r"waypoints_ned_m\[1\]: expected"),
-        (GOOD + "sim: {step_s: 0.04}\n", r"s\.yaml: sim: step_s must be in \(0, 0\.01\]"),
+        (GOOD + "sim: {step_s: 0.04}\n", r"s\.yaml: sim: step_s must be in \[0\.0001, 0\.01\]"),
         (GOOD + "vehicle_params: {m11: -1}\n", r"vehicle_params: m11 must be a finite number > 0"),
         ("[1, 2]\n", r"s\.yaml: expected a mapping of keys at the top level"),
         ("name: [unclosed\n", r"s\.yaml: invalid YAML at line 2"),
