@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.config import build, load_yaml
-from companion.core.guidance import GuidanceParams
+from companion.core.guidance import GuidanceParams, build_path
 from companion.errors import ConfigError, MissionError
 from sim_bridge.autopilot import AutopilotGains
 from sim_bridge.closedloop import ClosedLoopConfig
@@ -35,6 +35,10 @@ from sim_bridge.current import CurrentModel
 from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
 
 VEHICLES_DIR = Path(__file__).with_name("vehicles")
+#: Smallest physics step a scenario may ask for (s).
+MIN_STEP_S = 1e-4
+#: Slowest guidance a scenario may ask for (Hz): at least one update per second.
+MIN_GUIDANCE_RATE_HZ = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,11 +115,15 @@ class SimSection:
     stop_at_completion: bool = True
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.step_s <= MAX_STEP_S:
-            raise ValueError(f"step_s must be in (0, {MAX_STEP_S}] s, got {self.step_s!r}")
-        if not 0.0 < self.guidance_rate_hz <= 1.0 / self.step_s:
+        # Bounds a finite run can use: below MIN_STEP_S a run of minutes is billions of
+        # steps; below MIN_GUIDANCE_RATE_HZ the guidance hardly ever runs.
+        if not MIN_STEP_S <= self.step_s <= MAX_STEP_S:
             raise ValueError(
-                f"guidance_rate_hz must be in (0, {1.0 / self.step_s:g}], "
+                f"step_s must be in [{MIN_STEP_S:g}, {MAX_STEP_S}] s, got {self.step_s!r}"
+            )
+        if not MIN_GUIDANCE_RATE_HZ <= self.guidance_rate_hz <= 1.0 / self.step_s:
+            raise ValueError(
+                f"guidance_rate_hz must be in [{MIN_GUIDANCE_RATE_HZ:g}, {1.0 / self.step_s:g}], "
                 f"got {self.guidance_rate_hz!r}"
             )
 
@@ -220,6 +228,7 @@ def _load_vehicle(spec: Any, base_dir: Path, source: str) -> tuple[str, dict[str
         )
     vf = build(VehicleFile, load_yaml(path), where="", source=str(path))
     values = {f.name: getattr(vf, f.name) for f in dataclasses.fields(VehicleParams)}
+    build(VehicleParams, values, where="", source=str(path))  # the file's own ranges
     return vf.name, values
 
 
@@ -252,10 +261,13 @@ def _waypoints_from_mission(
         raise ConfigError(f"{source}: mission: expected a file path")
     path = base_dir / spec
     try:
-        mission = read_mission(path)
-        legs, warnings = waypoints_ned_from_mission(mission, origin.lat_deg, origin.lon_deg)
+        mission = read_mission(path)  # its errors name the file and line
     except MissionError as exc:
         raise ConfigError(f"{source}: mission: {exc}") from None
+    try:
+        legs, warnings = waypoints_ned_from_mission(mission, origin.lat_deg, origin.lon_deg)
+    except MissionError as exc:
+        raise ConfigError(f"{source}: mission: {path}: {exc}") from None
     if not legs:
         raise ConfigError(f"{source}: mission: {path} has no waypoints")
     return Waypoints(
@@ -264,6 +276,27 @@ def _waypoints_from_mission(
         speeds_m_s=tuple(s for _, _, _, s in legs),
         warnings=tuple(warnings),
     )
+
+
+def _check_path(
+    waypoints: Waypoints,
+    guidance: GuidanceParams,
+    initial: InitialSection,
+    key: str,
+    source: str,
+) -> None:
+    """The guidance core's own check that the waypoints form a path under these options
+    (`first_leg_from: first_waypoint` needs two), made here so that it names the file."""
+    try:
+        build_path(
+            waypoints.points_ne_m,
+            first_leg_from=guidance.first_leg_from,
+            vehicle_ne_m=(initial.north_m, initial.east_m),
+            acceptance_radii_m=waypoints.acceptance_radii_m,
+            speeds_m_s=waypoints.speeds_m_s,
+        )
+    except ValueError as exc:
+        raise ConfigError(f"{source}: {key}: {exc}") from None
 
 
 def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], source: str) -> None:
@@ -345,6 +378,8 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
         or not (0 < duration <= 1e6)
     ):
         raise ConfigError(f"{source}: duration_s: expected a number in (0, 1e6], got {duration!r}")
+    _check_path(waypoints, guidance, initial, "waypoints_ned_m" if "waypoints_ned_m" in data
+                else "mission", source)  # fmt: skip
     return Scenario(
         name=name,
         source=p,
