@@ -29,6 +29,9 @@ from companion.errors import LinkError, MissionError, SelosError
 
 PROG = "selos-companion"
 SIGNING_HELP = "MAVLink 2 signing: 64 hex digits, or a passphrase (SHA-256)"
+#: `upload` / `download --deadline` default (s): mission_client.DEFAULT_DEADLINE_S, not
+#: imported here so that `--help` does not load pymavlink.
+DEFAULT_TRANSFER_DEADLINE_S = 60.0
 
 
 def _err(text: str) -> None:
@@ -139,6 +142,16 @@ def _signing_key(args: argparse.Namespace) -> bytes | None:
     return None if args.signing_key is None else signing_key_from_text(args.signing_key)
 
 
+def _transfer_config(args: argparse.Namespace) -> Any:
+    from companion.errors import ConfigError
+    from companion.mission_client import TransferConfig
+
+    try:
+        return TransferConfig(deadline_s=args.deadline)
+    except ValueError as exc:
+        raise ConfigError(f"--deadline: {exc}") from None
+
+
 def _open_gcs_link(args: argparse.Namespace) -> tuple[Any, Any]:
     from companion.link import GCS_COMPONENT_ID, Link, wait_for_autopilot
 
@@ -161,9 +174,10 @@ def _open_gcs_link(args: argparse.Namespace) -> tuple[Any, Any]:
 def _cmd_upload(args: argparse.Namespace) -> int:
     from companion.engage import MissionPlan
     from companion.link import GCS_COMPONENT_ID
-    from companion.mission_client import MissionUpload, TransferConfig, run_transfer
+    from companion.mission_client import MissionUpload, run_transfer
     from companion.missionfile import read_mission
 
+    config = _transfer_config(args)
     mission = read_mission(args.mission)
     try:  # the companion's own check, about the mission's home (the autopilot's origin may differ)
         MissionPlan.from_mission(mission, mission.home.lat_deg, mission.home.lon_deg)
@@ -175,7 +189,7 @@ def _cmd_upload(args: argparse.Namespace) -> int:
             mission,
             own=(beat.system_id, GCS_COMPONENT_ID),
             target=(beat.system_id, beat.component_id),
-            config=TransferConfig(),
+            config=config,
             on_progress=_progress_printer("upload"),
         )
         run_transfer(link, upload)
@@ -188,15 +202,16 @@ def _cmd_upload(args: argparse.Namespace) -> int:
 
 def _cmd_download(args: argparse.Namespace) -> int:
     from companion.link import GCS_COMPONENT_ID
-    from companion.mission_client import MissionDownload, TransferConfig, run_transfer
+    from companion.mission_client import MissionDownload, run_transfer
     from companion.missionfile import write_mission
 
+    config = _transfer_config(args)
     link, beat = _open_gcs_link(args)
     try:
         download = MissionDownload(
             own=(beat.system_id, GCS_COMPONENT_ID),
             target=(beat.system_id, beat.component_id),
-            config=TransferConfig(),
+            config=config,
             on_progress=_progress_printer("download"),
         )
         run_transfer(link, download)
@@ -272,6 +287,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--timeout", type=_positive_float, default=10.0, metavar="S",
             help="seconds to find the autopilot (default 10)",
+        )  # fmt: skip
+        p.add_argument(
+            "--deadline", type=_positive_float, default=DEFAULT_TRANSFER_DEADLINE_S, metavar="S",
+            help="give up the transfer after S seconds in all; each message is resent after "
+            "the protocol's timeout until then (default 60)",
         )  # fmt: skip
         p.add_argument("--signing-key", metavar="KEY", help=SIGNING_HELP)
         p.add_argument(

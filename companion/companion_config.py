@@ -15,9 +15,10 @@ the file, the key and what was expected (`companion.config.build`).
 | `link.connect_timeout_s` | 30 | wall s to find the autopilot at start (then exit 1) |
 | `link.command_timeout_s` | 0.5 | COMMAND_LONG resent after this without COMMAND_ACK |
 | `link.command_retries` | 4 | ... this many times |
-| `mission.timeout_s` | 1.5 | mission protocol timeout (mavlink.io) |
-| `mission.item_timeout_s` | 0.25 | ... for a requested item |
-| `mission.retries` | 5 | ... resends before the transfer fails |
+| `mission.timeout_s` | 1.5 | mission protocol: resend after this without an answer (mavlink.io) |
+| `mission.item_timeout_s` | 0.25 | ... re-request a mission item after this (download) |
+| `mission.deadline_s` | 60 | a download gives up after this much time in all (then retried) |
+| `mission.min_timeout_s` | 0.1 | shortest resend timeout once the round trip is measured |
 | `mission.origin_wait_s` | 2.0 | wait for GPS_GLOBAL_ORIGIN before using HOME_POSITION |
 | `engage.retry_s` | 1.0 | interval of `--engage`'s GUIDED / arm requests |
 | `end.action` | hold | final waypoint: `hold` (stop, hold heading), `release` (stop sending) |
@@ -36,7 +37,7 @@ from companion.config import build, load_yaml
 from companion.core.guidance import GuidanceParams
 from companion.engage import EndAction
 from companion.errors import ConfigError
-from companion.mission_client import TransferConfig
+from companion.mission_client import DEFAULT_DEADLINE_S, DEFAULT_MIN_TIMEOUT_S, TransferConfig
 
 #: ArduSub's velocity setpoint timeout (MAVLINK.md "Setpoints").
 AUTOPILOT_SETPOINT_TIMEOUT_S = 3.0
@@ -102,7 +103,8 @@ class LinkConfig:
 class MissionConfig:
     timeout_s: float = 1.5
     item_timeout_s: float = 0.25
-    retries: int = 5
+    deadline_s: float = DEFAULT_DEADLINE_S
+    min_timeout_s: float = DEFAULT_MIN_TIMEOUT_S
     origin_wait_s: float = 2.0
 
     def __post_init__(self) -> None:
@@ -111,7 +113,10 @@ class MissionConfig:
 
     def transfer(self) -> TransferConfig:
         return TransferConfig(
-            timeout_s=self.timeout_s, item_timeout_s=self.item_timeout_s, retries=self.retries
+            timeout_s=self.timeout_s,
+            item_timeout_s=self.item_timeout_s,
+            deadline_s=self.deadline_s,
+            min_timeout_s=self.min_timeout_s,
         )
 
 

@@ -22,9 +22,10 @@ link:
   autopilot_timeout_s: 3.0     # wall time without an autopilot heartbeat
   connect_timeout_s: 30        # wall time to find the autopilot at start (then exit 1)
 mission:
-  timeout_s: 1.5               # mission protocol timeouts and retries (mavlink.io)
-  item_timeout_s: 0.25
-  retries: 5
+  timeout_s: 1.5               # mission protocol: resend after this (mavlink.io's default)
+  item_timeout_s: 0.25         # ... and this while waiting for an item (download)
+  deadline_s: 60               # give up on a download after this much wall time in all
+  min_timeout_s: 0.1           # resend sooner than the above once the round trip is known
   origin_wait_s: 2.0           # wait for GPS_GLOBAL_ORIGIN before using HOME_POSITION
 engage:
   retry_s: 1.0                 # --engage: GUIDED / arm requests at most this often

@@ -15,18 +15,28 @@ Behaviour (ArduPilot `GCS_MAVLink/MissionItemProtocol.cpp`, with the differences
 | ... from Q during P's upload | DENIED (P's upload goes on) |
 | MISSION_ITEM(_INT) seq = expected | stored, next requested; after the last: ACCEPTED |
 | item with seq > expected | INVALID_SEQUENCE (the upload goes on) |
-| item with seq < expected | a duplicate: ignored, expected item requested again (1) |
+| item with seq < expected | a duplicate: ignored, expected item requested again (1) (4) |
 | item from another client | DENIED |
 | invalid item | its result (UNSUPPORTED_FRAME, UNSUPPORTED, INVALID_PARAMn); upload abandoned |
 | no item for `rerequest_interval_s` | the request again |
 | no item for `upload_timeout_s` | OPERATION_CANCELLED, upload abandoned |
-| MISSION_ACK from the uploader mid-upload | upload abandoned (the client cancelled) |
+| MISSION_ACK with an error from the uploader mid-upload | upload abandoned (the client cancelled) |
+| MISSION_ACK ACCEPTED (a download's last word, maybe late) | ignored |
+| item seq < last from the client of the completed upload | a late duplicate: ignored (3) |
 | MISSION_REQUEST_LIST | MISSION_COUNT (DENIED during an upload of that type) |
 | MISSION_REQUEST(_INT) seq | MISSION_ITEM(_INT) seq; out of range: INVALID_SEQUENCE (2) |
 | MISSION_CLEAR_ALL | ACCEPTED (ERROR during an upload of that type) |
 
 (1) ArduPilot answers INVALID_SEQUENCE, which some clients take as the end of the upload.
 (2) Stateless, so pipelined and duplicate requests just work, and no final ACK is awaited.
+(3) ArduPilot answers ERROR, which a client still waiting for the final ACK takes as failure.
+(4) Unless a request went out less than `DUPLICATE_REQUEST_GAP_S` ago (below).
+
+On a bad radio (duplicated, delayed, reordered datagrams): items are re-requested after
+mavlink.io's item timeout (0.25 s; ArduPilot waits 1 s), and a duplicate item answered at
+once by a request would make the client answer twice, whose duplicate is answered again...
+for the rest of the upload: so a duplicate right after a request gets no answer (the timer
+re-requests if needed).
 
 An upload is assembled aside and replaces the stored mission only when complete, so a failed
 or abandoned upload leaves the previous mission in place (ArduPilot writes items in place).
@@ -65,8 +75,11 @@ from sim_bridge.mav_types import (
     Reply,
 )
 
-#: Seconds without the requested item before it is requested again (ArduPilot: 1 s).
-REREQUEST_INTERVAL_S: Final = 1.0
+#: Seconds without the requested item before it is requested again: mavlink.io's timeout
+#: for mission items (ArduPilot: 1 s).
+REREQUEST_INTERVAL_S: Final = 0.25
+#: A duplicate item this soon after a request is not answered with another (see above).
+DUPLICATE_REQUEST_GAP_S: Final = 0.05
 #: Seconds without any item before an upload is cancelled (ArduPilot: 8 s).
 UPLOAD_TIMEOUT_S: Final = 8.0
 #: Capacity per mission type (items, home included). ArduPilot's depends on its storage;
@@ -327,6 +340,14 @@ class MissionServer:
                         peer, MissionAckOut(MissionResult.ACCEPTED, mission_type, done.mission_id)
                     )
                 ]
+            if (
+                done is not None
+                and done.peer == peer
+                and done.mission_type is mission_type
+                and ev.seq < done.last_seq
+            ):
+                self.counters["late_duplicate_items"] += 1
+                return []
             self.counters["items_outside_upload"] += 1
             return [self._ack(peer, MissionResult.ERROR, mission_type)]
         if peer != up.peer:
@@ -334,6 +355,8 @@ class MissionServer:
             return [self._ack(peer, MissionResult.DENIED, mission_type)]
         if ev.seq < up.expected:
             self.counters["duplicate_items"] += 1
+            if now_s - up.last_request_s < DUPLICATE_REQUEST_GAP_S:
+                return []
             up.last_request_s = now_s
             return [Reply(peer, MissionRequestOut(up.expected, mission_type))]
         if ev.seq > up.expected:
@@ -426,8 +449,8 @@ class MissionServer:
             return []
         mission_type = MissionType(ev.mission_type)
         up = self._uploads.get(mission_type)
-        if up is not None and up.peer == peer:
-            # The uploader gave up (MAVLink: an ACK from the client cancels the transfer).
+        if up is not None and up.peer == peer and ev.result != MissionResult.ACCEPTED:
+            # The uploader gave up (MAVLink: an error ACK from the client cancels it).
             del self._uploads[mission_type]
             self.counters["uploads_cancelled_by_client"] += 1
         else:

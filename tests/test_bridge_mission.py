@@ -268,13 +268,13 @@ def test_a_stalled_upload_is_requested_again_then_cancelled(
     before = loaded.mission
     start(loaded, 4, now_s=100.0)
     loaded.handle(item_event(paper.all_items()[0]), GCS, 100.0)
-    # WHEN time passes THEN item 1 is requested again about every second ...
+    # WHEN time passes THEN item 1 is requested again every 0.25 s (mavlink.io) ...
     rerequests = []
-    for tenth in range(1, 80):  # 100.1 .. 107.9 s
-        t = 100.0 + tenth / 10
+    for twentieth in range(1, 160):  # 100.05 .. 107.95 s
+        t = 100.0 + twentieth / 20
         rerequests += [(t, r) for r in loaded.poll(t)]
-    assert [r.body for _, r in rerequests] == [MissionRequestOut(1, 0)] * 7
-    assert [t for t, _ in rerequests] == [101.0, 102.0, 103.0, 104.0, 105.0, 106.0, 107.0]
+    assert [r.body for _, r in rerequests] == [MissionRequestOut(1, 0)] * 31
+    assert [t for t, _ in rerequests] == [100.0 + k / 4 for k in range(1, 32)]
     assert all(r.to == GCS for _, r in rerequests)
     # ... and after 8 s without an item the upload is cancelled, the old mission kept
     cancelled = loaded.poll(108.1)

@@ -33,7 +33,7 @@ def test_defaults_are_the_paper_gains_and_mavlink_rates() -> None:
         True,
     )  # fmt: skip  (paper §6, MODEL.md §4)
     assert (c.link.telemetry_rate_hz, c.link.stale_after_s) == (20.0, 0.5)
-    assert (c.mission.timeout_s, c.mission.item_timeout_s, c.mission.retries) == (1.5, 0.25, 5)
+    assert (c.mission.timeout_s, c.mission.item_timeout_s, c.mission.deadline_s) == (1.5, 0.25, 60)
     assert c.end.action is EndAction.HOLD
 
 
@@ -60,7 +60,7 @@ def test_a_partial_file_overrides_only_its_keys(tmp_path: Path) -> None:
         ("guidance: {law: selos_continuous, a: 1.0}\n", r"guidance: selos_continuous gains"),
         ("end: {action: stop}\n", r"end\.action: expected one of hold, release, got 'stop'"),
         ("end: {mode: poshold}\n", r"end\.action: 'hold' keeps steering"),
-        ("mission: {retries: -1}\n", r"mission: retries must be in 0\.\.100"),
+        ("mission: {deadline_s: 1}\n", r"mission: deadline_s must be in \[timeout_s, 3600\] s"),
         ("link: [1, 2]\n", r"link: expected a mapping"),
         ("guidance: {speed_m_s: fast}\n", r"guidance\.speed_m_s: expected a number, got 'fast'"),
     ],

@@ -88,7 +88,8 @@ def test_download_whole_mission_and_acknowledge() -> None:
 
 def test_a_lost_item_request_is_resent_after_the_item_timeout() -> None:
     vehicle = Vehicle(paper_mission())
-    dl = MissionDownload(own=ME, target=AP, config=TransferConfig(item_timeout_s=0.25))
+    fixed = TransferConfig(item_timeout_s=0.25, min_timeout_s=0.25)  # no shorter measured one
+    dl = MissionDownload(own=ME, target=AP, config=fixed)
     lost = {"done": False}
 
     def drop_first_request_of_2(msg) -> bool:
@@ -106,14 +107,15 @@ def test_a_lost_item_request_is_resent_after_the_item_timeout() -> None:
     assert dl.ok and dl.mission == paper_mission()
 
 
-def test_no_answer_fails_after_the_retries_with_a_link_error() -> None:
-    dl = MissionDownload(own=ME, target=AP, config=TransferConfig(timeout_s=1.5, retries=5))
+def test_no_answer_fails_at_the_deadline_with_a_link_error() -> None:
+    dl = MissionDownload(own=ME, target=AP, config=TransferConfig(timeout_s=1.5, deadline_s=10))
     assert dl.start(0.0)[0].get_type() == "MISSION_REQUEST_LIST"
-    resends = [dl.poll(1.5 * k) for k in range(1, 7)]
-    assert [len(r) for r in resends] == [1, 1, 1, 1, 1, 0]
+    resends = [dl.poll(1.5 * k) for k in range(1, 8)]  # 1.5 .. 10.5 s
+    assert [len(r) for r in resends] == [1, 1, 1, 1, 1, 1, 0]
     assert dl.done and isinstance(dl.error, LinkError)
     assert str(dl.error) == (
-        "mission download: no MISSION_COUNT from 1/1 after 6 tries 1.5 s apart"
+        "mission download: gave up after 10.5 s (deadline 10 s) waiting for MISSION_COUNT "
+        "from 1/1; 6 resends"
     )
 
 
@@ -179,7 +181,8 @@ def test_upload_answers_each_request_and_finishes_on_accept() -> None:
 
 
 def test_upload_resends_the_count_then_the_last_item_on_timeouts() -> None:
-    up = MissionUpload(paper_mission(), own=ME, target=AP, config=TransferConfig(timeout_s=1.5))
+    fixed = TransferConfig(timeout_s=1.5, min_timeout_s=1.5)  # no shorter measured one
+    up = MissionUpload(paper_mission(), own=ME, target=AP, config=fixed)
     assert up.start(0.0)[0].get_type() == "MISSION_COUNT"
     assert up.poll(1.5)[0].get_type() == "MISSION_COUNT"
     item0 = up.handle(wire(mav.mission_request_int_message(*ME, 0, 0), AP), 2.0)
