@@ -93,6 +93,10 @@ MSG_ID_HOME_POSITION: Final = 242
 #: (= 2503, MAVLINK.md, measured on ArduSub SITL).
 VELOCITY_YAW_TYPE_MASK: Final = 0b1001_1100_0111
 
+#: MAVLink 2 start byte and the incompatibility flag of a signed frame.
+_V2_MAGIC: Final = 0xFD
+_IFLAG_SIGNED: Final = 0x01
+
 #: STATUSTEXT text field length (bytes).
 STATUSTEXT_MAX_BYTES: Final = 50
 
@@ -561,8 +565,10 @@ class Link:
     the `time.perf_counter()` of its receipt (taken before its datagram is read and parsed),
     as soon as it is parsed, so that a handler can answer a telemetry sample before the next
     datagram is read. `on_raw(frame, direction)`
-    sees every whole frame, in ("in") and out ("out"). Frames that fail to parse (or, with
-    a `signing_key`, are not signed with it) are counted in `bad_frames`.
+    sees every whole frame, in ("in") and out ("out"). Frames that fail to parse are
+    counted in `bad_frames`; with a `signing_key`, frames refused for their signature in
+    `unsigned_frames` (no signature) and `bad_signature_frames` (another key, or a replayed
+    timestamp). None of them reaches the caller.
     """
 
     def __init__(
@@ -593,7 +599,10 @@ class Link:
                 raise ConfigError("--signing-key: the key must be 32 bytes")
             conn.setup_signing(signing_key, sign_outgoing=True)
         self._on_raw = on_raw
+        self.signed = signing_key is not None
         self.bad_frames = 0
+        self.unsigned_frames = 0
+        self.bad_signature_frames = 0
         if on_raw is not None:
             conn.mav.set_send_callback(self._sent)
         fd = getattr(conn, "fd", None)
@@ -645,11 +654,27 @@ class Link:
             if msg is None:
                 return
             if msg.get_type() == "BAD_DATA":
-                self.bad_frames += 1
+                self._count_bad(msg)
                 continue
             yield msg, t_rx
             if self._on_raw is not None:  # after the handler: off the receipt-to-send path
                 self._on_raw(bytes(msg.get_msgbuf()), "in")
+
+    def _count_bad(self, msg: Any) -> None:
+        """A BAD_DATA from pymavlink: a signature refused (its reason says so), or junk."""
+        if "signature" not in str(getattr(msg, "reason", "")):
+            self.bad_frames += 1
+            return
+        data = bytes(getattr(msg, "data", b""))
+        if len(data) > 2 and data[0] == _V2_MAGIC and data[2] & _IFLAG_SIGNED:
+            self.bad_signature_frames += 1
+        else:
+            self.unsigned_frames += 1
+
+    @property
+    def refused_frames(self) -> int:
+        """Frames refused for their signature (none without a signing key)."""
+        return self.unsigned_frames + self.bad_signature_frames
 
     def close(self) -> None:
         with contextlib.suppress(OSError):  # closing a socket that is already gone

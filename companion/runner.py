@@ -199,6 +199,11 @@ COMPANION_TOPICS: Final[dict[str, tuple[str, dict[str, Any]]]] = {
                 "cpu_percent": ("number", "CPU time over wall time, % of one core"),
                 "wall_s": ("number", "run length [s]"),
                 "bad_frames": ("integer", "frames that failed to parse"),
+                "unsigned_frames": ("integer", "frames refused: no signature (signing on)"),
+                "bad_signature_frames": (
+                    "integer",
+                    "frames refused: another key or a replayed timestamp (signing on)",
+                ),
             },
         ),
     ),
@@ -216,6 +221,9 @@ class RunStats:
     wall_s: float = 0.0
     bad_frames: int = 0
     dropped_samples: int = 0
+    signed: bool = False
+    unsigned_frames: int = 0
+    bad_signature_frames: int = 0
 
     @property
     def latency_median_ms(self) -> float | None:
@@ -239,6 +247,12 @@ class RunStats:
             parts.append(f"latency median {med:.3f} ms, p99 {p99:.3f} ms")
         if cpu is not None:
             parts.append(f"CPU {cpu:.1f} % of one core over {self.wall_s:.1f} s")
+        if self.signed:
+            refused = self.unsigned_frames + self.bad_signature_frames
+            parts.append(
+                f"signing: {refused} frames refused ({self.unsigned_frames} unsigned, "
+                f"{self.bad_signature_frames} bad signature)"
+            )
         return "; ".join(parts)
 
 
@@ -330,6 +344,9 @@ class Runner:
             self.stats.wall_s = time.monotonic() - start_wall
             self.stats.cpu_s = time.process_time() - start_cpu
             self.stats.bad_frames = self.link.bad_frames
+            self.stats.signed = self.link.signed
+            self.stats.unsigned_frames = self.link.unsigned_frames
+            self.stats.bad_signature_frames = self.link.bad_signature_frames
             self._write_stats()
         return self.stats
 
@@ -956,5 +973,7 @@ class Runner:
                 "cpu_percent": s.cpu_percent,
                 "wall_s": s.wall_s,
                 "bad_frames": s.bad_frames,
+                "unsigned_frames": s.unsigned_frames,
+                "bad_signature_frames": s.bad_signature_frames,
             },
         )

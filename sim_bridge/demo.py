@@ -192,8 +192,12 @@ def run_demo(
     timeout_s: float = 60.0,
     progress: Any = None,
     figures: bool = True,
+    companion_radio: str = "",
 ) -> DemoResult:
-    """Run the loop to completion (module docstring); DemoError naming the failing step."""
+    """Run the loop to completion (module docstring); DemoError naming the failing step.
+
+    `companion_radio`: a bad radio on the bridge's link to the companion, as a `--link`
+    query (`loss=0.2&delay_ms=50&seed=1`; empty: a clean link)."""
     started = time.monotonic()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -230,7 +234,8 @@ def run_demo(
             "bridge",
             bridge_command(
                 "serve", str(scenario), "--link", f"udpout:127.0.0.1:{gcs_port}",
-                "--link", f"udpout:127.0.0.1:{companion_port}", "--speedup", f"{speedup:g}",
+                "--link", f"udpout:127.0.0.1:{companion_port}"
+                + (f"?{companion_radio}" if companion_radio else ""), "--speedup", f"{speedup:g}",
                 "--log", str(out / "bridge.mcap"),
             ),
             out / "bridge.log",

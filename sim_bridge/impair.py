@@ -106,9 +106,12 @@ def parse_impairment(query: str) -> ImpairSpec:
 class Impairment:
     """One direction of an impaired link (see the module docstring)."""
 
-    def __init__(self, spec: ImpairSpec, stream: str) -> None:
+    def __init__(self, spec: ImpairSpec, stream: str, counters: Counter[str] | None = None):
+        """`stream` names the direction (its random stream, and the prefix of its counters
+        when they go to a shared `counters`)."""
         self.spec = spec
-        self.counters: Counter[str] = Counter()
+        self.counters: Counter[str] = Counter() if counters is None else counters
+        self._prefix = "" if counters is None else f"{stream}_"
         self._rng = random.Random(f"{spec.seed}:{stream}")
         self._queue: list[tuple[float, int, bytes]] = []
         self._n = 0
@@ -116,21 +119,21 @@ class Impairment:
     def push(self, data: bytes, now_s: float) -> None:
         """A datagram offered at `now_s`: dropped, or queued once or twice."""
         spec, rng = self.spec, self._rng
-        self.counters["offered"] += 1
+        self.counters[self._prefix + "offered"] += 1
         if rng.random() < spec.loss:
-            self.counters["dropped"] += 1
+            self.counters[self._prefix + "dropped"] += 1
             return
         copies = 1
         if rng.random() < spec.dup:
             copies = 2
-            self.counters["duplicated"] += 1
+            self.counters[self._prefix + "duplicated"] += 1
         for _ in range(copies):
             delay_s = spec.delay_ms * 1e-3
             if rng.random() < spec.reorder:
                 delay_s += rng.uniform(HOLD_MIN_S, HOLD_MAX_S)
-                self.counters["held"] += 1
+                self.counters[self._prefix + "held"] += 1
             if len(self._queue) >= MAX_QUEUED:
-                self.counters["overflow"] += 1
+                self.counters[self._prefix + "overflow"] += 1
                 continue
             heapq.heappush(self._queue, (now_s + delay_s, self._n, data))
             self._n += 1

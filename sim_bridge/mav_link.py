@@ -5,8 +5,15 @@
 | `udpin:HOST:PORT` | bind HOST:PORT, send to whoever spoke last (pymavlink `udpin`; `udp:` too) |
 | `udpout:HOST:PORT` | send to HOST:PORT from an ephemeral port, from the start |
 | `udpin:PORT`, `udpout:PORT` | HOST = 127.0.0.1 |
+| `URL?loss=0.3&dup=0.05&reorder=0.05&delay_ms=50&seed=1` | the link behind a bad radio |
 
 A `udpout` link sends heartbeats from the start, which tells a `udpin` peer where we are.
+
+A query makes the link a bad radio, both ways (`sim_bridge.impair` has the parameters:
+loss, dup, reorder, delay_ms, seed; any subset): each datagram received and each frame sent
+is dropped, duplicated, held back and delayed by its own seeded stream ("in", "out"), so a
+run is repeatable for a seed. What the radio did is counted in the link's counters
+(`in_dropped`, `out_duplicated`, ...), which the bridge reports in `/bridge/stats`.
 
 HOST must be an IPv4 address or `localhost`; the default everywhere is loopback. PORT 0
 with `udpin` binds a free port (`UdpLink.local_address` tells which).
@@ -24,11 +31,14 @@ import enum
 import errno
 import ipaddress
 import socket
+import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final
 
 from companion.errors import ConfigError
+from sim_bridge.impair import Impairment, ImpairSpec, parse_impairment
 
 LOOPBACK: Final = "127.0.0.1"
 #: Largest UDP payload read at once (MAVLink frames are <= 280 bytes; clients may batch).
@@ -47,14 +57,29 @@ class LinkSpec:
     kind: LinkKind
     host: str
     port: int
+    impair: ImpairSpec | None = None
 
     @property
     def url(self) -> str:
-        return f"{self.kind.value}:{self.host}:{self.port}"
+        base = f"{self.kind.value}:{self.host}:{self.port}"
+        return base if self.impair is None else f"{base}?{self.impair.query}"
 
 
 def parse_link_url(url: str) -> LinkSpec:
-    """`udpin:HOST:PORT` / `udpout:HOST:PORT` (see the module table). Raises ConfigError."""
+    """`udpin:HOST:PORT` / `udpout:HOST:PORT`, optionally `?` and a bad radio's parameters
+    (see the module table). Raises ConfigError (one line)."""
+    address, sep, query = url.partition("?")
+    impair = None
+    if sep:
+        try:
+            impair = parse_impairment(query)
+        except ConfigError as exc:
+            raise ConfigError(f"--link {url!r}: {exc}") from None
+    spec = _parse_address(address)
+    return spec if impair is None else LinkSpec(spec.kind, spec.host, spec.port, impair)
+
+
+def _parse_address(url: str) -> LinkSpec:
     parts = url.split(":")
     scheme = parts[0].lower()
     kinds = {"udpin": LinkKind.UDPIN, "udp": LinkKind.UDPIN, "udpout": LinkKind.UDPOUT}
@@ -81,11 +106,22 @@ def parse_link_url(url: str) -> LinkSpec:
 
 
 class UdpLink:
-    """One non-blocking UDP endpoint. Send errors are counted, never raised."""
+    """One non-blocking UDP endpoint. Send errors are counted, never raised.
 
-    def __init__(self, spec: LinkSpec) -> None:
+    With `spec.impair` the socket sits behind a bad radio: datagrams read are delivered by
+    `receive` when due, frames sent go out when due (on a later `send` or `receive`, which
+    the caller runs at least every `next_due_s()`), timed by `clock`.
+    """
+
+    def __init__(self, spec: LinkSpec, clock: Callable[[], float] = time.monotonic) -> None:
         self.spec = spec
         self.counters: Counter[str] = Counter()
+        self._clock = clock
+        self._rx: Impairment | None = None
+        self._tx: Impairment | None = None
+        if spec.impair is not None:
+            self._rx = Impairment(spec.impair, "in", self.counters)
+            self._tx = Impairment(spec.impair, "out", self.counters)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.setblocking(False)
@@ -132,13 +168,40 @@ class UdpLink:
             if self.spec.kind is LinkKind.UDPIN:
                 self.peer = (str(address[0]), int(address[1]))
             out.append(data)
-        return out
+        if self._rx is None or self._tx is None:
+            return out
+        now = self._clock()
+        for data in out:
+            self._rx.push(data, now)
+        self._flush(now)
+        return self._rx.pop_due(now)
+
+    def next_due_s(self) -> float | None:
+        """When a held datagram (either way) is due, on `clock` (None: none held)."""
+        due = [q.next_due_s() for q in (self._rx, self._tx) if q is not None]
+        return min((t for t in due if t is not None), default=None)
+
+    def _flush(self, now: float) -> None:
+        assert self._tx is not None
+        for frame in self._tx.pop_due(now):
+            self._send_now(frame)
 
     def send(self, frame: bytes) -> bool:
-        """Send one frame to the peer; False when there is none yet or the send failed."""
-        peer = self.peer
-        if peer is None:
+        """Send one frame to the peer; False when there is none yet or the send failed
+        (behind a bad radio: True once it is handed to the radio, lost or not)."""
+        if self.peer is None:
             self.counters["tx_no_peer"] += 1
+            return False
+        if self._tx is None:
+            return self._send_now(frame)
+        now = self._clock()
+        self._tx.push(frame, now)
+        self._flush(now)
+        return True
+
+    def _send_now(self, frame: bytes) -> bool:
+        peer = self.peer
+        if peer is None:  # pragma: no cover (checked by send)
             return False
         try:
             self._sock.sendto(frame, peer)

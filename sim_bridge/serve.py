@@ -106,6 +106,8 @@ _STEP_COST_GUESS_S: Final = 20e-6
 SIGNING_EPOCH_S: Final = 1420070400
 SIGNING_UNITS_PER_S: Final = 100_000
 MAX_SPEEDUP: Final = 1000.0
+#: Why `mav_codec.SignatureChecker` refuses a frame (its decoder's counter names).
+SIGNING_REFUSALS: Final = ("unsigned", "bad_signature", "replayed")
 
 
 @dataclass(frozen=True, slots=True)
@@ -314,6 +316,9 @@ class Bridge:
                 break
             next_step_wall = wall0 + (vehicle.t_s + h - sim0) / speedup
             timeout = min(max(next_step_wall - clock(), MIN_PASS_S), MAX_PASS_S)
+            held = [t for t in (ch.link.next_due_s() for ch in self.channels) if t is not None]
+            if held:  # a bad radio's datagrams (`--link URL?loss=...`) go out when due
+                timeout = min(timeout, max(min(held) - clock(), 0.0))
             if behind > n:
                 timeout = 0.0
             if timeout > 0.0:
@@ -448,12 +453,23 @@ class Bridge:
             ),
         )
 
+    def signing_refused(self) -> dict[str, int]:
+        """Frames refused for their signature, all links: unsigned, bad_signature, replayed
+        (empty without `--signing-key`)."""
+        if self.options.signing_key is None:
+            return {}
+        return {
+            reason: sum(ch.decoder.counters[reason] for ch in self.channels)
+            for reason in SIGNING_REFUSALS
+        }
+
     def stats(self) -> dict[str, Any]:
         return {
             "t_s": self.vehicle.t_s,
             "speedup_target": self.options.speedup,
             "speedup_achieved": self.achieved_speedup(),
             "bridge": dict(self.counters),
+            "signing_refused": self.signing_refused(),
             **{k: v for k, v in self.vehicle.stats().items() if k != "t_s"},
             "links": {
                 ch.link.name: {**dict(ch.link.counters), **dict(ch.decoder.counters)}
@@ -472,10 +488,18 @@ class Bridge:
             c.get("bad_frames", 0) + c.get("truncated", 0) + c.get("unknown_ids", 0)
             for c in s["links"].values()
         )
+        refused = s["signing_refused"]
+        signing = (
+            f", {sum(refused.values())} frames refused by signing ("
+            + ", ".join(f"{n} {reason.replace('_', ' ')}" for reason, n in refused.items())
+            + ")"
+            if refused
+            else ""
+        )
         return (
             f"{PROG}: {self.vehicle.t_s:.1f} s of vehicle time at {s['speedup_achieved']:.2f}x "
             f"(asked {self.options.speedup:g}x); {dropped} setpoints dropped, "
-            f"{bad} bad frames ignored"
+            f"{bad} bad frames ignored{signing}"
         )
 
 
@@ -487,6 +511,13 @@ _STATS_SCHEMA: Final = {
         "t_s": {"type": "number", "description": "vehicle time [s]"},
         "speedup_target": {"type": "number", "description": "--speedup"},
         "speedup_achieved": {"type": "number", "description": "vehicle time / wall time"},
+        "signing_refused": {
+            "type": "object",
+            "description": "frames refused for their signature, all links (--signing-key)",
+            "properties": {
+                r: {"type": "integer"} for r in ("unsigned", "bad_signature", "replayed")
+            },
+        },
     },
 }
 
@@ -512,7 +543,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
         "--link",
         action="append",
         metavar="URL",
-        help=f"udpin:HOST:PORT or udpout:HOST:PORT; repeat for several (default {DEFAULT_LINK})",
+        help=f"udpin:HOST:PORT or udpout:HOST:PORT, optionally ?loss=P&dup=P&reorder=P&"
+        f"delay_ms=MS&seed=N (a bad radio); repeat for several (default {DEFAULT_LINK})",
     )
     p.add_argument(
         "--speedup", type=float, default=1.0, metavar="X", help="vehicle time / wall time"
