@@ -36,7 +36,7 @@ WAYPOINTS: Final = 24
 _BOUND = re.compile(r"link 0 \S+ \(bound 127\.0\.0\.1:(\d+)\)")
 
 
-def test_mission(waypoints: int = WAYPOINTS) -> Mission:
+def waypoint_mission(waypoints: int = WAYPOINTS) -> Mission:
     """Home and `waypoints` NAV_WAYPOINTs 1 m apart (exact in float32 and 1e-7 degrees)."""
     home = MissionItem.global_position(seq=0, lat_deg=41.9794, lon_deg=2.8214, alt_m=0.0, frame=0)
     items = tuple(
@@ -101,7 +101,7 @@ def round_trips(
         run_transfer,
     )
 
-    mission = mission or test_mission()
+    mission = mission or waypoint_mission()
     config = TransferConfig(deadline_s=deadline_s)
     link = Link(f"udpout:127.0.0.1:{port}", source_system=255, source_component=GCS_COMPONENT_ID)
     results: list[RoundTrip] = []
