@@ -28,7 +28,8 @@ from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
 
 
 def nav_sample(t_s: float, s: VehicleState, current_ned_m_s: tuple[float, float]) -> NavSample:
-    """What a DVL/EKF reports: position, heading and ground velocity in NED."""
+    """What a DVL/EKF reports: position, heading and ground velocity in NED, and the speed
+    through the water (the bridge's VFR_HUD airspeed)."""
     c = math.cos(s.yaw_rad)
     sn = math.sin(s.yaw_rad)
     return NavSample(
@@ -38,6 +39,7 @@ def nav_sample(t_s: float, s: VehicleState, current_ned_m_s: tuple[float, float]
         yaw_rad=s.yaw_rad,
         vel_north_m_s=s.u_r_m_s * c - s.v_r_m_s * sn + current_ned_m_s[0],
         vel_east_m_s=s.u_r_m_s * sn + s.v_r_m_s * c + current_ned_m_s[1],
+        water_speed_m_s=math.hypot(s.u_r_m_s, s.v_r_m_s),
     )
 
 

@@ -191,6 +191,22 @@ class Scenario:
         )
 
 
+def vehicle_guidance_defaults(vehicle: VehicleParams) -> dict[str, float | None]:
+    """The guidance values a scenario derives from its vehicle unless its `guidance` sets
+    them (docs/realistic-actuators.md): the yaw time sqrt(m33 / tau_N_max) of (A1), and
+    the top speed through the water, where the surge limit meets the damping
+    (X_u u + X_uu u^2 = tau_X_max)."""
+    a, b, c = vehicle.x_uu, vehicle.x_u, vehicle.tau_x_max_n
+    out: dict[str, float | None] = {"yaw_time_s": math.sqrt(vehicle.m33 / vehicle.tau_n_max_nm)}
+    if a > 0.0:
+        out["water_speed_max_m_s"] = (-b + math.sqrt(b * b + 4.0 * a * c)) / (2.0 * a)
+    elif b > 0.0:
+        out["water_speed_max_m_s"] = c / b
+    else:
+        out["water_speed_max_m_s"] = None  # no damping: no top speed
+    return out
+
+
 _TOP_KEYS = {
     "name",
     "vehicle",
@@ -335,7 +351,10 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
         waypoints = _waypoints_from_list(data["waypoints_ned_m"], source)
     else:
         waypoints = _waypoints_from_mission(data["mission"], base_dir, origin, source)
-    guidance = build(GuidanceParams, data.get("guidance"), where="guidance", source=source)
+    guidance_data = data.get("guidance")
+    if guidance_data is None or isinstance(guidance_data, dict):
+        guidance_data = {**vehicle_guidance_defaults(vehicle), **(guidance_data or {})}
+    guidance = build(GuidanceParams, guidance_data, where="guidance", source=source)
     gains = build(AutopilotGains, data.get("autopilot"), where="autopilot", source=source)
     sim = build(SimSection, data.get("sim"), where="sim", source=source)
     duration = data.get("duration_s", 200.0)

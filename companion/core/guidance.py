@@ -21,8 +21,10 @@ Inputs (`NavSample`):
 | north_m, east_m | m | local NED | position |
 | yaw_rad | rad | from north, clockwise | heading psi |
 | vel_north_m_s, vel_east_m_s | m/s | NED, over ground | ground velocity (DVL / EKF) |
+| water_speed_m_s | m/s | - | through the water (DVL water track, VFR_HUD airspeed), or None |
 
-Outputs (`GuidanceOutput`): course command chi_d, heading command psi_cmd = chi_d - beta_f,
+Outputs (`GuidanceOutput`): course command chi_d, heading command psi_cmd = chi_d - beta
+(beta from the estimated current, docs/realistic-actuators.md (C2), or measured, (32)),
 surge command u_d (ground surge, paper (18)), and the setpoint ground velocity in NED
 (`VelocitySetpoint`: by default the one whose body-x component at psi_cmd is u_d).
 """
@@ -31,7 +33,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from companion.core.angles import ssa
 from companion.core.geometry import MIN_LEG_LENGTH_M, Leg
@@ -76,6 +78,21 @@ class FirstLeg(enum.Enum):
     FIRST_WAYPOINT = "first_waypoint"  # join leg wp1 -> wp2 directly (pure path following)
 
 
+class CrabSource(enum.Enum):
+    """Where the heading command's crab angle comes from (docs/realistic-actuators.md).
+
+    `current` (default): from the estimated current and the desired course, the current
+    triangle (C1)-(C3): it does not depend on the vehicle's instantaneous heading, so it
+    closes no fast loop through the slow yaw. It needs the speed through the water in the
+    sample (`NavSample.water_speed_m_s`); without it the law falls back to `measured`.
+    `measured`: the paper's (32)-(33), the crab angle measured from the ground velocity at
+    the vehicle's actual heading, low-pass filtered.
+    """
+
+    CURRENT = "current"
+    MEASURED = "measured"
+
+
 class VelocitySetpoint(enum.Enum):
     """How the setpoint's ground velocity is built (MAVLINK.md "Setpoints").
 
@@ -112,6 +129,16 @@ class GuidanceParams:
     | sideslip_min_speed_m_s | m/s | below this ground speed beta is 0; full from twice it |
     | steerage_speed_m_s | m/s | floor of the surge command (MODEL.md §3) |
     | velocity_setpoint | - | `surge` or `course` (`VelocitySetpoint`) |
+    | crab_source | - | `current` or `measured` (`CrabSource`) |
+    | current_tau_s | s | low-pass time constant of the current estimate (C1) |
+    | water_speed_max_m_s | m/s | the vehicle's top speed through the water (None: unbounded) |
+    | yaw_time_s | s | the vehicle's yaw time sqrt(m33 / tau_N_max) (None: no scaling) |
+    | radius_yaw_gain | 1 | R_min and R_k are at least this x U_d x yaw_time_s (A1) |
+
+    The defaults of `water_speed_max_m_s` and `yaw_time_s` are the paper's Girona 500
+    (350 N, 350 N m: 1.43 m/s, sqrt(65 / 350) = 0.431 s), for which (A1) gives the paper's
+    R_min = 0.8 m; a scenario derives both from its vehicle file, a companion on another
+    vehicle sets them in its configuration.
     """
 
     law: Law = Law.SELOS_CONTINUOUS
@@ -131,11 +158,22 @@ class GuidanceParams:
     steerage_speed_m_s: float = 0.2
     first_leg_from: FirstLeg = FirstLeg.VEHICLE
     velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
+    crab_source: CrabSource = CrabSource.CURRENT
+    current_tau_s: float = 2.0
+    water_speed_max_m_s: float | None = 1.43
+    yaw_time_s: float | None = 0.431
+    radius_yaw_gain: float = 1.856
 
     def __post_init__(self) -> None:
         problems = admissibility_problems(self)
         if problems:
             raise ValueError("; ".join(problems))
+
+    def actuator_radius_m(self, speed_m_s: float) -> float:
+        """(A1): the radius the yaw authority needs at this speed (0 without a yaw time)."""
+        if self.yaw_time_s is None:
+            return 0.0
+        return self.radius_yaw_gain * speed_m_s * self.yaw_time_s
 
     @property
     def sideslip_feedback(self) -> bool:
@@ -154,6 +192,7 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
         "lookahead_m": p.lookahead_m,
         "acceptance_radius_m": p.acceptance_radius_m,
         "sideslip_tau_s": p.sideslip_tau_s,
+        "current_tau_s": p.current_tau_s,
     }
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0.0):
@@ -161,6 +200,7 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
     for name, value in {
         "sideslip_min_speed_m_s": p.sideslip_min_speed_m_s,
         "steerage_speed_m_s": p.steerage_speed_m_s,
+        "radius_yaw_gain": p.radius_yaw_gain,
     }.items():
         if not (math.isfinite(value) and value >= 0.0):
             problems.append(f"{name} must be a finite number >= 0, got {value!r}")
@@ -178,6 +218,12 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
         problems.append(
             f"elos_exponential gains d={p.d:g}, r_min_m={p.r_min_m:g}: d * R_min must be <= 100"
         )
+    for name, bound in (
+        ("water_speed_max_m_s", p.water_speed_max_m_s),
+        ("yaw_time_s", p.yaw_time_s),
+    ):
+        if bound is not None and not (math.isfinite(bound) and bound > 0.0):
+            problems.append(f"{name} must be a finite number > 0 or null, got {bound!r}")
     for name, gain in (("kappa_m_s", p.kappa_m_s), ("gamma_per_m_s", p.gamma_per_m_s)):
         if gain is not None and not (math.isfinite(gain) and gain >= 0.0):
             problems.append(f"{name} must be a finite number >= 0, got {gain!r}")
@@ -265,6 +311,7 @@ class NavSample:
     yaw_rad: float
     vel_north_m_s: float
     vel_east_m_s: float
+    water_speed_m_s: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -280,6 +327,8 @@ class GuidanceState:
     | y_int_s | s | ILOS integral state |
     | beta_hat_rad | rad | ALOS crab-angle estimate |
     | hold_yaw_rad | rad | heading held after the end of the mission |
+    | current_north_m_s, current_east_m_s | m/s | current estimate (C1), NED, flowing towards |
+    | current_valid | bool | whether the current estimate has been initialised |
     """
 
     leg: int = 0
@@ -289,6 +338,9 @@ class GuidanceState:
     y_int_s: float = 0.0
     beta_hat_rad: float = 0.0
     hold_yaw_rad: float = 0.0
+    current_north_m_s: float = 0.0
+    current_east_m_s: float = 0.0
+    current_valid: bool = False
 
     def finished(self, path: Path) -> bool:
         return self.leg >= len(path.legs)
@@ -313,24 +365,53 @@ class GuidanceOutput:
     vel_east_cmd_m_s: float
 
 
-def _radius(p: GuidanceParams, abs_y_m: float) -> float:
+def _radius(p: GuidanceParams, abs_y_m: float, actuator_radius_m: float = 0.0) -> float:
+    """The ELOS radius for |y_e|, with R_min at least the actuators' radius (A1)."""
     law = p.law
+    r_min = max(p.r_min_m, actuator_radius_m)
     if law is Law.SELOS_CONTINUOUS:
-        return radius_selos_continuous(abs_y_m, p.r_min_m, p.a, p.c)
+        # (A1) keeps a >= 1 + c/(2 R_min) true: R_min only grows.
+        return radius_selos_continuous(abs_y_m, r_min, p.a, p.c)
     if law is Law.SELOS:
-        return radius_selos(abs_y_m, p.r_min_m, p.a)
+        return radius_selos(abs_y_m, r_min, p.a)
     if law is Law.ELOS_LINEAR:
-        return radius_linear(abs_y_m, p.r_min_m)
+        return radius_linear(abs_y_m, r_min)
     if law is Law.ELOS_EXPONENTIAL:
-        return radius_exponential(abs_y_m, p.r_min_m, p.d)
-    return radius_constant(p.r_min_m)
+        return radius_exponential(abs_y_m, r_min, p.d)
+    return radius_constant(r_min)
+
+
+def crab_for_course(
+    p: GuidanceParams, course_rad: float, speed_m_s: float, cur_n: float, cur_e: float
+) -> float:
+    """(C2)-(C3): the crab angle beta = chi - psi that makes good the course chi_d at the
+    desired ground speed in the estimated current (the current triangle).
+
+    With c_par, c_perp the current along and across the course, the water velocity needed
+    is (U_d - c_par, -c_perp) in course axes, so beta = atan2(c_perp, U_d - c_par). Its
+    along-course part is floored at the steerage speed (a current along the course stronger
+    than U_d), and when the vehicle's top speed through the water W cannot give it, the
+    along-course part is what W leaves after cancelling c_perp: the crab that still holds
+    the course, at a lower ground speed.
+    """
+    cos_c = math.cos(course_rad)
+    sin_c = math.sin(course_rad)
+    c_par = cur_n * cos_c + cur_e * sin_c
+    c_perp = -cur_n * sin_c + cur_e * cos_c
+    floor = min(p.steerage_speed_m_s, speed_m_s)
+    along = max(speed_m_s - c_par, floor)
+    w_max = p.water_speed_max_m_s
+    if w_max is not None and along * along + c_perp * c_perp > w_max * w_max:
+        along = max(math.sqrt(max(w_max * w_max - c_perp * c_perp, 0.0)), floor)
+    return math.atan2(c_perp, along)
 
 
 def _advance_leg(
     path: Path, p: GuidanceParams, leg: int, north_m: float, east_m: float
 ) -> tuple[int, float, float]:
     """The waypoint manager (MODEL.md §3): skip zero-length legs; end leg k inside the
-    circle of acceptance of p_{k+1}, or once past the perpendicular through p_{k+1}
+    circle of acceptance of p_{k+1} (at least the actuators' radius (A1): a slow yaw must
+    start its turn earlier), or once past the perpendicular through p_{k+1}
     (a 0.8 m circle is missed in a 1 m/s crossflow).
 
     Returns (active leg, along-track, cross-track on it); the errors are 0 when finished.
@@ -344,6 +425,8 @@ def _advance_leg(
             continue
         radius = radii[leg + 1]
         r_k = p.acceptance_radius_m if radius is None else radius
+        speed = path.speeds_m_s[leg + 1]
+        r_k = max(r_k, p.actuator_radius_m(p.speed_m_s if speed is None else speed))  # (A1)
         dn = north_m - current.end_north_m
         de = east_m - current.end_east_m
         along, cross = current.track_errors(north_m, east_m)
@@ -367,7 +450,8 @@ def guidance_step(
     yaw = sample.yaw_rad
     vn = sample.vel_north_m_s
     ve = sample.vel_east_m_s
-    if not math.isfinite(t + north + east + yaw + vn + ve):
+    water = sample.water_speed_m_s
+    if not math.isfinite(t + north + east + yaw + vn + ve + (water or 0.0)):
         raise ValueError(f"non-finite navigation sample: {sample!r}")
 
     first = state.t_prev_s is None
@@ -406,10 +490,26 @@ def guidance_step(
         beta_f = ssa(state.beta_f_rad + gain * ssa(beta - state.beta_f_rad))
         sway_f = state.sway_f_m_s + gain * (v_ground - state.sway_f_m_s)
 
+    # (C1): the current is the ground velocity minus the velocity through the water, taken
+    # along the heading (the water sway, a few cm/s, is not reported); low-pass filtered.
+    cur_n, cur_e, cur_ok = state.current_north_m_s, state.current_east_m_s, state.current_valid
+    if water is not None:
+        meas_n = vn - water * cos_yaw
+        meas_e = ve - water * sin_yaw
+        if not cur_ok:
+            cur_n, cur_e, cur_ok = meas_n, meas_e, True
+        else:
+            k_cur = 1.0 - math.exp(-elapsed / p.current_tau_s)
+            cur_n += k_cur * (meas_n - cur_n)
+            cur_e += k_cur * (meas_e - cur_e)
+
     leg_index, along, cross = _advance_leg(path, p, state.leg, north, east)
     legs = path.legs
     if leg_index >= len(legs):
-        return _finished(p, path, state, sample, leg_index, beta_f, sway_f, first)
+        done, out = _finished(p, path, state, sample, leg_index, beta_f, sway_f, first)
+        return replace(
+            done, current_north_m_s=cur_n, current_east_m_s=cur_e, current_valid=cur_ok
+        ), out
 
     leg = legs[leg_index]
     if leg_index != state.leg:
@@ -449,10 +549,11 @@ def guidance_step(
         beta_hat = min(max(beta_hat, -bound), bound)
         radius = math.hypot(lookahead, cross)
     else:
-        radius = _radius(p, abs(cross))
+        radius = _radius(p, abs(cross), p.actuator_radius_m(speed_cmd))
         lookahead = lookahead_from_radius(radius, cross)
         course = ssa(alpha + course_offset_rad(cross, lookahead))  # paper (24)
 
+    crab = beta_f
     if law is Law.ALOS:
         heading = ssa(course - beta_hat)
         surge = speed_cmd
@@ -462,7 +563,9 @@ def guidance_step(
         surge = speed_cmd
         sway_cmd = 0.0
     else:
-        heading = ssa(course - beta_f) if p.sideslip else course  # paper (33)
+        if p.crab_source is CrabSource.CURRENT and cur_ok:
+            crab = crab_for_course(p, course, speed_cmd, cur_n, cur_e)  # (C2)-(C3)
+        heading = ssa(course - crab) if p.sideslip else course  # paper (33)
         # Paper (16)-(18): u_d = sqrt(U_d^2 - v^2) with the measured ground sway for v_c,
         # floored at steerage speed (MODEL.md §3: spurious drift equilibrium otherwise).
         surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
@@ -485,6 +588,9 @@ def guidance_step(
         y_int_s=y_int,
         beta_hat_rad=beta_hat,
         hold_yaw_rad=ssa(yaw),
+        current_north_m_s=cur_n,
+        current_east_m_s=cur_e,
+        current_valid=cur_ok,
     )
     return new_state, GuidanceOutput(
         t_s=t,
@@ -495,7 +601,7 @@ def guidance_step(
         radius_m=radius,
         lookahead_m=lookahead,
         course_cmd_rad=course,
-        sideslip_rad=beta_f if law.uses_ground_velocity else beta_hat,
+        sideslip_rad=crab if law.uses_ground_velocity else beta_hat,
         heading_cmd_rad=heading,
         surge_cmd_m_s=surge,
         vel_north_cmd_m_s=vel_north,
