@@ -11,6 +11,7 @@ companion runs are measured alike.
 | xte_rms_m, xte_max_m | RMS / max distance to the polyline (zeroth waypoint first), over the run |
 | energy_kj | integral of abs(tau_X u_r) + abs(tau_N r) (None without /sim/state) |
 | saturation_fraction | share of time either input is at its limit (None without limits) |
+| torque_reversals | full-scale yaw-torque reversals (`torque_reversals`; None without limits) |
 | law, sideslip | what was run |
 
 "The run" is engagement (the first guidance sample) to completion, or to the last sample
@@ -52,6 +53,50 @@ def distances_to_polyline(
             dist = np.hypot(pn - t * d[0], pe - t * d[1])
         best = np.minimum(best, dist)
     return best
+
+
+#: A full-scale torque reversal: |tau_N| >= this share of the limit ...
+REVERSAL_FRACTION = 0.95
+#: ... held for at least this long (shorter: the inner loop's chatter at a setpoint step) ...
+REVERSAL_DWELL_S = 0.25
+#: ... followed by the opposite limit within this time.
+REVERSAL_WINDOW_S = 3.0
+
+
+def torque_reversals(
+    t_s: Sequence[float] | np.ndarray,
+    tau_nm: Sequence[float] | np.ndarray,
+    limit_nm: float,
+    *,
+    fraction: float = REVERSAL_FRACTION,
+    dwell_s: float = REVERSAL_DWELL_S,
+    window_s: float = REVERSAL_WINDOW_S,
+) -> int:
+    """How often the yaw torque goes from one limit to the other: the signature of a yaw
+    limit cycle. A saturated episode is a run of samples at >= `fraction` of the limit
+    with one sign, lasting >= `dwell_s` (each record holds its input until the next); a
+    reversal is an episode followed within `window_s` by one of the opposite sign. A clean
+    turn (full torque to start it, full opposite torque to stop it) is one reversal.
+    """
+    t = np.asarray(t_s, dtype=float)
+    tau = np.asarray(tau_nm, dtype=float)
+    if len(t) < 2 or not limit_nm > 0.0:
+        return 0
+    level = fraction * limit_nm
+    sign = np.where(tau >= level, 1, np.where(tau <= -level, -1, 0))
+    episodes: list[tuple[int, float, float]] = []  # (sign, start, end)
+    start = 0
+    for i in range(1, len(t) + 1):
+        if i == len(t) or sign[i] != sign[start]:
+            end = t[i] if i < len(t) else t[-1]
+            if sign[start] != 0 and end - t[start] >= dwell_s - 1e-9:
+                episodes.append((int(sign[start]), float(t[start]), float(end)))
+            start = i
+    return sum(
+        1
+        for a, b in itertools.pairwise(episodes)
+        if a[0] != b[0] and b[1] - a[2] <= window_s + 1e-9
+    )
 
 
 def _trapezoid_weights(t_s: np.ndarray) -> np.ndarray:
@@ -116,6 +161,7 @@ def compute_metrics(
         "xte_max_m": float(np.max(dist)),
         "energy_kj": None,
         "saturation_fraction": None,
+        "torque_reversals": None,
         "law": law,
         "sideslip": sideslip,
     }
@@ -134,6 +180,8 @@ def compute_metrics(
                 np.abs(tau_n) >= tau_n_max_nm * (1 - _SATURATION_RTOL)
             )
             metrics["saturation_fraction"] = float(np.sum(dt[at_limit]) / np.sum(dt))
+        if tau_n_max_nm is not None:
+            metrics["torque_reversals"] = torque_reversals(tw, tau_n, tau_n_max_nm)
     return metrics
 
 

@@ -71,6 +71,7 @@ from companion.link import (
     decode_local_position,
     decode_mission_current,
     decode_origin,
+    decode_water_speed,
     heartbeat_message,
     mission_set_current_message,
     mode_name,
@@ -277,6 +278,8 @@ class Runner:
         self.autopilot: Heartbeat | None = None
         self.commands: CommandTracker | None = None
         self.attitude: Attitude | None = None
+        #: VFR_HUD airspeed (the speed through the water) and the vehicle time it came at.
+        self._water_speed: tuple[float, float] | None = None
         self.origin: GeoOrigin | None = None
         self.home: GeoOrigin | None = None
         self.mission: Mission | None = None
@@ -357,6 +360,8 @@ class Runner:
                 self._on_position(msg, t_rx, now)
             elif kind == "ATTITUDE":
                 self._on_attitude(decode_attitude(msg))
+            elif kind == "VFR_HUD":
+                self._water_speed = (decode_water_speed(msg), self.t_s)
             elif kind == "MISSION_CURRENT":
                 current = decode_mission_current(msg)
                 self._on_mission_current(
@@ -567,6 +572,7 @@ class Runner:
             self._last_boot_ms = time_boot_ms
             self._last_position_ms = None
             self.attitude = None
+            self._water_speed = None
             self.watchdog.reset()
             self._say(Level.WARNING, "autopilot restarted (its clock went back)", send=False)
             if self.autopilot is not None:  # its mode and arming: unknown until it beats
@@ -605,6 +611,8 @@ class Runner:
         if att is None or abs(pos.time_boot_ms - att.time_boot_ms) > max_age_ms:
             self.stats.dropped_samples += 1
             return
+        water = self._water_speed
+        fresh = water is not None and t_s - water[1] <= self.config.link.stale_after_s
         sample = NavSample(
             t_s=t_s,
             north_m=pos.north_m,
@@ -612,6 +620,7 @@ class Runner:
             yaw_rad=att.yaw_rad,
             vel_north_m_s=pos.vel_north_m_s,
             vel_east_m_s=pos.vel_east_m_s,
+            water_speed_m_s=water[0] if fresh and water is not None else None,
         )
         ap = self.autopilot
         assert ap is not None

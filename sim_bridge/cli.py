@@ -25,7 +25,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from sim_bridge.offline import simulate, write_log
     from sim_bridge.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    overrides = {} if args.noise_seed is None else {"sim.noise_seed": args.noise_seed}
+    scenario = load_scenario(args.scenario, overrides)
     changes: dict[str, Any] = {}
     if args.guidance is not None:
         changes["law"] = Law(args.guidance)
@@ -54,6 +55,7 @@ def _summary(name: str, m: dict[str, Any], log: str | None) -> str:
         f"  xte rms / max  {m['xte_rms_m']:.3f} m / {m['xte_max_m']:.3f} m",
         f"  energy         {m['energy_kj']:.2f} kJ",
         f"  saturation     {100 * m['saturation_fraction']:.1f} % of the time",
+        f"  yaw reversals  {m['torque_reversals']} full-scale",
     ]
     if log is not None:
         lines.append(f"  log            {log}")
@@ -78,6 +80,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-sideslip", action="store_true", help="turn crab-angle feedback off")
     p.add_argument("--log", metavar="RUN.mcap", help="write an MCAP log")
     p.add_argument("--json", action="store_true", help="print one JSON object of metrics")
+    p.add_argument(
+        "--noise-seed",
+        type=int,
+        metavar="N",
+        help="seeded INS/DVL sensor noise on what the guidance sees (as serve --noise-seed)",
+    )
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("figures", help="the paper's figures as PNG files")

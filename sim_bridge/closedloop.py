@@ -23,8 +23,27 @@ from companion.core.guidance import (
 )
 from sim_bridge.autopilot import AutopilotGains
 from sim_bridge.current import CurrentModel
+from sim_bridge.navnoise import NavNoise, NoiseModel
 from sim_bridge.plant import Setpoint, plant_step
 from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
+
+
+def noisy_sample(sample: NavSample, noise: NavNoise | None) -> NavSample:
+    """The sample as the autopilot would report it, with the bridge's sensor errors."""
+    if noise is None:
+        return sample
+    e = noise.error_at(sample.t_s)
+    yaw = sample.yaw_rad + e.yaw_rad
+    water = sample.water_speed_m_s
+    return NavSample(
+        t_s=sample.t_s,
+        north_m=sample.north_m + e.north_m,
+        east_m=sample.east_m + e.east_m,
+        yaw_rad=math.atan2(math.sin(yaw), math.cos(yaw)),
+        vel_north_m_s=sample.vel_north_m_s + e.vel_north_m_s,
+        vel_east_m_s=sample.vel_east_m_s + e.vel_east_m_s,
+        water_speed_m_s=None if water is None else water + e.water_speed_m_s,
+    )
 
 
 def nav_sample(t_s: float, s: VehicleState, current_ned_m_s: tuple[float, float]) -> NavSample:
@@ -59,6 +78,8 @@ class ClosedLoopConfig:
     step_s: float = 0.01
     guidance_rate_hz: float = 20.0
     stop_at_completion: bool = True
+    noise: NoiseModel | None = None
+    noise_seed: int = 0
 
     def __post_init__(self) -> None:
         if not (0.0 < self.step_s <= MAX_STEP_S):
@@ -175,7 +196,8 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
 
     Each physics step: `plant_step` integrates the vehicle and its (continuous) inner
     loops with the setpoint and the current held over the step.
-    Every `steps_per_guidance` steps the guidance takes a sample (ground truth) and
+    Every `steps_per_guidance` steps the guidance takes a sample (ground truth, plus the
+    bridge's sensor errors when `noise` is set) and
     produces a new setpoint. The trace records the state at the start of each step with
     the inputs applied over it.
     """
@@ -200,12 +222,14 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     t_complete: float | None = None
     setpoint = Setpoint(0.0, 0.0, s.yaw_rad)
     cn, ce = current.ned_at(0.0)
+    noise = None if cfg.noise is None else NavNoise(cfg.noise, cfg.noise_seed)
     for k in range(n_steps + 1):
         t = k * h
         if current.varies:
             cn, ce = current.ned_at(t)
         if k % every == 0:
-            g_state, out = guidance_step(gp, path, g_state, nav_sample(t, s, (cn, ce)))
+            sample = noisy_sample(nav_sample(t, s, (cn, ce)), noise)
+            g_state, out = guidance_step(gp, path, g_state, sample)
             outputs.append(out)
             setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
             if out.finished and t_complete is None:

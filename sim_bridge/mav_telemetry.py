@@ -25,11 +25,13 @@ from __future__ import annotations
 
 import enum
 import math
-import random
 from dataclasses import dataclass
 from typing import Final
 
 from sim_bridge.mav_types import MavResult, SubMode, SystemStatus
+from sim_bridge.navnoise import NavError, NoiseModel, wrap_rad
+
+__all__ = ["NoiseModel"]  # re-exported: the bridge's options name it
 
 
 class Msg(enum.IntEnum):
@@ -173,27 +175,6 @@ class TelemetryScheduler:
 
 
 @dataclass(frozen=True, slots=True)
-class NoiseModel:
-    """Gaussian noise on reported navigation (one-sigma values; ground truth is logged)."""
-
-    position_sigma_m: float = 0.05
-    velocity_sigma_m_s: float = 0.02
-    yaw_sigma_rad: float = math.radians(0.5)
-    yaw_rate_sigma_rad_s: float = math.radians(0.2)
-
-    def __post_init__(self) -> None:
-        for name in (
-            "position_sigma_m",
-            "velocity_sigma_m_s",
-            "yaw_sigma_rad",
-            "yaw_rate_sigma_rad_s",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-
-
-@dataclass(frozen=True, slots=True)
 class NavEstimate:
     """What the autopilot believes (truth plus sensor noise)."""
 
@@ -205,19 +186,17 @@ class NavEstimate:
     vel_east_m_s: float
 
 
-def noisy(nav: NavEstimate, noise: NoiseModel | None, rng: random.Random) -> NavEstimate:
-    """`nav` with independent Gaussian errors (unchanged when `noise` is None)."""
-    if noise is None:
+def noisy(nav: NavEstimate, error: NavError | None) -> NavEstimate:
+    """`nav` with the sensor errors added (unchanged when `error` is None)."""
+    if error is None:
         return nav
-    g = rng.gauss
-    yaw = nav.yaw_rad + g(0.0, noise.yaw_sigma_rad)
     return NavEstimate(
-        north_m=nav.north_m + g(0.0, noise.position_sigma_m),
-        east_m=nav.east_m + g(0.0, noise.position_sigma_m),
-        yaw_rad=math.atan2(math.sin(yaw), math.cos(yaw)),
-        yaw_rate_rad_s=nav.yaw_rate_rad_s + g(0.0, noise.yaw_rate_sigma_rad_s),
-        vel_north_m_s=nav.vel_north_m_s + g(0.0, noise.velocity_sigma_m_s),
-        vel_east_m_s=nav.vel_east_m_s + g(0.0, noise.velocity_sigma_m_s),
+        north_m=nav.north_m + error.north_m,
+        east_m=nav.east_m + error.east_m,
+        yaw_rad=wrap_rad(nav.yaw_rad + error.yaw_rad),
+        yaw_rate_rad_s=nav.yaw_rate_rad_s + error.yaw_rate_rad_s,
+        vel_north_m_s=nav.vel_north_m_s + error.vel_north_m_s,
+        vel_east_m_s=nav.vel_east_m_s + error.vel_east_m_s,
     )
 
 

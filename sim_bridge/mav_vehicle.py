@@ -39,7 +39,6 @@ drifts with the current (no pilot input exists here).
 from __future__ import annotations
 
 import math
-import random
 from collections import Counter
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Final
@@ -123,6 +122,7 @@ from sim_bridge.mav_types import (
     TimesyncRequest,
     UnsupportedTarget,
 )
+from sim_bridge.navnoise import NavError, NavNoise
 from sim_bridge.plant import NO_THRUST, Setpoint, plant_step
 from sim_bridge.vehicle import VehicleState
 
@@ -214,8 +214,8 @@ class VehicleCore:
         self.guided = GuidedController()
         self._setpoint: Setpoint = NO_THRUST
         self._schedulers: dict[int, TelemetryScheduler] = {}
-        self._noise_rng = random.Random(self.options.noise_seed)
-        self._auto_noise_rng = random.Random(self.options.noise_seed + 1)
+        noise = self.options.noise
+        self._noise = None if noise is None else NavNoise(noise, self.options.noise_seed)
         self.counters: Counter[str] = Counter()
         self.drops: Counter[DropReason] = Counter()
         self._drops_unreported: Counter[DropReason] = Counter()
@@ -308,7 +308,7 @@ class VehicleCore:
     def _auto_tick(self) -> list[Reply]:
         assert self._auto is not None
         truth = self.nav()
-        est = self._estimate(truth, self._auto_noise_rng)
+        est = self._estimate(truth)
         sample = NavSample(
             t_s=truth.t_s,
             north_m=est.north_m,
@@ -695,7 +695,10 @@ class VehicleCore:
 
     # --- telemetry snapshot ----------------------------------------------------------------------
 
-    def _estimate(self, truth: NavSample, rng: random.Random) -> NavEstimate:
+    def _error(self, t_s: float) -> NavError | None:
+        return None if self._noise is None else self._noise.error_at(t_s)
+
+    def _estimate(self, truth: NavSample) -> NavEstimate:
         nav = NavEstimate(
             north_m=truth.north_m,
             east_m=truth.east_m,
@@ -704,7 +707,7 @@ class VehicleCore:
             vel_north_m_s=truth.vel_north_m_s,
             vel_east_m_s=truth.vel_east_m_s,
         )
-        return noisy(nav, self.options.noise, rng)
+        return noisy(nav, self._error(truth.t_s))
 
     @property
     def system_status(self) -> SystemStatus:
@@ -714,7 +717,10 @@ class VehicleCore:
 
     def telemetry(self) -> Telemetry:
         """What the autopilot reports now (with sensor noise when configured)."""
-        est = self._estimate(self.nav(), self._noise_rng)
+        truth = self.nav()
+        est = self._estimate(truth)
+        error = self._error(truth.t_s)
+        water_error = 0.0 if error is None else error.water_speed_m_s
         sc = self.scenario
         lat, lon = geodetic_from_ned(
             est.north_m,
@@ -738,7 +744,7 @@ class VehicleCore:
             vel_north_m_s=est.vel_north_m_s,
             vel_east_m_s=est.vel_east_m_s,
             vel_down_m_s=0.0,
-            water_speed_m_s=math.hypot(s.u_r_m_s, s.v_r_m_s),
+            water_speed_m_s=math.hypot(s.u_r_m_s, s.v_r_m_s) + water_error,
             throttle_fraction=self.tau_x_n / sc.vehicle.tau_x_max_n,
             mode=self.mode,
             armed=self.armed,

@@ -13,7 +13,7 @@
 | guidance | mapping | `companion.core.guidance.GuidanceParams` fields |
 | limits | {tau_x_n, tau_n_nm} | input saturation |
 | autopilot | mapping | `sim_bridge.autopilot.AutopilotGains` fields |
-| sim | {step_s, guidance_rate_hz, stop_at_completion} | integration |
+| sim | {step_s, guidance_rate_hz, stop_at_completion, noise_seed} | integration, sensor noise |
 | duration_s | number | longest run |
 """
 
@@ -32,6 +32,7 @@ from companion.errors import ConfigError, MissionError
 from sim_bridge.autopilot import AutopilotGains
 from sim_bridge.closedloop import ClosedLoopConfig
 from sim_bridge.current import CurrentModel
+from sim_bridge.navnoise import NoiseModel
 from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
 
 VEHICLES_DIR = Path(__file__).with_name("vehicles")
@@ -109,8 +110,13 @@ class SimSection:
     step_s: float = 0.01
     guidance_rate_hz: float = 20.0
     stop_at_completion: bool = True
+    noise_seed: int | None = None
 
     def __post_init__(self) -> None:
+        if self.noise_seed is not None and not (0 <= self.noise_seed < 2**63):
+            raise ValueError(
+                f"noise_seed must be an integer in [0, 2^63) or null, got {self.noise_seed!r}"
+            )
         if not 0.0 < self.step_s <= MAX_STEP_S:
             raise ValueError(f"step_s must be in (0, {MAX_STEP_S}] s, got {self.step_s!r}")
         if not 0.0 < self.guidance_rate_hz <= 1.0 / self.step_s:
@@ -188,6 +194,8 @@ class Scenario:
             step_s=self.sim.step_s,
             guidance_rate_hz=self.sim.guidance_rate_hz,
             stop_at_completion=self.sim.stop_at_completion,
+            noise=None if self.sim.noise_seed is None else NoiseModel(),
+            noise_seed=self.sim.noise_seed or 0,
         )
 
 

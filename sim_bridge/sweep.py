@@ -58,6 +58,7 @@ METRIC_COLUMNS = (
     "convergence_time_s",
     "energy_kj",
     "saturation_fraction",
+    "torque_reversals",
 )
 SPEC_COLUMNS = (
     "run_id",

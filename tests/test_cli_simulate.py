@@ -18,6 +18,7 @@ PAPER_KEYS = {
     "xte_max_m",
     "energy_kj",
     "saturation_fraction",
+    "torque_reversals",
     "law",
     "sideslip",
 }
