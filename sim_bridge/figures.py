@@ -7,6 +7,11 @@
 | fig5_speeds.png | Fig. 5 | ground speed U, surge u and sway v against their commands |
 | fig6_heading_xte.png | Fig. 6 | heading against command, cross-track error |
 | laws_paper.png | - | every law on the paper scenario: paths and distance-to-path RMS |
+| realistic_yaw.png | - | 100 N m: the paper's crab feedback limit-cycles, the default does not |
+
+The paper's figures use the paper's law (crab angle measured, (32)-(33), R_min and R_k as
+given): `paper_scenario()`. The default law (docs/realistic-actuators.md) is drawn only in
+realistic_yaw.png, against the paper's.
 
 Fig. 2 uses the paper's gains R_min = 3, a = 1, d = 0.05, c = 0.01, which violate the
 admissibility bound of (30) (MODEL.md §3), so it calls the radius functions directly. The
@@ -22,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.core.guidance import Law
+from companion.core.guidance import CrabSource, Law
 from companion.core.radius import (
     course_offset_rad,
     lookahead_from_radius,
@@ -67,8 +72,27 @@ def fig2_curves(abs_y_m: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]
     return curves
 
 
+#: The failing run of docs/realistic-actuators.md: paper mission, 100 N m, current from north.
+REALISTIC_YAW_NM = 100.0
+REALISTIC_CURRENT_DEG = 180.0
+
+
+def paper_law(scenario: Scenario) -> Scenario:
+    """The scenario with the paper's law: crab angle measured (32)-(33), no (A1)."""
+    return scenario.with_guidance(crab_source=CrabSource.MEASURED, yaw_time_s=None)
+
+
 def paper_scenario() -> Scenario:
-    return load_scenario(MISSIONS_DIR / "paper.yaml")
+    return paper_law(load_scenario(MISSIONS_DIR / "paper.yaml"))
+
+
+def realistic_yaw_runs() -> tuple[OfflineRun, OfflineRun]:
+    """(paper's law, default law) on the paper mission with 100 N m, current from north."""
+    sc = load_scenario(
+        MISSIONS_DIR / "paper.yaml",
+        {"limits.tau_n_nm": REALISTIC_YAW_NM, "current.direction_deg": REALISTIC_CURRENT_DEG},
+    )
+    return simulate(paper_law(sc)), simulate(sc)
 
 
 def _series(run: OfflineRun, key: str) -> np.ndarray:
@@ -203,4 +227,45 @@ def write_figures(out_dir: Path) -> list[Path]:
     ax_b.grid(True, axis="x", alpha=0.3)
     fig.tight_layout()
     save(fig, "laws_paper.png")
+
+    # The paper's crab feedback and the default law with 100 N m of yaw torque.
+    before, after = realistic_yaw_runs()
+    fig, axes = plt.subplots(4, 2, figsize=(13, 10), sharex=True, sharey="row")
+    for col, (r, title) in enumerate(
+        ((before, "paper (32)-(33): crab measured at the heading"), (after, "default"))
+    ):
+        m = r.metrics()
+        t = _series(r, "t_s")
+        tg = np.array([g["t_s"] for g in r.guidance])
+        ax = axes[:, col]
+        ax[0].plot(t, np.degrees(np.unwrap(_series(r, "yaw_rad"))), label="psi")
+        ax[0].step(
+            tg,
+            np.degrees(np.unwrap([g["heading_cmd_rad"] for g in r.guidance])),
+            where="post",
+            ls="--",
+            label="psi_cmd",
+        )
+        ax[0].set(ylabel="heading [deg]")
+        ax[0].legend(fontsize=8, loc="upper right")
+        ax[1].step(tg, np.degrees([g["sideslip_rad"] for g in r.guidance]), where="post")
+        ax[1].set(ylabel="crab used [deg]")
+        ax[2].plot(t, _series(r, "tau_n_nm"), lw=0.8)
+        ax[2].set(ylabel="tau_N [N m]")
+        ax[3].plot(t, np.hypot(_series(r, "u_m_s"), _series(r, "v_m_s")))
+        ax[3].set(ylabel="ground speed [m/s]", xlabel="t [s]")
+        status = "completed" if m["completed"] else "NOT completed"
+        ax[0].set_title(
+            f"{title}\n{status}, RMS {m['xte_rms_m']:.2f} m, "
+            f"{m['torque_reversals']} torque reversals",
+            fontsize=10,
+        )
+        for a in ax:
+            a.grid(True, alpha=0.3)
+    fig.suptitle(
+        f"Paper mission, tau_N max {REALISTIC_YAW_NM:.0f} N m, 1 m/s current towards "
+        f"{REALISTIC_CURRENT_DEG:.0f} deg (the 3rd leg heads into it)"
+    )
+    fig.tight_layout()
+    save(fig, "realistic_yaw.png")
     return written

@@ -4,17 +4,22 @@ What the autopilot reports is the truth plus these errors (one sigma):
 
 | channel | model | default |
 |---|---|---|
-| position north, east | wandering (Gauss-Markov, tau 100 s) + white jitter | 0.10 m + 0.02 m |
+| position north, east | wandering (Gauss-Markov, tau 100 s) + jitter (tau 1 s) | 0.10 m + 0.01 m |
 | ground velocity north, east | white (DVL bottom track) | 0.01 m/s |
 | heading | wandering (Gauss-Markov, tau 300 s) + white | 0.2 deg + 0.1 deg |
 | yaw rate | white (gyro) | 0.1 deg/s |
 | speed through the water | white (DVL water track) | 0.02 m/s |
 
+The position jitter is not white: an INS integrates the DVL's velocity, so its position
+output is smooth, and a 1 s correlated jitter of 0.01 m implies about 1.4 cm/s of velocity
+error, the DVL's own level (white position jitter of 2 cm at 20 Hz would imply 0.4 m/s).
+
 The errors are a function of the seed and the vehicle time only, not of how often or by
-whom they are sampled: the wandering parts are generated on a 1 s grid from the seed (and
-interpolated linearly), the white parts are drawn from a counter-based generator keyed on
-(seed, channel, time in ms). So the offline loop (`simulate --noise-seed N`) and the bridge
-(`serve --noise-seed N`) see the same errors at the same vehicle time.
+whom they are sampled: the correlated parts are generated on a fixed grid (1 s for the
+wander, 0.05 s for the jitter) from the seed and interpolated linearly, the white parts are
+drawn from a counter-based generator keyed on (seed, channel, time in ms). So the offline
+loop (`simulate --noise-seed N`) and the bridge (`serve --noise-seed N`) see the same
+errors at the same vehicle time.
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ from dataclasses import dataclass, field
 
 #: Spacing of the wandering errors' grid (s).
 GRID_S = 1.0
+#: Spacing of the position jitter's grid (s).
+JITTER_GRID_S = 0.05
 _MASK64 = (1 << 64) - 1
 
 
@@ -33,7 +40,8 @@ class NoiseModel:
 
     position_wander_m: float = 0.10
     position_wander_tau_s: float = 100.0
-    position_jitter_m: float = 0.02
+    position_jitter_m: float = 0.01
+    position_jitter_tau_s: float = 1.0
     velocity_sigma_m_s: float = 0.01
     yaw_wander_rad: float = math.radians(0.2)
     yaw_wander_tau_s: float = 300.0
@@ -54,7 +62,7 @@ class NoiseModel:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-        for name in ("position_wander_tau_s", "yaw_wander_tau_s"):
+        for name in ("position_wander_tau_s", "position_jitter_tau_s", "yaw_wander_tau_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
@@ -100,14 +108,16 @@ class NavNoise:
     seed: int
     _grids: dict[int, list[float]] = field(default_factory=dict, repr=False)
 
-    def _wander(self, channel: int, sigma: float, tau_s: float, t_s: float) -> float:
-        """A first-order Gauss-Markov process on the 1 s grid, interpolated linearly."""
+    def _wander(
+        self, channel: int, sigma: float, tau_s: float, t_s: float, grid_s: float = GRID_S
+    ) -> float:
+        """A first-order Gauss-Markov process on a grid, interpolated linearly."""
         if sigma == 0.0:
             return 0.0
         grid = self._grids.setdefault(channel, [])
-        k = max(t_s, 0.0) / GRID_S
+        k = max(t_s, 0.0) / grid_s
         i = int(k)
-        phi = math.exp(-GRID_S / tau_s)
+        phi = math.exp(-grid_s / tau_s)
         drive = sigma * math.sqrt(1.0 - phi * phi)
         while len(grid) <= i + 1:
             n = len(grid)
@@ -120,11 +130,12 @@ class NavNoise:
         m = self.model
         s = self.seed
         ms = round(t_s * 1000.0)
+        jit = JITTER_GRID_S
         return NavError(
             north_m=self._wander(_POS_N, m.position_wander_m, m.position_wander_tau_s, t_s)
-            + m.position_jitter_m * _gauss(s, _JIT_N, ms),
+            + self._wander(_JIT_N, m.position_jitter_m, m.position_jitter_tau_s, t_s, jit),
             east_m=self._wander(_POS_E, m.position_wander_m, m.position_wander_tau_s, t_s)
-            + m.position_jitter_m * _gauss(s, _JIT_E, ms),
+            + self._wander(_JIT_E, m.position_jitter_m, m.position_jitter_tau_s, t_s, jit),
             vel_north_m_s=m.velocity_sigma_m_s * _gauss(s, _VEL_N, ms),
             vel_east_m_s=m.velocity_sigma_m_s * _gauss(s, _VEL_E, ms),
             yaw_rad=self._wander(_YAW, m.yaw_wander_rad, m.yaw_wander_tau_s, t_s)

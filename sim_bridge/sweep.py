@@ -13,11 +13,15 @@ Grid file:
 |---|---|---|
 | name | string | sweep name |
 | scenarios | [file, ...] | scenario YAML files, relative to the grid file |
-| variants | [{law, sideslip?, label?}, ...] | guidance laws (default: each scenario's own) |
+| variants | [{law, sideslip?, label?, guidance?}, ...] | laws (default: each scenario's own) |
 | current_directions_deg | [deg, ...] | overrides of `current.direction_deg` (optional) |
 | parameters | {dotted.key: [values]} | overrides, e.g. `guidance.r_min_m: [0.5, 0.8]` |
 | seeds | [int, ...] | `current.variation.seed` values (only for scenarios with a variation) |
 | repeats | int | copies of every run (for timing sweeps), default 1 |
+
+A variant's `guidance` mapping overrides guidance fields for that variant only (for example
+`{crab_source: measured, yaw_time_s: null}`: the paper's law); `sim.noise_seed: [null, 1]`
+in `parameters` runs every case without and with the bridge's sensor noise.
 
 Executors. `run_sweep` takes any object with `map_unordered(fn, specs) -> iterator of
 results` (the `Executor` protocol). `ProcessExecutor` (local worker processes) and
@@ -79,6 +83,7 @@ class Variant:
     law: str
     sideslip: bool | None = None
     label: str | None = None
+    guidance: tuple[tuple[str, Any], ...] = ()
 
     @property
     def name(self) -> str:
@@ -166,11 +171,23 @@ def load_grid(path: str | Path) -> Grid:
             raise ConfigError(f"{source}: variants: expected a non-empty list")
         variants = []
         for i, v in enumerate(variants_raw):
-            if not isinstance(v, dict) or "law" not in v or set(v) - {"law", "sideslip", "label"}:
+            keys = {"law", "sideslip", "label", "guidance"}
+            if not isinstance(v, dict) or "law" not in v or set(v) - keys:
                 raise ConfigError(
-                    f"{source}: variants[{i}]: expected {{law, sideslip?, label?}}, got {v!r}"
+                    f"{source}: variants[{i}]: expected {{law, sideslip?, label?, guidance?}}, "
+                    f"got {v!r}"
                 )
-            variants.append(Variant(str(v["law"]), v.get("sideslip"), v.get("label")))
+            fields = v.get("guidance") or {}
+            if not isinstance(fields, dict):
+                raise ConfigError(f"{source}: variants[{i}].guidance: expected a mapping")
+            variants.append(
+                Variant(
+                    str(v["law"]),
+                    v.get("sideslip"),
+                    v.get("label"),
+                    tuple(sorted((f"guidance.{k}", val) for k, val in fields.items())),
+                )
+            )
     directions: list[float | None] = list(data.get("current_directions_deg") or [None])
     seeds: list[int | None] = list(data.get("seeds") or [None])
     repeats = data.get("repeats", 1)
@@ -206,7 +223,7 @@ def load_grid(path: str | Path) -> Grid:
                 current_direction_deg=None if direction is None else float(direction),
                 seed=seed,
                 repeat=rep,
-                overrides=tuple(zip(param_keys, combo)),
+                overrides=(variant.guidance if variant else ()) + tuple(zip(param_keys, combo)),
             )
             specs.append(spec)
     if not specs:

@@ -215,11 +215,15 @@ def test_noise_has_the_stated_sizes() -> None:
     vel = [e.vel_north_m_s for e in errs]
     assert statistics.pstdev(vel) == pytest.approx(0.01, rel=0.05)
     assert abs(statistics.fmean(vel)) < 0.001
-    # Position: wandering 0.10 m (tau 100 s) + 0.02 m jitter; consecutive samples differ by
-    # the jitter, not by the wander.
+    # Position: wandering 0.10 m (tau 100 s) + 0.01 m jitter (tau 1 s). Over 0.05 s a
+    # Gauss-Markov process of sigma s and time constant tau moves by s sqrt(2 (1 - e^-dt/tau)):
+    # the jitter's 0.01 sqrt(2 (1 - e^-0.05)) = 3.1 mm dominates the wander's 0.3 mm.
     north = np.array([e.north_m for e in errs])
-    assert np.std(np.diff(north)) == pytest.approx(0.02 * math.sqrt(2), rel=0.1)
+    step = 0.01 * math.sqrt(2 * (1 - math.exp(-0.05)))
+    assert np.std(np.diff(north)) == pytest.approx(step, rel=0.1)
     assert 0.03 < np.std(north) < 0.3
+    # The implied velocity error is the DVL's level, not tenths of m/s.
+    assert np.std(np.diff(north)) / 0.05 < 0.1
     yaw = np.degrees([e.yaw_rad for e in errs])
     assert np.std(np.diff(yaw)) == pytest.approx(0.1 * math.sqrt(2), rel=0.1)
     assert np.max(np.abs(yaw)) < 1.5
