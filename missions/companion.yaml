@@ -15,6 +15,17 @@ guidance:
                                # whose autopilot maps it to surge (underactuated, the SITL
                                # Girona 500); course: U_d along chi_d, for a fully actuated
                                # ArduSub (BlueROV2), best with sideslip: false
+  crab_source: current         # current: crab angle from the current estimated with the
+                               # speed through the water (VFR_HUD airspeed / DVL water track),
+                               # docs/realistic-actuators.md (C1)-(C3); measured: the paper's
+                               # (32)-(33), also used while no speed through the water came
+  current_tau_s: 2.0           # low-pass of the current estimate
+  water_speed_max_m_s: 1.43    # the vehicle's top speed through the water (null: unbounded)
+  yaw_time_s: 0.431            # sqrt(m33 / tau_N_max) of the vehicle, s (null: no (A1));
+                               # 0.431 is the paper's Girona 500 (65 kg m^2, 350 N m); with
+                               # 100 N m of yaw torque: 0.806
+  radius_yaw_gain: 1.856       # (A1): R_min and the circle of acceptance are at least
+                               # radius_yaw_gain x U_d x yaw_time_s (0.8 m for the paper's)
 link:
   system_id: null              # null: the first autopilot heard
   telemetry_rate_hz: 20        # LOCAL_POSITION_NED and ATTITUDE; one setpoint per sample

@@ -37,12 +37,12 @@ import numpy as np
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
 LAW_NOTES = {
-    "selos": "SELOS (29): R_min 0.8 m, a 1.001; crab-angle feedback (ground velocity)",
-    "selos_continuous": "SELOS (30): R_min 0.8 m, a 1.001, c 0.001 m; crab-angle feedback",
-    "elos": "constant R = 0.8 m; crab-angle feedback",
+    "selos": "SELOS (29): R_min 0.8 m, a 1.001; crab angle from the estimated current",
+    "selos_continuous": "SELOS (30): R_min 0.8 m, a 1.001, c 0.001 m; crab from the current",
+    "elos": "constant R = 0.8 m; crab angle from the estimated current",
     "elos_linear": "R = R_min + |y_e|, R_min 0.8 m; crab-angle feedback",
     "elos_exponential": "corrected exponential R, R_min 0.8 m, d 0.05 1/m; crab-angle feedback",
-    "llos": "constant lookahead 2 m; crab-angle feedback",
+    "llos": "constant lookahead 2 m; crab angle from the estimated current",
     "llos_no_sf": "constant lookahead 2 m, no crab-angle feedback: the bridge's AUTO baseline",
     "ilos": "ILOS, lookahead 2 m, kappa = U/4 (MODEL.md §3); position only",
     "alos": "ALOS, lookahead 2 m, gamma = U/(4 Delta^2), |beta_hat| <= 60 deg; position only",
@@ -244,6 +244,52 @@ def tuning_table(rows: list[dict[str, str]]) -> str:
     )
 
 
+def realistic_table(rows: list[dict[str, str]]) -> str:
+    """The realistic-actuator table: per mission, yaw limit, noise and law, completions,
+    mean / worst distance-to-path RMS over the current directions, torque reversals, and
+    how many runs the law is worse than ILOS on the same run by more than 10 %."""
+    groups: dict[tuple[str, float, bool, str], list[dict[str, str]]] = defaultdict(list)
+    ilos: dict[tuple[str, float, bool, str], float] = {}
+    for r in rows:
+        o = json.loads(r["overrides"])
+        key = (r["scenario"], float(o["limits.tau_n_nm"]), o["sim.noise_seed"] is not None)
+        groups[(*key, r["variant"])].append(r)
+        if r["variant"] == "ilos" and (v := _num(r, "xte_rms_m")) is not None:
+            ilos[(*key, r["current_direction_deg"])] = v
+    lines = []
+    for scenario, tau, noise, variant in sorted(groups, key=lambda k: (k[0], -k[1], k[2])):
+        runs = groups[(scenario, tau, noise, variant)]
+        done = sum(r["completed"] == "True" for r in runs)
+        rms = [v for r in runs if (v := _num(r, "xte_rms_m")) is not None]
+        rev = [int(v) for r in runs if (v := _num(r, "torque_reversals")) is not None]
+        worse = sum(
+            1
+            for r in runs
+            if (v := _num(r, "xte_rms_m")) is not None
+            and (ref := ilos.get((scenario, tau, noise, r["current_direction_deg"]))) is not None
+            and v > 1.1 * ref
+        )
+        lines.append(
+            [
+                scenario,
+                f"{tau:g}",
+                "on" if noise else "off",
+                variant,
+                f"{done}/{len(runs)}",
+                _fmt(statistics.mean(rms) if rms else None, 3) if done == len(runs) else "-",
+                _fmt(max(rms) if rms else None, 2),
+                f"{max(rev)}" if rev else "-",
+                _fmt(statistics.mean(rev) if rev else None, 1),
+                "-" if variant == "ilos" else str(worse),
+            ]
+        )
+    header = [
+        "mission", "tau_N max [N m]", "noise", "law", "completed", "xte_rms mean [m]",
+        "xte_rms worst [m]", "reversals max", "reversals mean", "runs > 1.1 x ILOS",
+    ]  # fmt: skip
+    return _md_table(header, lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from sim_bridge.sweep import ProcessExecutor, load_grid, read_results, run_sweep
 
@@ -270,7 +316,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sweep_dir = out / "paper_1000"
     # A report must describe the code as it is: start every sweep afresh (a sweep's resume
     # would keep rows computed by an older version under the same run ids).
-    for name in ("paper_1000", "laws", "rmin_realistic_yaw"):
+    for name in ("paper_1000", "laws", "rmin_realistic_yaw", "realistic_actuators"):
         (out / name / "results.csv").unlink(missing_ok=True)
     grid = load_grid(MISSIONS / "grids" / "paper_1000.yaml")
     t0 = time.perf_counter()
@@ -341,14 +387,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
         comparison_tables(rows, out),
     ]
+    print("realistic actuators: laws x directions x yaw limits x noise ...", flush=True)
+    realistic_dir = out / "realistic_actuators"
+    t0 = time.perf_counter()
+    run_sweep(load_grid(MISSIONS / "grids" / "realistic_actuators.yaml"), realistic_dir, executor)
+    realistic_wall = time.perf_counter() - t0
+    report += [
+        "## Realistic actuators: yaw authority 350 / 100 / 70 N m, with and without noise",
+        "",
+        "`missions/grids/realistic_actuators.yaml` (docs/realistic-actuators.md): the paper,",
+        "lawnmower and zigzag missions, current in 8 directions, guidance at 20 Hz. selos_paper33",
+        "is the paper's law (crab angle measured at the heading, (32)-(33), R_min = R_k = 0.8 m),",
+        "the default before this table; selos_continuous, llos: crab angle from the estimated",
+        "current, R_min and R_k from the yaw time (A1). Noise: the bridge's INS/DVL model,",
+        "seed 1. Mean RMS only when every direction completed; reversals: full-scale yaw-torque",
+        f"reversals per run (`torque_reversals`). {realistic_wall:.0f} s of wall time.",
+        "",
+        realistic_table(read_results(realistic_dir / "results.csv")),
+        "",
+    ]
     print("tuning: R_min at realistic yaw authority ...", flush=True)
     tuning_dir = out / "rmin_realistic_yaw"
     run_sweep(load_grid(MISSIONS / "grids" / "rmin_realistic_yaw.yaml"), tuning_dir, executor)
     report += [
         "## Tuning R_min for a realistic yaw authority (100 N m)",
         "",
-        "SELOS (30) on the paper mission with tau_N limited to 100 N m, every current",
-        "direction. The paper's §4.1: the smallest usable R_min depends on the actuators.",
+        "The paper's law (SELOS (30), crab angle measured, no (A1)) on the paper mission with",
+        "tau_N limited to 100 N m, every current direction. The paper's §4.1: the smallest",
+        "usable R_min depends on the actuators.",
         "",
         tuning_table(read_results(tuning_dir / "results.csv")),
         "",

@@ -52,8 +52,12 @@ def parse(frame: bytes):
 class FakeAutopilot:
     """Enough of ArduSub for the companion (MAVLINK.md), with a perfect velocity loop."""
 
-    def __init__(self, mission: Mission | None = None, *, mission_id: int = 1234) -> None:
+    def __init__(
+        self, mission: Mission | None = None, *, mission_id: int = 1234, vfr_hud: bool = False
+    ) -> None:
         self.enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.vfr_hud = vfr_hud  # send VFR_HUD with the speed through the water (10 Hz)
+        self.water_speeds: list[float] = []
         self.mission = mission
         self.mission_id = mission_id
         self.outbox: deque = deque()
@@ -141,6 +145,11 @@ class FakeAutopilot:
             self.send(mavlink.MAVLink_heartbeat_message(12, 3, base, self.mode, 4, 3))
         if t % 500 == 0:
             self.mission_current()
+        if self.vfr_hud and t % 100 == 0:
+            # still water: the speed through the water is the ground speed
+            speed = math.hypot(vn, ve) + 0.25
+            self.water_speeds.append(speed)
+            self.send(mavlink.MAVLink_vfr_hud_message(speed, math.hypot(vn, ve), 0, 0, 0, 0))
         for msg_id, default_ms in ((30, 100), (32, 300)):  # ATTITUDE first, like the bridge
             interval_ms = self.intervals.get(msg_id, default_ms * 1000) // 1000
             if t % max(interval_ms, STEP_MS) == 0:
@@ -412,3 +421,20 @@ def test_an_unreachable_autopilot_ends_the_run_with_a_link_error() -> None:
     beats = [m for m in link.ap.received if m.get_type() == "HEARTBEAT"]
     assert len(beats) == 2  # 1 Hz while waiting (a udpin autopilot learns our address)
     assert (beats[0].type, beats[0].get_srcComponent()) == (18, 191)
+
+
+def test_the_speed_through_the_water_reaches_the_current_estimate() -> None:
+    """VFR_HUD's airspeed is the speed through the water: the guidance's current estimate
+    (docs/realistic-actuators.md (C1)) is ground velocity minus it along the heading. The
+    fake reports 0.25 m/s more than the ground speed, i.e. a 0.25 m/s current from ahead."""
+    w = World(vfr_hud=True)
+    w.run(20.0)
+    assert w.phase is Phase.ENGAGED and w.ap.water_speeds
+    state = w.runner.follower._guidance.state  # type: ignore[union-attr]
+    assert state.current_valid
+    assert math.hypot(state.current_north_m_s, state.current_east_m_s) == pytest.approx(
+        0.25, abs=0.02
+    )
+    without = World()
+    without.run(20.0)
+    assert not without.runner.follower._guidance.state.current_valid  # type: ignore[union-attr]
