@@ -13,7 +13,7 @@
 | guidance | mapping | `companion.core.guidance.GuidanceParams` fields |
 | limits | {tau_x_n, tau_n_nm} | input saturation |
 | autopilot | mapping | `sim_bridge.autopilot.AutopilotGains` fields |
-| sim | {step_s, guidance_rate_hz, stop_at_completion} | integration |
+| sim | {step_s, guidance_rate_hz, stop_at_completion, noise_seed} | integration, sensor noise |
 | duration_s | number | longest run |
 """
 
@@ -32,6 +32,7 @@ from companion.errors import ConfigError, MissionError
 from sim_bridge.autopilot import AutopilotGains
 from sim_bridge.closedloop import ClosedLoopConfig
 from sim_bridge.current import CurrentModel
+from sim_bridge.navnoise import NoiseModel
 from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
 
 VEHICLES_DIR = Path(__file__).with_name("vehicles")
@@ -113,8 +114,13 @@ class SimSection:
     step_s: float = 0.01
     guidance_rate_hz: float = 20.0
     stop_at_completion: bool = True
+    noise_seed: int | None = None
 
     def __post_init__(self) -> None:
+        if self.noise_seed is not None and not (0 <= self.noise_seed < 2**63):
+            raise ValueError(
+                f"noise_seed must be an integer in [0, 2^63) or null, got {self.noise_seed!r}"
+            )
         # Bounds a finite run can use: below MIN_STEP_S a run of minutes is billions of
         # steps; below MIN_GUIDANCE_RATE_HZ the guidance hardly ever runs.
         if not MIN_STEP_S <= self.step_s <= MAX_STEP_S:
@@ -196,7 +202,25 @@ class Scenario:
             step_s=self.sim.step_s,
             guidance_rate_hz=self.sim.guidance_rate_hz,
             stop_at_completion=self.sim.stop_at_completion,
+            noise=None if self.sim.noise_seed is None else NoiseModel(),
+            noise_seed=self.sim.noise_seed or 0,
         )
+
+
+def vehicle_guidance_defaults(vehicle: VehicleParams) -> dict[str, float | None]:
+    """The guidance values a scenario derives from its vehicle unless its `guidance` sets
+    them (docs/realistic-actuators.md): the yaw time sqrt(m33 / tau_N_max) of (A1), and
+    the top speed through the water, where the surge limit meets the damping
+    (X_u u + X_uu u^2 = tau_X_max)."""
+    a, b, c = vehicle.x_uu, vehicle.x_u, vehicle.tau_x_max_n
+    out: dict[str, float | None] = {"yaw_time_s": math.sqrt(vehicle.m33 / vehicle.tau_n_max_nm)}
+    if a > 0.0:
+        out["water_speed_max_m_s"] = (-b + math.sqrt(b * b + 4.0 * a * c)) / (2.0 * a)
+    elif b > 0.0:
+        out["water_speed_max_m_s"] = c / b
+    else:
+        out["water_speed_max_m_s"] = None  # no damping: no top speed
+    return out
 
 
 _TOP_KEYS = {
@@ -368,7 +392,10 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
         waypoints = _waypoints_from_list(data["waypoints_ned_m"], source)
     else:
         waypoints = _waypoints_from_mission(data["mission"], base_dir, origin, source)
-    guidance = build(GuidanceParams, data.get("guidance"), where="guidance", source=source)
+    guidance_data = data.get("guidance")
+    if guidance_data is None or isinstance(guidance_data, dict):
+        guidance_data = {**vehicle_guidance_defaults(vehicle), **(guidance_data or {})}
+    guidance = build(GuidanceParams, guidance_data, where="guidance", source=source)
     gains = build(AutopilotGains, data.get("autopilot"), where="autopilot", source=source)
     sim = build(SimSection, data.get("sim"), where="sim", source=source)
     duration = data.get("duration_s", 200.0)
