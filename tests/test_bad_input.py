@@ -83,7 +83,7 @@ CASES: list[Case] = [
      {"s.yaml": scenario("sim: {guidance_rate_hz: 1e-3}\n")},
      "s.yaml: sim: guidance_rate_hz must be in [1, 100], got 0.001"),
     ("bridge", ["simulate", "{d}/s.yaml"], {"s.yaml": scenario("guidance: {speed_m_s: 1e300}\n")},
-     "error: non-finite navigation sample"),  # the core's own check, as the one line
+     "s.yaml: guidance: speed_m_s must be at most 20 m/s, got 1e+300"),
     ("bridge", ["simulate", "{d}/s.yaml"], {"s.yaml": scenario("autopilot: {yaw_mode: pid}\n")},
      "s.yaml: autopilot.yaw_mode: expected one of"),
     ("bridge", ["simulate", "{d}/s.yaml"],
@@ -209,7 +209,7 @@ CASES: list[Case] = [
      {"c.yaml": "guidance: {law: selos_continuous, a: 1.0, c: 0.01, r_min_m: 3}\n"},
      "c.yaml: guidance: selos_continuous gains"),
     ("companion", ["run", "--connect", URL, "--config", "{d}/c.yaml"],
-     {"c.yaml": "mission: {retries: .inf}\n"}, "c.yaml: mission.retries: expected an integer"),
+     {"c.yaml": "mission: {deadline_s: .inf}\n"}, "c.yaml: mission.deadline_s"),
     ("companion", ["run", "--connect", "udp://x:1"], {}, "--connect: 'udp://x:1'"),
     ("companion", ["run", "--connect", URL, "--connect-timeout", "0"], {},
      "argument --connect-timeout: expected a number > 0"),

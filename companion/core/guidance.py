@@ -51,6 +51,9 @@ from companion.core.radius import (
 #: Longest time step the ILOS / ALOS integrators integrate over at once. A longer gap
 #: (telemetry pause) is treated as this long, so their states cannot jump.
 MAX_GUIDANCE_DT_S = 0.5
+#: Fastest desired ground speed accepted (m/s): far above any underwater vehicle's, low
+#: enough that every derived length and time of a run stays finite.
+MAX_SPEED_M_S = 20.0
 
 
 class Law(enum.Enum):
@@ -197,6 +200,8 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0.0):
             problems.append(f"{name} must be a finite number > 0, got {value!r}")
+    if math.isfinite(p.speed_m_s) and p.speed_m_s > MAX_SPEED_M_S:
+        problems.append(f"speed_m_s must be at most {MAX_SPEED_M_S:g} m/s, got {p.speed_m_s!r}")
     for name, value in {
         "sideslip_min_speed_m_s": p.sideslip_min_speed_m_s,
         "steerage_speed_m_s": p.steerage_speed_m_s,
