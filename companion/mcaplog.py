@@ -7,7 +7,8 @@ channels (message encoding `mavlink`).
 | topic | schema | content |
 |---|---|---|
 | `/sim/state` | `selos.SimState` | ground truth; u, v over ground, u_r, v_r through water |
-| `/guidance/state` | `selos.GuidanceState` | the guidance output at each step |
+| `/guidance/state` | `selos.GuidanceState` | guidance output and current estimate, each step |
+| `/guidance/event` | `selos.GuidanceEvent` | a leg the current makes infeasible, or feasible |
 | `/mission/path` | `selos.Path` | `waypoints_ned_m` [[north, east], ...], zeroth waypoint first |
 | `/run/info` | `selos.RunInfo` | what was run (scenario, law, limits); open-ended |
 | `/vehicle/pose` | `foxglove.PoseInFrame` | ENU (x east, y north, z up), see `pose_message` |
@@ -59,11 +60,13 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from companion import __version__
+from companion.core.feasibility import CurrentEvent, Supervision
 from companion.core.guidance import GuidanceOutput
 from companion.errors import SelosError
 
 SIM_STATE_TOPIC: Final = "/sim/state"
 GUIDANCE_STATE_TOPIC: Final = "/guidance/state"
+GUIDANCE_EVENT_TOPIC: Final = "/guidance/event"
 MISSION_PATH_TOPIC: Final = "/mission/path"
 RUN_INFO_TOPIC: Final = "/run/info"
 VEHICLE_POSE_TOPIC: Final = "/vehicle/pose"
@@ -163,6 +166,50 @@ GUIDANCE_STATE_SCHEMA: Final[JsonDict] = _selos_schema(
         "heading_cmd_rad": ("number", "heading command psi_cmd [rad]" + _NULL_NOTE),
         "surge_cmd_m_s": ("number", "surge speed command [m/s]" + _NULL_NOTE),
         "law": ("string", "guidance law name (selos, selos_continuous, elos, ...)"),
+    },
+)
+
+#: Optional `/guidance/state` fields: the current supervisor (docs/currents.md), present in
+#: companion and offline runs, absent from the bridge's AUTO guidance.
+CURRENT_STATE_FIELDS: Final[dict[str, tuple[str, str]]] = {
+    "current_north_m_s": ("number", "estimated current towards north [m/s]"),
+    "current_east_m_s": ("number", "estimated current towards east [m/s]"),
+    "current_speed_m_s": ("number", "estimated current speed [m/s]"),
+    "current_direction_rad": (
+        "number",
+        "estimated current direction, towards, clockwise from north, [0, 2 pi) [rad]",
+    ),
+    "current_valid": ("boolean", "both components of the estimate are observed"),
+    "current_source": ("string", "water_track, sway_rls or none"),
+    "leg_infeasible": ("boolean", "the active leg cannot be made good in this current"),
+    "holding": ("boolean", "the hold policy steers (heading and surge commands are its)"),
+    "speed_made_good_m_s": ("number", "ground speed made good along the leg, low-passed [m/s]"),
+    "speed_made_good_max_m_s": (
+        "number",
+        "best speed made good the estimate allows on the line [m/s]" + _NULL_NOTE,
+    ),
+}
+GUIDANCE_STATE_SCHEMA["properties"].update(
+    {name: _field(t, text) for name, (t, text) in CURRENT_STATE_FIELDS.items()}
+)
+
+GUIDANCE_EVENT_SCHEMA: Final[JsonDict] = _selos_schema(
+    "selos.GuidanceEvent",
+    "A change of a leg's feasibility in the current (docs/currents.md)",
+    {
+        "t_s": ("number", "vehicle time [s]"),
+        "kind": ("string", "infeasible or feasible"),
+        "leg": ("integer", "index of the leg, as numbered by the guidance"),
+        "leg_label": ("string", "the leg named by the mission waypoint it heads for"),
+        "policy": ("string", "hold, skip or warn"),
+        "speed_made_good_m_s": ("number", "ground speed made good along the leg [m/s]"),
+        "speed_made_good_max_m_s": (
+            "number",
+            "best speed made good the estimate allows [m/s]" + _NULL_NOTE,
+        ),
+        "current_speed_m_s": ("number", "estimated current speed [m/s]"),
+        "current_direction_deg": ("number", "estimated current direction, towards [deg]"),
+        "text": ("string", "what the operator was told"),
     },
 )
 
@@ -310,6 +357,7 @@ LOCATION_FIX_SCHEMA: Final[JsonDict] = {
 PREDEFINED_TOPICS: Final[Mapping[str, tuple[str, JsonDict]]] = {
     SIM_STATE_TOPIC: ("selos.SimState", SIM_STATE_SCHEMA),
     GUIDANCE_STATE_TOPIC: ("selos.GuidanceState", GUIDANCE_STATE_SCHEMA),
+    GUIDANCE_EVENT_TOPIC: ("selos.GuidanceEvent", GUIDANCE_EVENT_SCHEMA),
     MISSION_PATH_TOPIC: ("selos.Path", PATH_SCHEMA),
     RUN_INFO_TOPIC: ("selos.RunInfo", RUN_INFO_SCHEMA),
     VEHICLE_POSE_TOPIC: ("foxglove.PoseInFrame", POSE_IN_FRAME_SCHEMA),
@@ -843,10 +891,13 @@ def _read_message(
     messages.setdefault(channel.topic, []).append((record.log_time, message))
 
 
-def guidance_message(out: GuidanceOutput, law: str) -> dict[str, Any]:
+def guidance_message(
+    out: GuidanceOutput, law: str, supervision: Supervision | None = None
+) -> dict[str, Any]:
     """A `/guidance/state` message (ARCHITECTURE.md) from one guidance output; the same
-    fields for offline, bridge (AUTO) and companion runs."""
-    return {
+    fields for offline, bridge (AUTO) and companion runs, plus `CURRENT_STATE_FIELDS` when
+    the current supervisor ran (`supervision`)."""
+    message = {
         "t_s": out.t_s,
         "leg": out.leg,
         "finished": out.finished,
@@ -859,4 +910,40 @@ def guidance_message(out: GuidanceOutput, law: str) -> dict[str, Any]:
         "heading_cmd_rad": out.heading_cmd_rad,
         "surge_cmd_m_s": out.surge_cmd_m_s,
         "law": law,
+    }
+    if supervision is not None:
+        est = supervision.estimate
+        feas = supervision.feasibility
+        predicted = feas.predicted_smg_m_s
+        message.update(
+            {
+                "current_north_m_s": est.north_m_s,
+                "current_east_m_s": est.east_m_s,
+                "current_speed_m_s": est.speed_m_s,
+                "current_direction_rad": est.direction_rad,
+                "current_valid": est.valid,
+                "current_source": est.source.value,
+                "leg_infeasible": feas.infeasible,
+                "holding": supervision.holding,
+                "speed_made_good_m_s": feas.measured_smg_m_s,
+                "speed_made_good_max_m_s": predicted if math.isfinite(predicted) else None,
+            }
+        )
+    return message
+
+
+def guidance_event_message(event: CurrentEvent) -> dict[str, Any]:
+    """A `/guidance/event` message from the current supervisor's event."""
+    predicted = event.predicted_smg_m_s
+    return {
+        "t_s": event.t_s,
+        "kind": event.kind,
+        "leg": event.leg,
+        "leg_label": event.leg_label,
+        "policy": event.policy.value,
+        "speed_made_good_m_s": event.measured_smg_m_s,
+        "speed_made_good_max_m_s": predicted if math.isfinite(predicted) else None,
+        "current_speed_m_s": event.current_speed_m_s,
+        "current_direction_deg": event.current_direction_deg,
+        "text": event.text,
     }

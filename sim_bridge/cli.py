@@ -36,6 +36,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     for warning in scenario.waypoints.warnings:
         print(f"{PROG}: warning: {warning}", file=sys.stderr)
     run = simulate(scenario)
+    for event in run.events:  # the current supervisor, as the companion says it
+        level = "warning" if event["kind"] == "infeasible" else "notice"
+        print(f"{PROG}: {level}: t {event['t_s']:.1f} s: {event['text']}", file=sys.stderr)
     if args.log is not None:
         write_log(run, Path(args.log))
     metrics = run.metrics()

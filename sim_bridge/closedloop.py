@@ -5,6 +5,11 @@ its own rate with a zero-order hold, as the companion does over MAVLink, and its
 passes through the same setpoint mapping the bridge applies to
 SET_POSITION_TARGET_LOCAL_NED (surge target = body-x component of the commanded ground
 velocity at the vehicle's heading, heading target = yaw; MAVLINK.md "Setpoints").
+
+The current supervisor (`companion.core.feasibility`, docs/currents.md) runs as in the
+companion: it estimates the current from each sample (ground velocity, heading, and the
+speed through the water the bridge reports as VFR_HUD airspeed), watches whether the leg
+can be made good and applies the policy (`currents`; None: off).
 """
 
 from __future__ import annotations
@@ -12,7 +17,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from companion.core.feasibility import (
+    CurrentEvent,
+    CurrentsParams,
+    CurrentSupervisor,
+    Supervision,
+    top_speed_m_s,
+)
 from companion.core.guidance import (
+    FirstLeg,
     GuidanceOutput,
     GuidanceParams,
     GuidanceState,
@@ -20,6 +33,7 @@ from companion.core.guidance import (
     Path,
     build_path,
     guidance_step,
+    skip_leg,
 )
 from sim_bridge.autopilot import AutopilotGains
 from sim_bridge.current import CurrentModel
@@ -57,6 +71,9 @@ class ClosedLoopConfig:
     step_s: float = 0.01
     guidance_rate_hz: float = 20.0
     stop_at_completion: bool = True
+    currents: CurrentsParams | None = field(default_factory=CurrentsParams)
+    #: The top speed through the water the supervisor assumes (None: the vehicle's own).
+    max_speed_m_s: float | None = None
 
     def __post_init__(self) -> None:
         if not (0.0 < self.step_s <= MAX_STEP_S):
@@ -68,6 +85,13 @@ class ClosedLoopConfig:
                 f"guidance_rate_hz must be in (0, {1.0 / self.step_s:g}] (the physics rate), "
                 f"got {self.guidance_rate_hz!r}"
             )
+
+    @property
+    def vehicle_max_speed_m_s(self) -> float:
+        if self.max_speed_m_s is not None:
+            return self.max_speed_m_s
+        v = self.vehicle
+        return top_speed_m_s(v.x_u, v.x_uu, v.tau_x_max_n)
 
     @property
     def steps_per_guidance(self) -> int:
@@ -166,6 +190,9 @@ class ClosedLoopResult:
     guidance: list[GuidanceOutput]
     t_engage_s: float
     t_complete_s: float | None
+    #: the supervisor's answer at each guidance step (empty with `currents` None)
+    supervision: list[Supervision] = field(default_factory=list)
+    events: list[CurrentEvent] = field(default_factory=list)
 
 
 def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
@@ -198,12 +225,29 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     t_complete: float | None = None
     setpoint = Setpoint(0.0, 0.0, s.yaw_rad)
     cn, ce = current.ned_at(0.0)
+    supervisor = (
+        None if cfg.currents is None else CurrentSupervisor(cfg.currents, cfg.vehicle_max_speed_m_s)
+    )
+    supervision: list[Supervision] = []
+    events: list[CurrentEvent] = []
     for k in range(n_steps + 1):
         t = k * h
         if current.varies:
             cn, ce = current.ned_at(t)
         if k % every == 0:
-            g_state, out = guidance_step(gp, path, g_state, nav_sample(t, s, (cn, ce)))
+            sample = nav_sample(t, s, (cn, ce))
+            g_state, out = guidance_step(gp, path, g_state, sample)
+            if supervisor is not None:
+                vn, ve = sample.vel_north_m_s, sample.vel_east_m_s
+                supervisor.observe(t, s.yaw_rad, vn, ve, math.hypot(s.u_r_m_s, s.v_r_m_s))
+                alpha = path.legs[out.leg].alpha_rad if not out.finished else 0.0
+                sup = supervisor.supervise(out, alpha, vn, ve, _leg_label(out.leg, gp))
+                supervision.append(sup)
+                out = sup.output
+                if sup.event is not None:
+                    events.append(sup.event)
+                if sup.skip_leg:
+                    g_state = skip_leg(g_state)
             outputs.append(out)
             setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
             if out.finished and t_complete is None:
@@ -224,7 +268,15 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
         guidance=outputs,
         t_engage_s=0.0,
         t_complete_s=t_complete,
+        supervision=supervision,
+        events=events,
     )
+
+
+def _leg_label(leg: int, gp: GuidanceParams) -> str:
+    """A leg named by the waypoint it heads for, numbered as in the scenario (1-based)."""
+    target = leg + (1 if gp.first_leg_from is FirstLeg.VEHICLE else 2)
+    return f"{leg + 1} (to waypoint {target})"
 
 
 __all__ = [

@@ -7,11 +7,13 @@ the metrics from those same messages with `companion.metrics.compute_metrics`.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from companion.mcaplog import guidance_message
+from companion.core.feasibility import Supervision
+from companion.mcaplog import guidance_event_message, guidance_message
 from companion.metrics import metrics_from_messages
 from sim_bridge.closedloop import ClosedLoopResult, run_closed_loop
 from sim_bridge.scenario import Scenario
@@ -45,6 +47,7 @@ class OfflineRun:
     sim_states: list[dict[str, Any]]
     guidance: list[dict[str, Any]]
     info: dict[str, Any]
+    events: list[dict[str, Any]] = dataclasses.field(default_factory=list)
 
     @property
     def path_ne_m(self) -> list[list[float]]:
@@ -59,12 +62,19 @@ def simulate(scenario: Scenario) -> OfflineRun:
     result = run_closed_loop(scenario.closed_loop_config())
     law = scenario.guidance.law.value
     trace = result.trace
+    supervision: list[Supervision | None] = list(result.supervision) or [None] * len(
+        result.guidance
+    )
     return OfflineRun(
         scenario=scenario,
         result=result,
         sim_states=[trace.row(i) for i in range(len(trace))],
-        guidance=[guidance_message(g, law) for g in result.guidance],
+        guidance=[
+            guidance_message(g, law, sup)
+            for g, sup in zip(result.guidance, supervision, strict=True)
+        ],
         info=run_info(scenario),
+        events=[guidance_event_message(e) for e in result.events],
     )
 
 
@@ -102,3 +112,5 @@ def write_log(run: OfflineRun, path: Path) -> None:
             log.write("/vehicle/location", t_ns, location_message(msg["t_s"], lat, lon, 0.0))
         for msg in run.guidance:
             log.write("/guidance/state", round(msg["t_s"] * NS_PER_S), msg)
+        for msg in run.events:
+            log.write("/guidance/event", round(msg["t_s"] * NS_PER_S), msg)

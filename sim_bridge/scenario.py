@@ -14,6 +14,7 @@
 | limits | {tau_x_n, tau_n_nm} | input saturation |
 | autopilot | mapping | `sim_bridge.autopilot.AutopilotGains` fields |
 | sim | {step_s, guidance_rate_hz, stop_at_completion} | integration |
+| currents | mapping | `companion.core.feasibility.CurrentsParams` (policy, thresholds, estimate) |
 | duration_s | number | longest run |
 """
 
@@ -27,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.config import build, load_yaml
+from companion.core.feasibility import CurrentsParams
 from companion.core.guidance import GuidanceParams
 from companion.errors import ConfigError, MissionError
 from sim_bridge.autopilot import AutopilotGains
@@ -165,6 +167,7 @@ class Scenario:
     gains: AutopilotGains
     sim: SimSection
     duration_s: float
+    currents: CurrentsParams = dataclasses.field(default_factory=CurrentsParams)
 
     def with_guidance(self, **changes: Any) -> Scenario:
         """A copy with guidance fields replaced (e.g. `--guidance LAW`, `--no-sideslip`)."""
@@ -188,6 +191,7 @@ class Scenario:
             step_s=self.sim.step_s,
             guidance_rate_hz=self.sim.guidance_rate_hz,
             stop_at_completion=self.sim.stop_at_completion,
+            currents=self.currents,
         )
 
 
@@ -205,6 +209,7 @@ _TOP_KEYS = {
     "autopilot",
     "sim",
     "duration_s",
+    "currents",
 }
 
 
@@ -338,6 +343,7 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
     guidance = build(GuidanceParams, data.get("guidance"), where="guidance", source=source)
     gains = build(AutopilotGains, data.get("autopilot"), where="autopilot", source=source)
     sim = build(SimSection, data.get("sim"), where="sim", source=source)
+    currents = build(CurrentsParams, data.get("currents"), where="currents", source=source)
     duration = data.get("duration_s", 200.0)
     if (
         isinstance(duration, bool)
@@ -361,4 +367,5 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
         gains=gains,
         sim=sim,
         duration_s=float(duration),
+        currents=currents,
     )

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from companion.core.angles import ssa
 from companion.core.geometry import MIN_LEG_LENGTH_M, Leg
@@ -313,6 +313,13 @@ class GuidanceOutput:
     vel_east_cmd_m_s: float
 
 
+def skip_leg(state: GuidanceState) -> GuidanceState:
+    """Hook of the current-feasibility policy `skip` (companion/core/feasibility.py): give up
+    the active leg. The next step follows the next leg (or finishes) with the integrators
+    reset, as at any leg change."""
+    return replace(state, leg=state.leg + 1, y_int_s=0.0, beta_hat_rad=0.0)
+
+
 def _radius(p: GuidanceParams, abs_y_m: float) -> float:
     law = p.law
     if law is Law.SELOS_CONTINUOUS:
@@ -561,3 +568,7 @@ class Guidance:
     @property
     def finished(self) -> bool:
         return self.state.finished(self.path)
+
+    def skip_leg(self) -> None:
+        """Give up the active leg (`skip_leg`)."""
+        self.state = skip_leg(self.state)

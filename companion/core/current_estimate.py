@@ -1,0 +1,244 @@
+"""The ocean current, estimated from what the autopilot reports. Pure.
+
+Inputs at each navigation sample: ground velocity in NED (LOCAL_POSITION_NED), heading psi
+(ATTITUDE) and, where the vehicle reports one, the speed through the water S_w (VFR_HUD
+airspeed; the SITL bridge puts |(u_r, v_r)| there). Ground = water-relative + current
+(MODEL.md §1), so with the water-relative velocity w:
+
+    V_c = v_ground - w,   w = R(psi) (u_r, v_r).
+
+Two estimators run side by side; the output says which one it is (`source`):
+
+`water_track` (a water speed is reported). An underactuated vehicle moves through the
+water almost along its bow (v_r small; its sway is only excited in turns), so
+w ~ +-S_w (cos psi, sin psi) and each sample gives the current directly:
+c_k = v_ground -+ S_w (cos psi, sin psi). VFR_HUD airspeed has no sign, and a vehicle
+running with a current faster than its ground-speed command does go astern through the
+water, so of the two candidates the one nearer the running estimate is taken (ahead at a
+restart). The branch is followed continuously: both candidates coincide whenever S_w
+passes through zero, and the estimate starts exact with the vehicle at rest in the water
+(disarmed, drifting). Both NED components are low-pass filtered with time constant
+`tau_s` (exact first-order hold, any sample rate). Observable on one straight leg; it lags a
+slowly varying current by about `tau_s`. Error: the neglected sway through the water
+(in turns).
+
+`sway_rls` (no water speed). With v_r ~ 0 the ground velocity's body-y component is the
+current's cross component: v_ground,y = -V_N sin psi + V_E cos psi = phi(psi)^T V_c. A
+least-squares fit of V_c with exponential forgetting (time constant `rls_forget_s`, samples
+weighted by their duration, so the fit does not depend on the rate) recovers both
+components once the heading has turned: one heading gives one direction only. The fit is
+`valid` when the information in its weakest direction is at least `rls_min_info` of what a
+full set of headings would give. On one straight leg it knows only the cross component
+(it then reports that component and `valid` false).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+
+class EstimateSource(enum.Enum):
+    NONE = "none"  # no sample yet
+    WATER_TRACK = "water_track"
+    SWAY_RLS = "sway_rls"
+
+
+@dataclass(frozen=True, slots=True)
+class CurrentEstimateParams:
+    """Gains of the current estimator (module docstring).
+
+    | name | unit | meaning |
+    |---|---|---|
+    | tau_s | s | low-pass time constant of the water-track estimate (its lag) |
+    | rls_forget_s | s | forgetting time constant of the sway fit |
+    | rls_min_info | 1 | weakest-direction information share for a valid sway fit |
+    """
+
+    tau_s: float = 5.0
+    rls_forget_s: float = 60.0
+    rls_min_info: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.tau_s) and 0.0 < self.tau_s <= 600.0):
+            raise ValueError(f"tau_s must be in (0, 600] s, got {self.tau_s!r}")
+        if not (math.isfinite(self.rls_forget_s) and 1.0 <= self.rls_forget_s <= 3600.0):
+            raise ValueError(f"rls_forget_s must be in [1, 3600] s, got {self.rls_forget_s!r}")
+        if not (math.isfinite(self.rls_min_info) and 0.0 < self.rls_min_info <= 0.5):
+            raise ValueError(f"rls_min_info must be in (0, 0.5], got {self.rls_min_info!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class CurrentEstimate:
+    """The estimated current over ground.
+
+    | field | unit | meaning |
+    |---|---|---|
+    | north_m_s, east_m_s | m/s | current velocity, NED |
+    | valid | bool | both components are observed (module docstring) |
+    | source | - | `EstimateSource` |
+    """
+
+    north_m_s: float = 0.0
+    east_m_s: float = 0.0
+    valid: bool = False
+    source: EstimateSource = EstimateSource.NONE
+
+    @property
+    def speed_m_s(self) -> float:
+        return math.hypot(self.north_m_s, self.east_m_s)
+
+    @property
+    def direction_rad(self) -> float:
+        """Where the water flows towards, clockwise from north, in [0, 2 pi)."""
+        return math.atan2(self.east_m_s, self.north_m_s) % math.tau
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorState:
+    """What the estimator remembers: the water-track filter and the sway fit's sums."""
+
+    t_prev_s: float | None = None
+    wt_north_m_s: float = 0.0
+    wt_east_m_s: float = 0.0
+    wt_age_s: float = -1.0  # time the water-track filter has run (< 0: never)
+    # information matrix [[i_nn, i_ne], [i_ne, i_ee]] and vector (b_n, b_e) of the sway fit
+    i_nn: float = 0.0
+    i_ne: float = 0.0
+    i_ee: float = 0.0
+    b_n: float = 0.0
+    b_e: float = 0.0
+
+
+#: Longest gap (s) integrated at once: after a telemetry pause the filters restart
+#: from the sample rather than trust a state that old.
+MAX_GAP_S = 5.0
+
+
+def estimate_step(
+    p: CurrentEstimateParams,
+    state: EstimatorState,
+    t_s: float,
+    yaw_rad: float,
+    vel_north_m_s: float,
+    vel_east_m_s: float,
+    water_speed_m_s: float | None,
+) -> tuple[EstimatorState, CurrentEstimate]:
+    """One navigation sample in, the new state and the estimate out.
+
+    `water_speed_m_s` None: the vehicle reports no speed through the water (or it is stale).
+    Non-finite inputs leave the state unchanged.
+    """
+    values = (t_s, yaw_rad, vel_north_m_s, vel_east_m_s)
+    if not all(math.isfinite(v) for v in values) or (
+        water_speed_m_s is not None and not math.isfinite(water_speed_m_s)
+    ):
+        return state, _estimate(p, state, water=state.wt_age_s >= 0.0)
+    first = state.t_prev_s is None
+    dt = 0.0 if first else max(t_s - state.t_prev_s, 0.0)  # type: ignore[operator]
+    restart = first or dt > MAX_GAP_S
+    c = math.cos(yaw_rad)
+    s = math.sin(yaw_rad)
+
+    # water track: c_k = v_ground - S_w (cos psi, sin psi)
+    wt_n, wt_e, wt_age = state.wt_north_m_s, state.wt_east_m_s, state.wt_age_s
+    if water_speed_m_s is not None:
+        speed_w = max(water_speed_m_s, 0.0)
+        cn = vel_north_m_s - speed_w * c
+        ce = vel_east_m_s - speed_w * s
+        fresh = restart or wt_age < 0.0
+        if not fresh:
+            # astern through the water: v_ground + S_w (cos, sin) is nearer the estimate
+            an = vel_north_m_s + speed_w * c
+            ae = vel_east_m_s + speed_w * s
+            if (an - wt_n) ** 2 + (ae - wt_e) ** 2 < (cn - wt_n) ** 2 + (ce - wt_e) ** 2:
+                cn, ce = an, ae
+        if fresh:
+            wt_n, wt_e, wt_age = cn, ce, 0.0
+        else:
+            gain = 1.0 - math.exp(-dt / p.tau_s)
+            wt_n += gain * (cn - wt_n)
+            wt_e += gain * (ce - wt_e)
+            wt_age += dt
+
+    # sway fit: y = v_ground,y = phi^T V_c, phi = (-sin psi, cos psi)
+    y = -vel_north_m_s * s + vel_east_m_s * c
+    phi_n, phi_e = -s, c
+    if restart:
+        keep, weight = 0.0, 1.0 / 20.0  # one nominal sample's worth
+    else:
+        keep, weight = math.exp(-dt / p.rls_forget_s), dt
+    new = EstimatorState(
+        t_prev_s=t_s,
+        wt_north_m_s=wt_n,
+        wt_east_m_s=wt_e,
+        wt_age_s=wt_age,
+        i_nn=keep * state.i_nn + weight * phi_n * phi_n,
+        i_ne=keep * state.i_ne + weight * phi_n * phi_e,
+        i_ee=keep * state.i_ee + weight * phi_e * phi_e,
+        b_n=keep * state.b_n + weight * phi_n * y,
+        b_e=keep * state.b_e + weight * phi_e * y,
+    )
+    return new, _estimate(p, new, water=water_speed_m_s is not None)
+
+
+def _estimate(p: CurrentEstimateParams, st: EstimatorState, *, water: bool) -> CurrentEstimate:
+    if st.t_prev_s is None:
+        return CurrentEstimate()
+    if water and st.wt_age_s >= 0.0:
+        return CurrentEstimate(
+            st.wt_north_m_s, st.wt_east_m_s, valid=True, source=EstimateSource.WATER_TRACK
+        )
+    return _sway_fit(p, st)
+
+
+def _sway_fit(p: CurrentEstimateParams, st: EstimatorState) -> CurrentEstimate:
+    """Solve the 2x2 normal equations; project on the observed direction when singular."""
+    a, b, d = st.i_nn, st.i_ne, st.i_ee
+    trace = a + d
+    if trace <= 0.0:
+        return CurrentEstimate(source=EstimateSource.SWAY_RLS)
+    half_gap = math.sqrt(max(0.25 * (a - d) ** 2 + b * b, 0.0))
+    lam_max = 0.5 * trace + half_gap
+    lam_min = 0.5 * trace - half_gap
+    # trace = total weight (phi is a unit vector); a full spread of headings gives each
+    # direction half of it.
+    if lam_min >= p.rls_min_info * trace:
+        det = a * d - b * b
+        north = (d * st.b_n - b * st.b_e) / det
+        east = (a * st.b_e - b * st.b_n) / det
+        return CurrentEstimate(north, east, valid=True, source=EstimateSource.SWAY_RLS)
+    # Only the strongest direction e is known: report (b . e / lam_max) e.
+    if abs(b) > 1e-12 * trace:
+        en, ee = b, lam_max - a
+    elif a >= d:
+        en, ee = 1.0, 0.0
+    else:
+        en, ee = 0.0, 1.0
+    norm = math.hypot(en, ee)
+    en, ee = en / norm, ee / norm
+    along = (st.b_n * en + st.b_e * ee) / lam_max
+    return CurrentEstimate(along * en, along * ee, valid=False, source=EstimateSource.SWAY_RLS)
+
+
+class CurrentEstimator:
+    """Convenience holder of (params, state) around `estimate_step`."""
+
+    def __init__(self, params: CurrentEstimateParams | None = None) -> None:
+        self.params = params or CurrentEstimateParams()
+        self.state = EstimatorState()
+        self.estimate = CurrentEstimate()
+
+    def update(
+        self,
+        t_s: float,
+        yaw_rad: float,
+        vel_north_m_s: float,
+        vel_east_m_s: float,
+        water_speed_m_s: float | None,
+    ) -> CurrentEstimate:
+        self.state, self.estimate = estimate_step(
+            self.params, self.state, t_s, yaw_rad, vel_north_m_s, vel_east_m_s, water_speed_m_s
+        )
+        return self.estimate
