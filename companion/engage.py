@@ -335,6 +335,12 @@ class Follower:
                 setpoint = None
         return Step(out, setpoint, tuple(events), route, target_seq)
 
+    def skip_leg(self) -> None:
+        """Give up the active leg (current policy `skip`, docs/currents.md): the next
+        sample heads for the next waypoint, or completes the mission."""
+        if self._guidance is not None and self.phase is Phase.ENGAGED:
+            self._guidance.skip_leg()
+
     # --- internals ----------------------------------------------------------------------------
 
     def _engage(self, sample: NavSample, events: list[Event]) -> Route:

@@ -88,6 +88,9 @@ MSG_ID_ATTITUDE: Final = 30
 MSG_ID_LOCAL_POSITION_NED: Final = 32
 MSG_ID_GPS_GLOBAL_ORIGIN: Final = 49
 MSG_ID_HOME_POSITION: Final = 242
+MSG_ID_VFR_HUD: Final = 74
+#: NAMED_VALUE_FLOAT names are at most this long (MAVLink char[10]).
+NAMED_VALUE_NAME_MAX: Final = 10
 
 #: Position (bits 0-2), acceleration (6-8) and yaw_rate (11) ignored: velocity + yaw
 #: (= 2503, MAVLINK.md, measured on ArduSub SITL).
@@ -242,6 +245,24 @@ def decode_attitude(msg: Any) -> Attitude:
         yaw_rad=math.remainder(float(msg.yaw), math.tau),
         yaw_rate_rad_s=float(msg.yawspeed),
     )
+
+
+def decode_vfr_hud_airspeed(msg: Any) -> float:
+    """VFR_HUD airspeed (m/s; on ArduSub and the SITL bridge: the speed through the water);
+    PeerMessageError if NaN/inf or negative."""
+    _finite_fields(msg, ("airspeed",))
+    value = float(msg.airspeed)
+    if value < 0.0:
+        raise PeerMessageError(f"VFR_HUD airspeed {value!r} < 0")
+    return value
+
+
+def named_value_float_message(name: str, value: float, time_boot_ms: int) -> Any:
+    """NAMED_VALUE_FLOAT `name` (ASCII, <= 10 characters) = `value`."""
+    raw = name.encode("ascii")
+    if not 0 < len(raw) <= NAMED_VALUE_NAME_MAX:
+        raise ValueError(f"NAMED_VALUE_FLOAT name {name!r} must be 1-10 ASCII characters")
+    return mavlink.MAVLink_named_value_float_message(time_boot_ms & 0xFFFFFFFF, raw, value)
 
 
 def _extension_uint32(msg: Any, offset: int) -> int:

@@ -21,7 +21,10 @@ planned when it was first engaged.
 Figures (PNG, matplotlib): `track.png` (track against path), `cross_track.png`,
 `heading.png` (heading against heading and course commands), `speeds.png` (ground speed,
 surge and sway against the surge command), `inputs.png` (tau_X, tau_N: only with
-`/sim/state`). `metrics.json` holds the metrics.
+`/sim/state`), `current.png` (the current estimate's speed and direction against the
+simulator's current when there is one, the legs the current made infeasible shaded and
+the `/guidance/event`s marked: only when `/guidance/state` carries the estimate).
+`metrics.json` holds the metrics.
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ class RunData:
     nav: list[JsonDict] = field(default_factory=list)
     positions: list[tuple[float, float, float]] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
+    events: list[JsonDict] = field(default_factory=list)  # /guidance/event
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +87,7 @@ def load_runs(paths: Sequence[str | Path]) -> RunData:
             data.guidance = [m for _, m in run.topic("/guidance/state")]
             data.paths = [(t / 1e9, m["waypoints_ned_m"]) for t, m in run.topic("/mission/path")]
             data.nav = [m for _, m in run.topic("/vehicle/nav")]
+            data.events = [m for _, m in run.topic("/guidance/event")]
             data.positions = [(m["t_s"], m["north_m"], m["east_m"]) for m in data.nav] or [
                 _pose_ned(m) for _, m in run.topic("/vehicle/pose")
             ]
@@ -285,6 +290,9 @@ def write_figures(data: RunData, out: Path) -> list[Path]:
         ax.set_title("Speeds")
         save(fig, "speeds.png")
 
+    if len(g) and any(m.get("current_speed_m_s") is not None for m in g):
+        save(_current_figure(plt, data), "current.png")
+
     if data.sim_states:
         s = data.sim_states
         ts = _column(s, "t_s")
@@ -299,6 +307,47 @@ def write_figures(data: RunData, out: Path) -> list[Path]:
         ax1.set_title("Inputs")
         save(fig, "inputs.png")
     return written
+
+
+def _current_figure(plt: Any, data: RunData) -> Any:
+    """Estimated current (speed, direction towards) against the simulator's (docs/currents.md)."""
+    g = data.guidance
+    tg = _column(g, "t_s")
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
+    valid = np.asarray([bool(m.get("current_valid")) for m in g])
+    speed = np.where(valid, _column(g, "current_speed_m_s"), math.nan)
+    direction = np.full(len(g), math.nan)
+    if valid.any():  # continuous through north (0 / 360 deg)
+        direction[valid] = np.degrees(np.unwrap(_column(g, "current_direction_rad")[valid]))
+    ax1.plot(tg, speed, "C0", lw=1.0, label="estimate")
+    ax2.plot(tg, direction, "C0", lw=1.0, label="estimate")
+    if data.sim_states:
+        s = data.sim_states
+        ts = _column(s, "t_s")
+        cn, ce = _column(s, "current_north_m_s"), _column(s, "current_east_m_s")
+        ax1.plot(ts, np.hypot(cn, ce), "k--", lw=0.8, label="simulator")
+        truth = np.degrees(np.unwrap(np.arctan2(ce, cn)))
+        if valid.any():  # the same turn as the estimate's first valid value
+            k = int(np.argmin(np.abs(ts - tg[valid][0])))
+            truth += 360.0 * np.round((direction[valid][0] - truth[k]) / 360.0)
+        ax2.plot(ts, truth, "k--", lw=0.8, label="simulator")
+    infeasible = np.asarray([bool(m.get("leg_infeasible")) for m in g])
+    for ax in (ax1, ax2):
+        if infeasible.any():
+            low, high = ax.get_ylim()
+            ax.fill_between(
+                tg, low, high, where=infeasible, color="C3", alpha=0.15, label="leg infeasible"
+            )
+            ax.set_ylim(low, high)
+        for event in data.events:
+            ax.axvline(event["t_s"], color="C3" if event["kind"] == "infeasible" else "C2", lw=0.8)
+        ax.grid(True, alpha=0.3)
+    ax1.set_ylabel("speed [m/s]")
+    ax2.set_ylabel("towards [deg]")
+    ax2.set_xlabel("t [s]")
+    ax1.legend(loc="best", fontsize=8)
+    ax1.set_title("Current: estimate")
+    return fig
 
 
 def _yaw(data: RunData) -> tuple[np.ndarray, np.ndarray]:

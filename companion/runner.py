@@ -25,8 +25,15 @@ Recovery:
 | pilot takeover | HEARTBEAT: not GUIDED, or | setpoints stop at once; back in GUIDED: |
 | | disarmed | resume from where the vehicle is |
 
+Currents (docs/currents.md): every sample also feeds the current estimator (with
+VFR_HUD's airspeed, the speed through the water, when it is fresh); while a leg is
+steered the supervisor watches whether it can be made good and applies
+`currents.policy`; a change is said once (STATUSTEXT, `/guidance/event`). The estimate
+goes to the ground station once a second of vehicle time as NAMED_VALUE_FLOAT `CUR_SPD`
+(m/s), `CUR_DIR` (deg, towards, clockwise from north) and, on a leg, `SMG_LEG` (m/s).
+
 MCAP topics (ARCHITECTURE.md, plus the companion's own): `/run/info`, `/mission/path`
-(each route planned, log time = when), `/guidance/state`, `/vehicle/pose`,
+(each route planned, log time = when), `/guidance/state`, `/guidance/event`, `/vehicle/pose`,
 `/vehicle/location`, `/vehicle/nav` (the sample), `/companion/setpoint` (what was sent and
 its latency), `/companion/event`, `/companion/stats`, `/mavlink/raw` (every frame both ways).
 All log times are the companion's vehicle clock `t_s` in ns.
@@ -43,8 +50,19 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Final
 
 from companion.companion_config import CompanionConfig, EndMode
+from companion.core.feasibility import CurrentSupervisor, Supervision
 from companion.core.guidance import GuidanceOutput, NavSample
-from companion.engage import EndAction, Event, Follower, Level, MissionPlan, Phase, Route
+from companion.engage import (
+    EndAction,
+    Event,
+    Follower,
+    Level,
+    MissionPlan,
+    Phase,
+    Route,
+    Setpoint,
+    Step,
+)
 from companion.errors import LinkError, MissionError
 from companion.geodesy import geodetic_from_ned
 from companion.link import (
@@ -53,6 +71,7 @@ from companion.link import (
     MSG_ID_GPS_GLOBAL_ORIGIN,
     MSG_ID_HOME_POSITION,
     MSG_ID_LOCAL_POSITION_NED,
+    MSG_ID_VFR_HUD,
     Attitude,
     CommandTracker,
     GeoOrigin,
@@ -71,9 +90,11 @@ from companion.link import (
     decode_local_position,
     decode_mission_current,
     decode_origin,
+    decode_vfr_hud_airspeed,
     heartbeat_message,
     mission_set_current_message,
     mode_name,
+    named_value_float_message,
     request_message,
     set_message_interval,
     set_mode,
@@ -84,6 +105,7 @@ from companion.link import (
 from companion.mavenums import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE
 from companion.mcaplog import (
     LogWriter,
+    guidance_event_message,
     guidance_message,
     location_message,
     path_message,
@@ -119,6 +141,8 @@ RATE_CHECK_S: Final = 2.0
 REPEAT_S: Final = 5.0
 #: Wall interval of the progress report (s).
 PROGRESS_S: Final = 0.25
+#: Vehicle-time interval of the current estimate's NAMED_VALUE_FLOATs (s).
+CURRENT_REPORT_S: Final = 1.0
 NS_PER_S: Final = 1_000_000_000
 
 _SEVERITY: Final = {
@@ -305,6 +329,10 @@ class Runner:
         self._raw: list[tuple[int, bytes, str]] = []
         self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
         self._phase_reported = self.follower.phase
+        self.currents = CurrentSupervisor(config.currents, config.vehicle.max_speed_m_s)
+        #: latest VFR_HUD airspeed (m/s) and the companion's vehicle time it arrived at
+        self._water_speed: tuple[float, float] | None = None
+        self._next_current_report_s = -math.inf
         if log is not None:
             for topic, (name, schema) in COMPANION_TOPICS.items():
                 log.register(topic, name, schema)
@@ -357,6 +385,8 @@ class Runner:
                 self._on_position(msg, t_rx, now)
             elif kind == "ATTITUDE":
                 self._on_attitude(decode_attitude(msg))
+            elif kind == "VFR_HUD":
+                self._water_speed = (decode_vfr_hud_airspeed(msg), self.t_s)
             elif kind == "MISSION_CURRENT":
                 current = decode_mission_current(msg)
                 self._on_mission_current(
@@ -477,6 +507,7 @@ class Runner:
         for msg_id, label in (
             (MSG_ID_LOCAL_POSITION_NED, "LOCAL_POSITION_NED"),
             (MSG_ID_ATTITUDE, "ATTITUDE"),
+            (MSG_ID_VFR_HUD, "VFR_HUD"),  # airspeed: the current estimate (docs/currents.md)
         ):
             self.link.send(self.commands.submit(set_message_interval(msg_id, rate, label), now))
         # MISSION_CURRENT carries mission_id, how a new upload is noticed: do not rely on the
@@ -616,6 +647,7 @@ class Runner:
         ap = self.autopilot
         assert ap is not None
         step = self.follower.on_sample(sample, guided_and_armed=ap.guided_and_armed)
+        step, supervision = self._supervise(sample, step)
         latency_ms = None
         if step.setpoint is not None:
             sp = step.setpoint
@@ -639,7 +671,9 @@ class Runner:
             )
         if step.output is not None:
             self._last_output = step.output
-        self._log_sample(t_s, pos.time_boot_ms, pos.down_m, sample, step.output, step.route)
+        self._log_sample(
+            t_s, pos.time_boot_ms, pos.down_m, sample, step.output, step.route, supervision
+        )
         if step.setpoint is not None and self.log is not None and latency_ms is not None:
             self.log.write(
                 "/companion/setpoint",
@@ -653,6 +687,70 @@ class Runner:
                 },
             )
         self._events(list(step.events))
+        self._current_report(t_s, pos.time_boot_ms, supervision)
+
+    # --- currents ---------------------------------------------------------------------------------
+
+    def _supervise(self, sample: NavSample, step: Step) -> tuple[Step, Supervision | None]:
+        """The current estimate from every sample; while a leg is steered, the feasibility
+        monitor and its policy (docs/currents.md). Returns the step to act on."""
+        water = self._water_speed
+        fresh = water is not None and self.t_s - water[1] <= self.config.link.stale_after_s
+        self.currents.observe(
+            sample.t_s,
+            sample.yaw_rad,
+            sample.vel_north_m_s,
+            sample.vel_east_m_s,
+            water[0] if fresh and water is not None else None,
+        )
+        f = self.follower
+        out = step.output
+        if step.route is not None:
+            self.currents.reset_leg()
+        if out is None or f.route is None or f.plan is None:
+            return step, None
+        legs = f.route.path.legs
+        alpha = legs[out.leg].alpha_rad if out.leg < len(legs) else 0.0
+        target = f.route.target_wp(out.leg)
+        label = f"to waypoint {target + 1}/{len(f.plan)}" if target is not None else "final"
+        sup = self.currents.supervise(out, alpha, sample.vel_north_m_s, sample.vel_east_m_s, label)
+        if sup.holding and step.setpoint is not None:
+            held = sup.output
+            step = replace(
+                step,
+                output=held,
+                setpoint=Setpoint(
+                    held.vel_north_cmd_m_s, held.vel_east_cmd_m_s, held.heading_cmd_rad
+                ),
+            )
+        event = sup.event
+        if event is not None:
+            level = Level.WARNING if event.kind == "infeasible" else Level.NOTICE
+            self._say(level, event.text)
+            if self.log is not None:
+                self.log.write(
+                    "/guidance/event", self._ns(event.t_s), guidance_event_message(event)
+                )
+        if sup.skip_leg:
+            f.skip_leg()
+        return step, sup
+
+    def _current_report(
+        self, t_s: float, time_boot_ms: int, supervision: Supervision | None
+    ) -> None:
+        """NAMED_VALUE_FLOAT CUR_SPD, CUR_DIR (valid estimate) and SMG_LEG, at 1 Hz of vehicle
+        time."""
+        if t_s < self._next_current_report_s or self.autopilot is None:
+            return
+        self._next_current_report_s = t_s + CURRENT_REPORT_S
+        est = self.currents.estimate
+        values: list[tuple[str, float]] = []
+        if est.valid:
+            values += [("CUR_SPD", est.speed_m_s), ("CUR_DIR", math.degrees(est.direction_rad))]
+        if supervision is not None and math.isfinite(supervision.feasibility.measured_smg_m_s):
+            values.append(("SMG_LEG", supervision.feasibility.measured_smg_m_s))
+        for name, value in values:
+            self.link.send(named_value_float_message(name, value, time_boot_ms))
 
     # --- mission ----------------------------------------------------------------------------------
 
@@ -882,6 +980,7 @@ class Runner:
         sample: NavSample,
         out: GuidanceOutput | None,
         route: Route | None,
+        supervision: Supervision | None = None,
     ) -> None:
         log = self.log
         if log is None:
@@ -927,7 +1026,7 @@ class Runner:
             else:
                 log.write("/vehicle/location", ns, location_message(t_s, lat, lon, -down_m))
         if out is not None:
-            log.write("/guidance/state", ns, guidance_message(out, self.law))
+            log.write("/guidance/state", ns, guidance_message(out, self.law, supervision))
 
     def log_raw(self, frame: bytes, direction: str) -> None:
         """`Link` raw sink: every frame on `/mavlink/raw`, written by `_flush_raw` (a

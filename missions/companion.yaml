@@ -34,3 +34,15 @@ end:
   disarm: false                # with release: disarm at the end
 log:
   raw_mavlink: true            # every frame both ways on /mavlink/raw
+vehicle:
+  max_speed_m_s: 1.4           # top speed through the water at full surge (Girona 500: 1.43)
+currents:                      # a current stronger than the vehicle (docs/currents.md)
+  policy: hold                 # hold: best heading, keep trying; skip: next leg; warn: say only
+  min_speed_made_good_m_s: 0.1 # the leg is infeasible below this speed made good ...
+  resume_speed_made_good_m_s: 0.25  # ... and feasible again above this one
+  confirm_s: 2.0               # vehicle time each condition must hold
+  clear_s: 5.0
+  estimate:
+    tau_s: 5.0                 # low-pass (and lag) of the current estimate from water speed
+    rls_forget_s: 60.0         # forgetting time of the estimate without a water speed
+    rls_min_info: 0.1          # heading spread that estimate needs to be valid

@@ -229,6 +229,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
         None if cfg.currents is None else CurrentSupervisor(cfg.currents, cfg.vehicle_max_speed_m_s)
     )
     supervision: list[Supervision] = []
+    n_wp = len(cfg.waypoints_ne_m)
     events: list[CurrentEvent] = []
     for k in range(n_steps + 1):
         t = k * h
@@ -241,7 +242,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
                 vn, ve = sample.vel_north_m_s, sample.vel_east_m_s
                 supervisor.observe(t, s.yaw_rad, vn, ve, math.hypot(s.u_r_m_s, s.v_r_m_s))
                 alpha = path.legs[out.leg].alpha_rad if not out.finished else 0.0
-                sup = supervisor.supervise(out, alpha, vn, ve, _leg_label(out.leg, gp))
+                sup = supervisor.supervise(out, alpha, vn, ve, _leg_label(out.leg, gp, n_wp))
                 supervision.append(sup)
                 out = sup.output
                 if sup.event is not None:
@@ -273,10 +274,11 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     )
 
 
-def _leg_label(leg: int, gp: GuidanceParams) -> str:
-    """A leg named by the waypoint it heads for, numbered as in the scenario (1-based)."""
+def _leg_label(leg: int, gp: GuidanceParams, count: int) -> str:
+    """A leg named by the waypoint it heads for, numbered as in the scenario (1-based), as
+    the companion names it."""
     target = leg + (1 if gp.first_leg_from is FirstLeg.VEHICLE else 2)
-    return f"{leg + 1} (to waypoint {target})"
+    return f"to waypoint {target}/{count}"
 
 
 __all__ = [

@@ -224,8 +224,9 @@ class World:
 def test_finds_asks_downloads_engages_and_streams_one_setpoint_per_sample() -> None:
     w = World()
     w.run(2.0)
-    # 20 Hz (MAVLINK.md: 10-20 Hz); MISSION_CURRENT at 1 Hz for its mission_id
-    assert w.ap.intervals == {32: 50_000, 30: 50_000, 42: 1_000_000}
+    # 20 Hz (MAVLINK.md: 10-20 Hz); MISSION_CURRENT at 1 Hz for its mission_id; VFR_HUD
+    # (the speed through the water, for the current estimate) at the sample rate
+    assert w.ap.intervals == {32: 50_000, 30: 50_000, 74: 50_000, 42: 1_000_000}
     assert (w.ap.mode, w.ap.armed) == (mav.SubMode.GUIDED, True)  # --engage
     assert w.phase is Phase.ENGAGED and w.ap.set_current[0] == 1
     assert any(m.text == "selos: engaged: 5 waypoints" for m in w.sent("STATUSTEXT"))
@@ -290,7 +291,7 @@ def test_autopilot_restart_mid_mission_is_noticed_and_the_mission_resumed() -> N
     w.ap.boot()  # a reboot: clock from 0, MANUAL, disarmed, default rates, mission kept
     w.run(3.0)
     assert w.saw("autopilot restarted (its clock went back)")
-    assert w.ap.intervals == {32: 50_000, 30: 50_000, 42: 1_000_000}  # asked again
+    assert w.ap.intervals == {32: 50_000, 30: 50_000, 74: 50_000, 42: 1_000_000}  # asked again
     assert len(w.sent("MISSION_REQUEST_LIST")) > downloads  # downloaded again
     assert (w.ap.mode, w.ap.armed) == (mav.SubMode.GUIDED, True)  # --engage: a new boot
     assert w.phase is Phase.ENGAGED and w.runner.follower.progress == progress
