@@ -38,6 +38,10 @@ import enum
 import math
 from dataclasses import dataclass
 
+# PERFORMANCE_NOTE: the per-sample records here and in `feasibility` are plain (not frozen)
+# slots dataclasses: a frozen one costs several microseconds to build, and they are built
+# at every guidance step. No function changes a record it is given; treat them as values.
+
 
 class EstimateSource(enum.Enum):
     NONE = "none"  # no sample yet
@@ -69,7 +73,7 @@ class CurrentEstimateParams:
             raise ValueError(f"rls_min_info must be in (0, 0.5], got {self.rls_min_info!r}")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen (PERFORMANCE_NOTE)
 class CurrentEstimate:
     """The estimated current over ground.
 
@@ -95,7 +99,7 @@ class CurrentEstimate:
         return math.atan2(self.east_m_s, self.north_m_s) % math.tau
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen (PERFORMANCE_NOTE)
 class EstimatorState:
     """What the estimator remembers: the water-track filter and the sway fit's sums."""
 
@@ -130,8 +134,7 @@ def estimate_step(
     `water_speed_m_s` None: the vehicle reports no speed through the water (or it is stale).
     Non-finite inputs leave the state unchanged.
     """
-    values = (t_s, yaw_rad, vel_north_m_s, vel_east_m_s)
-    if not all(math.isfinite(v) for v in values) or (
+    if not math.isfinite(t_s + yaw_rad + vel_north_m_s + vel_east_m_s) or (
         water_speed_m_s is not None and not math.isfinite(water_speed_m_s)
     ):
         return state, _estimate(p, state, water=state.wt_age_s >= 0.0)

@@ -134,7 +134,7 @@ def hold_heading(
     return ssa(alpha_rad + math.asin(ratio))
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen (current_estimate.py's PERFORMANCE_NOTE)
 class MonitorState:
     leg: int = -1
     infeasible: bool = False
@@ -143,7 +143,7 @@ class MonitorState:
     smg_f_m_s: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen (current_estimate.py's PERFORMANCE_NOTE)
 class Feasibility:
     """The monitor's answer to one sample.
 
@@ -227,7 +227,7 @@ class CurrentEvent:
     text: str
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen (current_estimate.py's PERFORMANCE_NOTE)
 class Supervision:
     """The supervisor's answer: the (possibly replaced) guidance output, whether to give
     up the active leg now, and an event to report (None: nothing new)."""
