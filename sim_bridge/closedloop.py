@@ -74,6 +74,9 @@ class ClosedLoopConfig:
     currents: CurrentsParams | None = field(default_factory=CurrentsParams)
     #: The top speed through the water the supervisor assumes (None: the vehicle's own).
     max_speed_m_s: float | None = None
+    #: Whether the vehicle reports its speed through the water (VFR_HUD airspeed); without
+    #: it the current estimate is the sway fit (docs/currents.md).
+    water_speed: bool = True
 
     def __post_init__(self) -> None:
         if not (0.0 < self.step_s <= MAX_STEP_S):
@@ -240,7 +243,8 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
             g_state, out = guidance_step(gp, path, g_state, sample)
             if supervisor is not None:
                 vn, ve = sample.vel_north_m_s, sample.vel_east_m_s
-                supervisor.observe(t, s.yaw_rad, vn, ve, math.hypot(s.u_r_m_s, s.v_r_m_s))
+                water = math.hypot(s.u_r_m_s, s.v_r_m_s) if cfg.water_speed else None
+                supervisor.observe(t, s.yaw_rad, vn, ve, water)
                 alpha = path.legs[out.leg].alpha_rad if not out.finished else 0.0
                 sup = supervisor.supervise(out, alpha, vn, ve, _leg_label(out.leg, gp, n_wp))
                 supervision.append(sup)

@@ -37,6 +37,7 @@ from companion.core.feasibility import (
 from companion.core.guidance import FirstLeg, Guidance, GuidanceParams, NavSample, build_path
 from companion.errors import ConfigError
 from sim_bridge.cli import main as bridge_main
+from sim_bridge.closedloop import run_closed_loop
 from sim_bridge.mav_telemetry import NoiseModel
 from sim_bridge.mav_types import Peer, PositionTarget, SubMode
 from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
@@ -327,6 +328,23 @@ def test_estimate_follows_a_slowly_varying_current_with_a_stated_lag(
     assert lag == pytest.approx(lag_s, abs=0.3)  # measured: 2.90 s and 3.15 s
     assert rms_at_lag < rms_m_s + 0.005  # measured: 0.052 and 0.021 m/s
     assert rms_now < 2.5 * rms_at_lag + 0.01  # the delay is most of the error on the leg
+
+
+@pytest.mark.parametrize("direction_deg", [0, 90, 225])
+def test_without_a_water_speed_the_sway_fit_is_accurate_once_valid(direction_deg: int) -> None:
+    """No VFR_HUD airspeed: the sway fit needs the paper mission's turns to see both
+    components (valid after 18-69 s here); once valid it is within 0.1 m/s (measured
+    worst 0.072 m/s, RMS 0.03-0.04)."""
+    sc = load_scenario(MISSIONS / "paper.yaml", {"current.direction_deg": direction_deg})
+    cfg = dataclasses.replace(sc.closed_loop_config(), water_speed=False)
+    sup = run_closed_loop(cfg).supervision
+    c = sc.current
+    truth = (c.speed_m_s * math.cos(c.direction_rad), c.speed_m_s * math.sin(c.direction_rad))
+    valid = [s.estimate for s in sup if s.estimate.valid]
+    assert valid and all(e.source is EstimateSource.SWAY_RLS for e in valid)
+    assert not sup[0].estimate.valid  # one heading is not enough
+    worst = max(math.hypot(e.north_m_s - truth[0], e.east_m_s - truth[1]) for e in valid)
+    assert worst < 0.1
 
 
 # --- the offline loop: detection and policies ---------------------------------------------------

@@ -113,7 +113,13 @@ class EstimatorState:
     i_ee: float = 0.0
     b_n: float = 0.0
     b_e: float = 0.0
+    yaw_prev_rad: float = 0.0
 
+
+#: Yaw rate (rad/s) at which a sample counts half in the sway fit (3 deg/s).
+RLS_TURN_RATE = math.radians(3.0)
+#: The sway fit is valid only once it holds this much weight (s of straight running).
+RLS_MIN_WEIGHT_S = 10.0
 
 #: Longest gap (s) integrated at once: after a telemetry pause the filters restart
 #: from the sample rather than trust a state that old.
@@ -165,13 +171,19 @@ def estimate_step(
             wt_e += gain * (ce - wt_e)
             wt_age += dt
 
-    # sway fit: y = v_ground,y = phi^T V_c, phi = (-sin psi, cos psi)
+    # sway fit: y = v_ground,y = phi^T V_c, phi = (-sin psi, cos psi); turning samples
+    # (sway through the water excited) weigh less: 1 / (1 + (r / RLS_TURN_RATE)^2)
     y = -vel_north_m_s * s + vel_east_m_s * c
     phi_n, phi_e = -s, c
     if restart:
-        keep, weight = 0.0, 1.0 / 20.0  # one nominal sample's worth
+        keep, weight = 0.0, 0.0
     else:
-        keep, weight = math.exp(-dt / p.rls_forget_s), dt
+        keep = math.exp(-dt / p.rls_forget_s)
+        if dt > 0.0:
+            rate = math.remainder(yaw_rad - state.yaw_prev_rad, math.tau) / dt / RLS_TURN_RATE
+            weight = dt / (1.0 + rate * rate)
+        else:
+            weight = 0.0
     new = EstimatorState(
         t_prev_s=t_s,
         wt_north_m_s=wt_n,
@@ -182,6 +194,7 @@ def estimate_step(
         i_ee=keep * state.i_ee + weight * phi_e * phi_e,
         b_n=keep * state.b_n + weight * phi_n * y,
         b_e=keep * state.b_e + weight * phi_e * y,
+        yaw_prev_rad=yaw_rad,
     )
     return new, _estimate(p, new, water=water_speed_m_s is not None)
 
@@ -207,7 +220,9 @@ def _sway_fit(p: CurrentEstimateParams, st: EstimatorState) -> CurrentEstimate:
     lam_min = 0.5 * trace - half_gap
     # trace = total weight (phi is a unit vector); a full spread of headings gives each
     # direction half of it.
-    if lam_min >= p.rls_min_info * trace:
+    # the weight RLS_MIN_WEIGHT_S of straight running leaves after forgetting
+    enough = p.rls_forget_s * (1.0 - math.exp(-RLS_MIN_WEIGHT_S / p.rls_forget_s))
+    if lam_min >= p.rls_min_info * trace and trace >= enough:
         det = a * d - b * b
         north = (d * st.b_n - b * st.b_e) / det
         east = (a * st.b_e - b * st.b_n) / det
