@@ -914,7 +914,6 @@ def guidance_message(
     if supervision is not None:
         est = supervision.estimate
         feas = supervision.feasibility
-        predicted = feas.predicted_smg_m_s
         message.update(
             {
                 "current_north_m_s": est.north_m_s,
@@ -925,24 +924,28 @@ def guidance_message(
                 "current_source": est.source.value,
                 "leg_infeasible": feas.infeasible,
                 "holding": supervision.holding,
-                "speed_made_good_m_s": feas.measured_smg_m_s,
-                "speed_made_good_max_m_s": predicted if math.isfinite(predicted) else None,
+                "speed_made_good_m_s": _or_none(feas.measured_smg_m_s),
+                "speed_made_good_max_m_s": _or_none(feas.predicted_smg_m_s),
             }
         )
     return message
 
 
+def _or_none(value: float) -> float | None:
+    """None for NaN and infinities (what JSON carries as null)."""
+    return value if math.isfinite(value) else None
+
+
 def guidance_event_message(event: CurrentEvent) -> dict[str, Any]:
     """A `/guidance/event` message from the current supervisor's event."""
-    predicted = event.predicted_smg_m_s
     return {
         "t_s": event.t_s,
         "kind": event.kind,
         "leg": event.leg,
         "leg_label": event.leg_label,
         "policy": event.policy.value,
-        "speed_made_good_m_s": event.measured_smg_m_s,
-        "speed_made_good_max_m_s": predicted if math.isfinite(predicted) else None,
+        "speed_made_good_m_s": _or_none(event.measured_smg_m_s),
+        "speed_made_good_max_m_s": _or_none(event.predicted_smg_m_s),
         "current_speed_m_s": event.current_speed_m_s,
         "current_direction_deg": event.current_direction_deg,
         "text": event.text,

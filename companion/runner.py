@@ -184,6 +184,10 @@ COMPANION_TOPICS: Final[dict[str, tuple[str, dict[str, Any]]]] = {
                 "yaw_rad": ("number", "ATTITUDE yaw, from north clockwise [rad]"),
                 "vel_north_m_s": ("number", "ground velocity north [m/s]"),
                 "vel_east_m_s": ("number", "ground velocity east [m/s]"),
+                "water_speed_m_s": (
+                    "number",
+                    "VFR_HUD airspeed used for the current estimate [m/s]; null: none fresh",
+                ),
             },
         ),
     ),
@@ -333,6 +337,7 @@ class Runner:
         #: latest VFR_HUD airspeed (m/s) and the companion's vehicle time it arrived at
         self._water_speed: tuple[float, float] | None = None
         self._next_current_report_s = -math.inf
+        self._water_used: float | None = None  # the water speed of the latest sample
         if log is not None:
             for topic, (name, schema) in COMPANION_TOPICS.items():
                 log.register(topic, name, schema)
@@ -696,12 +701,9 @@ class Runner:
         monitor and its policy (docs/currents.md). Returns the step to act on."""
         water = self._water_speed
         fresh = water is not None and self.t_s - water[1] <= self.config.link.stale_after_s
+        self._water_used = water[0] if fresh and water is not None else None
         self.currents.observe(
-            sample.t_s,
-            sample.yaw_rad,
-            sample.vel_north_m_s,
-            sample.vel_east_m_s,
-            water[0] if fresh and water is not None else None,
+            sample.t_s, sample.yaw_rad, sample.vel_north_m_s, sample.vel_east_m_s, self._water_used
         )
         f = self.follower
         out = step.output
@@ -1009,6 +1011,7 @@ class Runner:
                 "yaw_rad": sample.yaw_rad,
                 "vel_north_m_s": sample.vel_north_m_s,
                 "vel_east_m_s": sample.vel_east_m_s,
+                "water_speed_m_s": self._water_used,
             },
         )
         log.write(

@@ -43,6 +43,7 @@ from pathlib import Path
 
 import pytest
 
+from companion.core.feasibility import CurrentsParams, CurrentSupervisor
 from companion.core.guidance import Guidance, GuidanceParams, NavSample
 from companion.engage import MissionPlan, plan_route
 from companion.mcaplog import guidance_message, read_log
@@ -87,14 +88,26 @@ def test_the_full_loop_completes_the_paper_mission_like_offline(tmp_path, paper_
     route = plan_route(plan, params, from_wp=0, vehicle_ne_m=tuple(first_route[0]),
                        first_engagement=True)  # fmt: skip
     replay = Guidance(params, route.path)
-    samples = [m for _, m in log.topic("/vehicle/nav") if m["t_s"] >= guidance[0]["t_s"]]
+    currents = CurrentSupervisor(CurrentsParams(), 1.4)  # the companion's defaults
+    navs = [m for _, m in log.topic("/vehicle/nav")]
+    for nav in navs:  # the estimate runs from the first sample, engaged or not
+        if nav["t_s"] >= guidance[0]["t_s"]:
+            break
+        currents.observe(nav["t_s"], nav["yaw_rad"], nav["vel_north_m_s"], nav["vel_east_m_s"],
+                         nav["water_speed_m_s"])  # fmt: skip
+    samples = [m for m in navs if m["t_s"] >= guidance[0]["t_s"]]
     assert len(samples) == len(guidance) == len(setpoints)
     for nav, logged, sent in zip(samples, guidance, setpoints, strict=True):
         out = replay.update(
             NavSample(nav["t_s"], nav["north_m"], nav["east_m"], nav["yaw_rad"],
                       nav["vel_north_m_s"], nav["vel_east_m_s"])
         )  # fmt: skip
-        assert guidance_message(out, "selos_continuous") == logged
+        currents.observe(nav["t_s"], nav["yaw_rad"], nav["vel_north_m_s"], nav["vel_east_m_s"],
+                         nav["water_speed_m_s"])  # fmt: skip
+        alpha = route.path.legs[out.leg].alpha_rad if not out.finished else 0.0
+        sup = currents.supervise(out, alpha, nav["vel_north_m_s"], nav["vel_east_m_s"], "")
+        assert not sup.holding and sup.event is None  # 1 m/s: every leg can be made good
+        assert guidance_message(out, "selos_continuous", sup) == logged
         assert (out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad) == (
             sent["vel_north_m_s"], sent["vel_east_m_s"], sent["yaw_rad"],
         )  # fmt: skip
