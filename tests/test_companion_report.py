@@ -33,7 +33,9 @@ def test_an_offline_log_gives_exactly_the_simulate_metrics(offline_log, tmp_path
 def test_the_figures_of_a_log_with_ground_truth(offline_log, tmp_path) -> None:
     report = make_report([offline_log[0]], tmp_path)
     names = sorted(p.name for p in report.figures)
-    assert names == ["cross_track.png", "heading.png", "inputs.png", "speeds.png", "track.png"]
+    assert names == [
+        "cross_track.png", "current.png", "heading.png", "inputs.png", "speeds.png", "track.png",
+    ]  # fmt: skip
     assert all(p.stat().st_size > 10_000 for p in report.figures)
 
 

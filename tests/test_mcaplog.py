@@ -21,6 +21,8 @@ from mcap.reader import make_reader
 
 from companion.errors import SelosError
 from companion.mcaplog import (
+    CURRENT_STATE_FIELDS,
+    GUIDANCE_EVENT_TOPIC,
     GUIDANCE_STATE_TOPIC,
     MAVLINK_RAW_TOPIC,
     MISSION_PATH_TOPIC,
@@ -72,6 +74,32 @@ GUIDANCE_STATE = {
     "law": "selos_continuous",
 }
 RUN_INFO = {"scenario": "paper", "law": "selos", "sideslip": True, "tau_x_max_n": 350.0}
+GUIDANCE_EVENT = {
+    "t_s": 31.15,
+    "kind": "infeasible",
+    "leg": 1,
+    "leg_label": "to waypoint 2/3",
+    "policy": "hold",
+    "speed_made_good_m_s": -0.65,
+    "speed_made_good_max_m_s": -0.07,
+    "current_speed_m_s": 1.44,
+    "current_direction_deg": 1.0,
+    "text": "leg to waypoint 2/3: current 1.44 m/s towards 001 deg too strong",
+}
+#: /guidance/state of the companion and offline runs: with the current supervisor's fields
+GUIDANCE_STATE_WITH_CURRENT = {
+    **GUIDANCE_STATE,
+    "current_north_m_s": 1.4,
+    "current_east_m_s": 0.1,
+    "current_speed_m_s": 1.4036,
+    "current_direction_rad": 0.0713,
+    "current_valid": True,
+    "current_source": "water_track",
+    "leg_infeasible": True,
+    "holding": True,
+    "speed_made_good_m_s": -0.07,
+    "speed_made_good_max_m_s": None,
+}
 CUSTOM_SCHEMA = {
     "type": "object",
     "properties": {"i": {"type": "integer"}, "note": {"type": "string"}},
@@ -89,6 +117,7 @@ def write_every_topic(path: Path) -> None:
         )
         log.write(SIM_STATE_TOPIC, 1_500_000_000, SIM_STATE)
         log.write(GUIDANCE_STATE_TOPIC, 1_500_000_000, GUIDANCE_STATE)
+        log.write(GUIDANCE_EVENT_TOPIC, 31_150_000_000, GUIDANCE_EVENT)
         log.write(VEHICLE_POSE_TOPIC, 1_500_000_000, pose_message(1.5, 4.0, 5.0, 2.0, 0.25))
         log.write(VEHICLE_LOCATION_TOPIC, 1_500_000_000, location_message(1.5, 41.98, 2.82, -2.0))
         log.register("/custom", "test.Custom", CUSTOM_SCHEMA)
@@ -133,6 +162,7 @@ def test_every_topic_round_trips(tmp_path: Path) -> None:
         MISSION_PATH_TOPIC: "selos.Path",
         SIM_STATE_TOPIC: "selos.SimState",
         GUIDANCE_STATE_TOPIC: "selos.GuidanceState",
+        GUIDANCE_EVENT_TOPIC: "selos.GuidanceEvent",
         VEHICLE_POSE_TOPIC: "foxglove.PoseInFrame",
         VEHICLE_LOCATION_TOPIC: "foxglove.LocationFix",
         "/custom": "test.Custom",
@@ -309,6 +339,9 @@ def test_written_messages_match_their_schemas(tmp_path: Path) -> None:
         ((_, message),) = run.topic(topic)
         validate(message, schema, topic)
     validate({"waypoints_ned_m": [[1, 2]]}, PREDEFINED_TOPICS[MISSION_PATH_TOPIC][1])
+    # the current supervisor's optional /guidance/state fields (docs/currents.md)
+    validate(GUIDANCE_STATE_WITH_CURRENT, PREDEFINED_TOPICS[GUIDANCE_STATE_TOPIC][1])
+    assert set(GUIDANCE_STATE_WITH_CURRENT) - set(GUIDANCE_STATE) == set(CURRENT_STATE_FIELDS)
     with pytest.raises(AssertionError):  # the validator does check the pairs
         validate({"waypoints_ned_m": [[1, 2, 3]]}, PREDEFINED_TOPICS[MISSION_PATH_TOPIC][1])
 
