@@ -9,6 +9,7 @@ detection and policies on `missions/current_against_leg.yaml`, and config valida
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import re
 from pathlib import Path
@@ -394,6 +395,53 @@ def test_warn_only_says_it_and_changes_nothing() -> None:
     assert [[g[k] for k in keys] for g in warned.guidance] == [
         [g[k] for k in keys] for g in silent.guidance
     ]
+
+
+def test_offline_cross_current_stronger_than_the_vehicle_holds_beam_on() -> None:
+    """1.5 m/s east across a leg north: |c_x| >= V, detected within 5 s of engagement
+    (from rest); `hold` heads beam-on against it (west), drifting the least."""
+    run = simulate(
+        load_scenario(
+            AGAINST,
+            {
+                "current.direction_deg": 90.0,
+                "waypoints_ned_m": [[40, 0], [40, 30]],
+                "duration_s": 40,
+            },
+        )
+    )
+    (event,) = run.events
+    assert event["t_s"] < 5.0 and event["speed_made_good_max_m_s"] is None  # no SMG* at all
+    late = [g for g in run.guidance if g["t_s"] > event["t_s"] + 10.0]
+    assert all(g["holding"] and g["heading_cmd_rad"] == pytest.approx(-math.pi / 2) for g in late)
+
+
+def test_offline_varying_current_around_the_limit_changes_state_once_per_swing() -> None:
+    """1.3 +- 0.3 m/s against a 130 m leg (period 60 s): the leg goes infeasible and back a
+    few times, alternating, never within the dwell times, each at a current on the right
+    side of the two levels (V - 0.1 = 1.33 m/s to enter, V - 0.25 = 1.18 m/s to leave)."""
+    sc = load_scenario(
+        AGAINST,
+        {
+            "current.speed_m_s": 1.3,
+            "current.variation": {"speed_amplitude_m_s": 0.3, "period_s": 60.0, "seed": 1},
+            "waypoints_ned_m": [[30, 0], [-100, 0]],
+            "duration_s": 300,
+        },
+    )
+    events = simulate(sc).events
+    kinds = [e["kind"] for e in events]
+    assert 6 <= len(events) <= 12  # measured: 9 in 300 s
+    assert kinds == ["infeasible", "feasible"] * (len(kinds) // 2) + ["infeasible"] * (
+        len(kinds) % 2
+    )
+    gaps = [b["t_s"] - a["t_s"] for a, b in itertools.pairwise(events)]
+    assert min(gaps) > 15.0  # measured >= 18.7 s: one change per swing of the current
+    for e in events:
+        if e["kind"] == "infeasible":
+            assert e["current_speed_m_s"] > 1.43 - 0.1 - 0.02
+        else:
+            assert e["current_speed_m_s"] < 1.43 - 0.25 + 0.02
 
 
 @pytest.mark.parametrize("direction_deg", [0, 45, 90, 135, 180, 225, 270, 315])
