@@ -247,14 +247,14 @@ def decode_attitude(msg: Any) -> Attitude:
     )
 
 
-def decode_vfr_hud_airspeed(msg: Any) -> float:
-    """VFR_HUD airspeed (m/s; on ArduSub and the SITL bridge: the speed through the water);
-    PeerMessageError if NaN/inf or negative."""
-    _finite_fields(msg, ("airspeed",))
-    value = float(msg.airspeed)
-    if value < 0.0:
-        raise PeerMessageError(f"VFR_HUD airspeed {value!r} < 0")
-    return value
+def decode_vfr_hud_speeds(msg: Any) -> tuple[float, float]:
+    """VFR_HUD (airspeed, groundspeed) in m/s; on ArduSub and the SITL bridge the airspeed is
+    the speed through the water. PeerMessageError if NaN/inf or negative."""
+    _finite_fields(msg, ("airspeed", "groundspeed"))
+    air, ground = float(msg.airspeed), float(msg.groundspeed)
+    if air < 0.0 or ground < 0.0:
+        raise PeerMessageError(f"VFR_HUD airspeed {air!r} or groundspeed {ground!r} < 0")
+    return air, ground
 
 
 def named_value_float_message(name: str, value: float, time_boot_ms: int) -> Any:

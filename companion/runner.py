@@ -90,7 +90,7 @@ from companion.link import (
     decode_local_position,
     decode_mission_current,
     decode_origin,
-    decode_vfr_hud_airspeed,
+    decode_vfr_hud_speeds,
     heartbeat_message,
     mission_set_current_message,
     mode_name,
@@ -143,6 +143,9 @@ REPEAT_S: Final = 5.0
 PROGRESS_S: Final = 0.25
 #: Vehicle-time interval of the current estimate's NAMED_VALUE_FLOATs (s).
 CURRENT_REPORT_S: Final = 1.0
+#: VFR_HUD's groundspeed must be within this of the sample's ground speed for its airspeed
+#: to be paired with the sample (m/s; sensor noise is ~0.03, a tick's acceleration ~0.05).
+WATER_MATCH_M_S: Final = 0.1
 NS_PER_S: Final = 1_000_000_000
 
 _SEVERITY: Final = {
@@ -334,8 +337,9 @@ class Runner:
         self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
         self._phase_reported = self.follower.phase
         self.currents = CurrentSupervisor(config.currents, config.vehicle.max_speed_m_s)
-        #: latest VFR_HUD airspeed (m/s) and the companion's vehicle time it arrived at
-        self._water_speed: tuple[float, float] | None = None
+        #: latest VFR_HUD airspeed and groundspeed (m/s), and the companion's vehicle time it
+        #: arrived at
+        self._water_speed: tuple[float, float, float] | None = None  # air, ground, t_s
         self._next_current_report_s = -math.inf
         self._water_used: float | None = None  # the water speed of the latest sample
         if log is not None:
@@ -391,7 +395,7 @@ class Runner:
             elif kind == "ATTITUDE":
                 self._on_attitude(decode_attitude(msg))
             elif kind == "VFR_HUD":
-                self._water_speed = (decode_vfr_hud_airspeed(msg), self.t_s)
+                self._water_speed = (*decode_vfr_hud_speeds(msg), self.t_s)
             elif kind == "MISSION_CURRENT":
                 current = decode_mission_current(msg)
                 self._on_mission_current(
@@ -699,9 +703,14 @@ class Runner:
     def _supervise(self, sample: NavSample, step: Step) -> tuple[Step, Supervision | None]:
         """The current estimate from every sample; while a leg is steered, the feasibility
         monitor and its policy (docs/currents.md). Returns the step to act on."""
+        # VFR_HUD has no timestamp: its airspeed is used while fresh, and only when its
+        # groundspeed is this sample's (else it is from another instant: a speed change)
         water = self._water_speed
-        fresh = water is not None and self.t_s - water[1] <= self.config.link.stale_after_s
-        self._water_used = water[0] if fresh and water is not None else None
+        self._water_used = None
+        if water is not None and self.t_s - water[2] <= self.config.link.stale_after_s:
+            ground = math.hypot(sample.vel_north_m_s, sample.vel_east_m_s)
+            if abs(water[1] - ground) <= WATER_MATCH_M_S:
+                self._water_used = water[0]
         self.currents.observe(
             sample.t_s, sample.yaw_rad, sample.vel_north_m_s, sample.vel_east_m_s, self._water_used
         )

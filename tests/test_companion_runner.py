@@ -9,6 +9,7 @@ nobody there.
 
 from __future__ import annotations
 
+import itertools
 import math
 import struct
 from collections import deque
@@ -52,7 +53,10 @@ def parse(frame: bytes):
 class FakeAutopilot:
     """Enough of ArduSub for the companion (MAVLINK.md), with a perfect velocity loop."""
 
-    def __init__(self, mission: Mission | None = None, *, mission_id: int = 1234) -> None:
+    def __init__(
+        self, mission: Mission | None = None, *, mission_id: int = 1234, vfr_hud: bool = True
+    ) -> None:
+        self.vfr_hud = vfr_hud  # send VFR_HUD (airspeed: speed through the water) when asked
         self.enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
         self.mission = mission
         self.mission_id = mission_id
@@ -149,6 +153,11 @@ class FakeAutopilot:
                 else:
                     self.send(mavlink.MAVLink_local_position_ned_message(
                         t, self.north, self.east, 0.0, vn, ve, 0.0))  # fmt: skip
+        interval_ms = self.intervals.get(74, 0) // 1000  # VFR_HUD: still water, so |v|
+        if self.vfr_hud and interval_ms and t % max(interval_ms, STEP_MS) == 0:
+            speed = math.hypot(vn, ve)
+            heading = round(math.degrees(self.yaw)) % 360
+            self.send(mavlink.MAVLink_vfr_hud_message(speed, speed, heading, 0, 0.0, 0.0))
 
 
 class FakeLink:
@@ -413,3 +422,24 @@ def test_an_unreachable_autopilot_ends_the_run_with_a_link_error() -> None:
     beats = [m for m in link.ap.received if m.get_type() == "HEARTBEAT"]
     assert len(beats) == 2  # 1 Hz while waiting (a udpin autopilot learns our address)
     assert (beats[0].type, beats[0].get_srcComponent()) == (18, 191)
+
+
+@pytest.mark.parametrize(("vfr_hud", "source"), [(True, "water_track"), (False, "sway_rls")])
+def test_the_current_estimate_goes_to_the_gcs_at_1_hz_of_vehicle_time(
+    vfr_hud: bool, source: str
+) -> None:
+    """Still water: the estimate is zero; with VFR_HUD it is the water track at once,
+    without it the sway fit once the mission's turns have shown two headings."""
+    w = World(vfr_hud=vfr_hud)
+    w.run(40.0)
+    est = w.runner.currents.estimate
+    assert est.source.value == source and est.valid
+    assert est.speed_m_s < 1e-3
+    values = [(m.name, m.value, m.time_boot_ms) for m in w.sent("NAMED_VALUE_FLOAT")]
+    smg = [(v, t) for name, v, t in values if name == "SMG_LEG"]
+    cur = [(v, t) for name, v, t in values if name == "CUR_SPD"]
+    assert len(smg) == pytest.approx(40, abs=2)  # ~1 Hz over 40 s of vehicle time
+    assert all(b[1] - a[1] == 1000 for a, b in itertools.pairwise(smg))
+    assert cur and all(v < 1e-3 for v, _ in cur)
+    assert {name for name, _, _ in values} == {"CUR_SPD", "CUR_DIR", "SMG_LEG"}
+    assert not w.saw("too strong")  # still water: every leg can be made good

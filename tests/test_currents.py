@@ -107,11 +107,20 @@ def test_water_track_is_exact_for_straight_motion_and_follows_the_astern_branch(
 
 def test_water_track_low_pass_is_first_order_with_tau() -> None:
     est = CurrentEstimator(CurrentEstimateParams(tau_s=5.0))
-    est.update(0.0, 0.0, 0.0, 0.0, 0.0)  # current 0
-    for k in range(1, 101):  # a step to 1 m/s east at t > 0, 5 s of samples
+    for k in range(201):  # 10 s of still water: past the running-mean start
+        est.update(0.05 * k, 0.0, 0.0, 0.0, 0.0)
+    for k in range(201, 301):  # a step to 1 m/s east at t > 10 s, 5 s of samples
         e = est.update(0.05 * k, 0.0, 0.0, 1.0, 0.0)
     assert e.east_m_s == pytest.approx(1.0 - math.exp(-1.0), rel=1e-9)  # one tau
     assert e.direction_rad == pytest.approx(math.pi / 2)
+
+
+def test_water_track_starts_as_a_running_mean() -> None:
+    est = CurrentEstimator(CurrentEstimateParams(tau_s=5.0))
+    est.update(0.0, 0.0, 1.0, 0.0, 0.0)  # one bad first sample: 1 m/s
+    for k in range(1, 20):  # then 19 samples of still water
+        e = est.update(0.05 * k, 0.0, 0.0, 0.0, 0.0)
+    assert e.north_m_s == pytest.approx(1.0 / 20.0)  # the mean of the 20, not 0.83
 
 
 def test_sway_fit_needs_heading_diversity() -> None:

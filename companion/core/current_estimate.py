@@ -18,18 +18,22 @@ water, so of the two candidates the one nearer the running estimate is taken (ah
 restart). The branch is followed continuously: both candidates coincide whenever S_w
 passes through zero, and the estimate starts exact with the vehicle at rest in the water
 (disarmed, drifting). Both NED components are low-pass filtered with time constant
-`tau_s` (exact first-order hold, any sample rate). Observable on one straight leg; it lags a
-slowly varying current by about `tau_s`. Error: the neglected sway through the water
-(in turns).
+`tau_s` (exact first-order hold, any sample rate; a running mean until it holds `tau_s` of
+samples). A sample without a water speed keeps the water-track estimate for up to
+`MAX_GAP_S`; after that the sway fit answers. Observable on one straight leg; it lags a
+slowly varying current by at most `tau_s` (about 3 s measured with 5 s, docs/currents.md).
+Error: the neglected sway through the water (in turns).
 
 `sway_rls` (no water speed). With v_r ~ 0 the ground velocity's body-y component is the
 current's cross component: v_ground,y = -V_N sin psi + V_E cos psi = phi(psi)^T V_c. A
 least-squares fit of V_c with exponential forgetting (time constant `rls_forget_s`, samples
-weighted by their duration, so the fit does not depend on the rate) recovers both
-components once the heading has turned: one heading gives one direction only. The fit is
-`valid` when the information in its weakest direction is at least `rls_min_info` of what a
-full set of headings would give. On one straight leg it knows only the cross component
-(it then reports that component and `valid` false).
+weighted by their duration, so the fit does not depend on the rate; samples taken while
+turning, when the sway through the water is excited, weigh 1 / (1 + (r / RLS_TURN_RATE)^2))
+recovers both components once the heading has turned: one heading (or two reciprocal
+ones) gives one direction only. The fit is `valid` when its weakest direction holds at
+least `rls_min_info` of the total weight (a full spread of headings gives it half) and the
+total is at least what `RLS_MIN_WEIGHT_S` of straight running leave. On one straight leg
+it knows only the cross component (it then reports that component and `valid` false).
 """
 
 from __future__ import annotations
@@ -107,6 +111,7 @@ class EstimatorState:
     wt_north_m_s: float = 0.0
     wt_east_m_s: float = 0.0
     wt_age_s: float = -1.0  # time the water-track filter has run (< 0: never)
+    wt_t_s: float = -math.inf  # time of its latest water speed
     # information matrix [[i_nn, i_ne], [i_ne, i_ee]] and vector (b_n, b_e) of the sway fit
     i_nn: float = 0.0
     i_ne: float = 0.0
@@ -116,6 +121,8 @@ class EstimatorState:
     yaw_prev_rad: float = 0.0
 
 
+#: The weight (s) of the water-track filter's first sample: one sample at 20 Hz.
+WT_FIRST_WEIGHT_S = 0.05
 #: Yaw rate (rad/s) at which a sample counts half in the sway fit (3 deg/s).
 RLS_TURN_RATE = math.radians(3.0)
 #: The sway fit is valid only once it holds this much weight (s of straight running).
@@ -143,7 +150,9 @@ def estimate_step(
     if not math.isfinite(t_s + yaw_rad + vel_north_m_s + vel_east_m_s) or (
         water_speed_m_s is not None and not math.isfinite(water_speed_m_s)
     ):
-        return state, _estimate(p, state, water=state.wt_age_s >= 0.0)
+        return state, _estimate(
+            p, state, water=state.wt_age_s >= 0.0 and t_s - state.wt_t_s <= MAX_GAP_S
+        )
     first = state.t_prev_s is None
     dt = 0.0 if first else max(t_s - state.t_prev_s, 0.0)  # type: ignore[operator]
     restart = first or dt > MAX_GAP_S
@@ -164,9 +173,12 @@ def estimate_step(
             if (an - wt_n) ** 2 + (ae - wt_e) ** 2 < (cn - wt_n) ** 2 + (ce - wt_e) ** 2:
                 cn, ce = an, ae
         if fresh:
-            wt_n, wt_e, wt_age = cn, ce, 0.0
+            wt_n, wt_e, wt_age = cn, ce, WT_FIRST_WEIGHT_S
         else:
-            gain = 1.0 - math.exp(-dt / p.tau_s)
+            # the running mean until it has tau_s of samples, then the low-pass: one
+            # sample's error at the start (a water speed from the previous tick while the
+            # vehicle starts) cannot hold the estimate for tau_s
+            gain = max(1.0 - math.exp(-dt / p.tau_s), dt / (wt_age + dt))
             wt_n += gain * (cn - wt_n)
             wt_e += gain * (ce - wt_e)
             wt_age += dt
@@ -189,6 +201,7 @@ def estimate_step(
         wt_north_m_s=wt_n,
         wt_east_m_s=wt_e,
         wt_age_s=wt_age,
+        wt_t_s=t_s if water_speed_m_s is not None else state.wt_t_s,
         i_nn=keep * state.i_nn + weight * phi_n * phi_n,
         i_ne=keep * state.i_ne + weight * phi_n * phi_e,
         i_ee=keep * state.i_ee + weight * phi_e * phi_e,
@@ -196,7 +209,8 @@ def estimate_step(
         b_e=keep * state.b_e + weight * phi_e * y,
         yaw_prev_rad=yaw_rad,
     )
-    return new, _estimate(p, new, water=water_speed_m_s is not None)
+    recent = water_speed_m_s is not None or (new.wt_age_s >= 0.0 and t_s - new.wt_t_s <= MAX_GAP_S)
+    return new, _estimate(p, new, water=recent)
 
 
 def _estimate(p: CurrentEstimateParams, st: EstimatorState, *, water: bool) -> CurrentEstimate:
