@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from companion import link as mav
 from companion.mcaplog import read_log
 from companion.mission_client import MissionUpload, run_transfer
-from companion.missionfile import mission_from_waypoints_ned
+from companion.missionfile import read_mission, waypoints_ned_from_mission
 from sim_bridge.demo import Proc, bridge_command, companion_command, free_udp_ports
 from sim_bridge.scenario import load_scenario
 
@@ -77,12 +77,7 @@ def _run(tmp: Path, policy: str, stop_after_s: float) -> dict[str, Any]:
     mission completes; returns what the logs say."""
     config = tmp / "companion.yaml"
     config.write_text(f"currents: {{policy: {policy}}}\n", encoding="utf-8")
-    scenario = load_scenario(SCENARIO)
-    mission = mission_from_waypoints_ned(
-        [list(p) for p in scenario.waypoints.points_ne_m],
-        scenario.origin_lat_deg,
-        scenario.origin_lon_deg,
-    )
+    mission = read_mission(SCENARIO.with_suffix(".waypoints"))  # what a user uploads
     gcs_port, companion_port = free_udp_ports(2)
     gcs = mav.Link(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
     procs: list[Proc] = []
@@ -135,6 +130,18 @@ def _run(tmp: Path, policy: str, stop_after_s: float) -> dict[str, Any]:
         "sent": _frames_from_companion(tmp / "bridge.mcap"),
         "truth": [m for _, m in read_log(tmp / "bridge.mcap").topic("/sim/state")],
     }
+
+
+def test_the_shipped_mission_file_is_the_scenario_s_waypoints() -> None:
+    scenario = load_scenario(SCENARIO)
+    legs, _ = waypoints_ned_from_mission(
+        read_mission(SCENARIO.with_suffix(".waypoints")),
+        scenario.origin_lat_deg,
+        scenario.origin_lon_deg,
+    )
+    got = [c for n, e, _, _ in legs for c in (n, e)]
+    want = [c for point in scenario.waypoints.points_ne_m for c in point]
+    assert got == pytest.approx(want, abs=0.02)  # 1e-7 degree rounding
 
 
 def _leg_start(events: list[dict[str, Any]], waypoint: str) -> float:
