@@ -250,6 +250,8 @@ RUN_INFO_SCHEMA: Final[JsonDict] = {
         "duration_s": _field("number", "run duration [s]"),
         "step_s": _field("number", "simulation step [s]"),
         "guidance_rate_hz": _field("number", "guidance rate [Hz]"),
+        "currents_policy": _field("string", "infeasible-current policy (docs/currents.md)"),
+        "max_speed_m_s": _field("number", "top speed through the water assumed [m/s]"),
     },
 }
 

@@ -980,6 +980,8 @@ class Runner:
                 "sideslip": g.sideslip_feedback,
                 "guidance_rate_hz": self.config.link.telemetry_rate_hz,
                 "link": self.link.url,
+                "currents_policy": self.config.currents.policy.value,
+                "max_speed_m_s": self.config.vehicle.max_speed_m_s,
             },
         )
 

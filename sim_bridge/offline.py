@@ -37,6 +37,8 @@ def run_info(scenario: Scenario) -> dict[str, Any]:
         "step_s": scenario.sim.step_s,
         "guidance_rate_hz": scenario.sim.guidance_rate_hz,
         "vehicle": scenario.vehicle_name,
+        "currents_policy": None if scenario.currents is None else scenario.currents.policy.value,
+        "max_speed_m_s": scenario.closed_loop_config().vehicle_max_speed_m_s,
     }
 
 
