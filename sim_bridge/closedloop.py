@@ -244,7 +244,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
             if supervisor is not None:
                 vn, ve = sample.vel_north_m_s, sample.vel_east_m_s
                 water = math.hypot(s.u_r_m_s, s.v_r_m_s) if cfg.water_speed else None
-                supervisor.observe(t, s.yaw_rad, vn, ve, water)
+                supervisor.observe(t, sample.yaw_rad, vn, ve, water)
                 alpha = path.legs[out.leg].alpha_rad if not out.finished else 0.0
                 sup = supervisor.supervise(out, alpha, vn, ve, _leg_label(out.leg, gp, n_wp))
                 supervision.append(sup)
