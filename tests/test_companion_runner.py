@@ -16,6 +16,7 @@ scenario's), a NaN position (it never sends one).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -39,7 +40,7 @@ ROOT = Path(__file__).resolve().parent.parent
 LAT0, LON0 = 41.9794, 2.8214
 PAPER_NE = [(10.0, 5.0), (14.0, 22.0), (21.0, 22.0), (26.0, 8.0), (32.0, 17.5)]
 STEP_S = 0.05
-MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_MISSION_CURRENT = 30, 32, 42
+MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_MISSION_CURRENT, MSG_VFR_HUD = 30, 32, 42, 74
 
 
 @pytest.fixture(scope="module")
@@ -169,7 +170,8 @@ def test_finds_asks_downloads_engages_and_streams_one_setpoint_per_sample(paper_
     w.run(2.0)
     # 20 Hz (MAVLINK.md: 10-20 Hz); MISSION_CURRENT at 1 Hz for its mission_id
     assert w.intervals() == {
-        MSG_LOCAL_POSITION_NED: 50_000, MSG_ATTITUDE: 50_000, MSG_MISSION_CURRENT: 1_000_000
+        MSG_LOCAL_POSITION_NED: 50_000, MSG_ATTITUDE: 50_000, MSG_MISSION_CURRENT: 1_000_000,
+        MSG_VFR_HUD: 50_000,  # the speed through the water, for the current estimate
     }  # fmt: skip
     assert (w.vehicle.mode, w.vehicle.armed) == (SubMode.GUIDED, True)  # --engage
     assert w.phase is Phase.ENGAGED and w.set_current()[0] == 1
@@ -289,7 +291,8 @@ def test_autopilot_restart_mid_mission_is_noticed_and_the_mission_resumed(paper_
     w.run(3.0)
     assert w.saw("autopilot restarted (its clock went back)")
     assert w.intervals(since=before_reboot) == {  # the new boot was asked for its rates
-        MSG_LOCAL_POSITION_NED: 50_000, MSG_ATTITUDE: 50_000, MSG_MISSION_CURRENT: 1_000_000
+        MSG_LOCAL_POSITION_NED: 50_000, MSG_ATTITUDE: 50_000, MSG_MISSION_CURRENT: 1_000_000,
+        MSG_VFR_HUD: 50_000,  # the speed through the water, for the current estimate
     }  # fmt: skip
     assert len(w.sent("MISSION_REQUEST_LIST")) > downloads  # downloaded again
     assert (w.vehicle.mode, w.vehicle.armed) == (SubMode.GUIDED, True)  # --engage: a new boot
@@ -455,3 +458,22 @@ def test_an_unreachable_autopilot_ends_the_run_with_a_link_error() -> None:
     beats = [m for m in link.sent if m.get_type() == "HEARTBEAT"]
     assert len(beats) == 2  # 1 Hz while waiting (a udpin autopilot learns our address)
     assert (beats[0].type, beats[0].get_srcComponent()) == (18, 191)
+
+
+def test_the_current_estimate_goes_to_the_gcs_at_1_hz_of_vehicle_time(paper_scenario) -> None:
+    """The paper's current (1 m/s towards 045): the water-track estimate from the vehicle's
+    VFR_HUD airspeed, sent as NAMED_VALUE_FLOAT once per second of vehicle time."""
+    w = World(paper_scenario)
+    w.run(40.0)
+    est = w.runner.currents.estimate
+    assert est.source.value == "water_track" and est.valid
+    assert est.speed_m_s == pytest.approx(1.0, abs=0.1)
+    assert math.degrees(est.direction_rad) == pytest.approx(45.0, abs=10.0)
+    values = [(m.name, m.value, m.time_boot_ms) for m in w.sent("NAMED_VALUE_FLOAT")]
+    smg = [(v, t) for name, v, t in values if name == "SMG_LEG"]
+    cur = [(v, t) for name, v, t in values if name == "CUR_SPD"]
+    assert len(smg) == pytest.approx(40, abs=2)  # ~1 Hz over 40 s of vehicle time
+    assert all(b[1] - a[1] == 1000 for a, b in itertools.pairwise(smg))
+    assert cur and abs(cur[-1][0] - 1.0) < 0.1
+    assert {name for name, _, _ in values} == {"CUR_SPD", "CUR_DIR", "SMG_LEG"}
+    assert not w.saw("too strong")  # 1 m/s: every leg of the paper mission can be made good
