@@ -1,7 +1,7 @@
 """The bridge's vehicle in-process, behind a link object the companion can use: no sockets.
 
 `LoopbackLink` has the part of `companion.link.Link` the companion's `Runner` uses (`send`,
-`poll`, `url`, `bad_frames`, `source_system`, `set_source_system`). Every message either
+`poll`, `url`, the frame counters, `source_system`, `set_source_system`; no signing). Every message either
 way is packed into real MAVLink 2 frame bytes and decoded again, with the codec the bridge
 uses (`sim_bridge.mav_codec`) on the vehicle's side and pymavlink's parser on the
 companion's, so the companion talks to the same `VehicleCore` as `selos-bridge serve` does
@@ -60,6 +60,9 @@ class LoopbackLink:
         self.vehicle = vehicle
         self.wall = wall  # the clock of the mission-transfer timeouts (the companion's)
         self.bad_frames = 0
+        self.signed = False  # no MAVLink 2 signing in-process: nothing is refused for it
+        self.unsigned_frames = 0
+        self.bad_signature_frames = 0
         self.paused = False
         #: (vehicle time, message) of every message the vehicle took from the companion
         self.received: list[tuple[float, Any]] = []

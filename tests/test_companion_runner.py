@@ -429,6 +429,9 @@ class Silent:
 
     url = "fake:autopilot"
     bad_frames = 0
+    signed = False
+    unsigned_frames = 0
+    bad_signature_frames = 0
     source_system = 1
 
     def __init__(self, clock: Clock) -> None:
