@@ -25,7 +25,6 @@ the file, the key and what was expected (`companion.config.build`).
 | `end.mode` | null | a mode to ask for at the final waypoint (`poshold`, `alt_hold`, ...) |
 | `end.disarm` | false | disarm at the final waypoint |
 | `log.raw_mavlink` | true | log every MAVLink frame on `/mavlink/raw` |
-| `vehicle.max_speed_m_s` | 1.4 | top speed through the water, full surge (Girona 500: 1.43) |
 | `currents.policy` | hold | a leg the current forbids: `hold`, `skip`, `warn` (docs/currents.md) |
 | `currents.min_speed_made_good_m_s` | 0.1 | infeasible below this speed made good along the leg |
 | `currents.resume_speed_made_good_m_s` | 0.25 | feasible again above this achievable one |
@@ -150,18 +149,6 @@ class LogConfig:
 
 
 @dataclass(frozen=True, slots=True)
-class VehicleConfig:
-    """What the companion knows of the vehicle (it cannot read the simulator's files)."""
-
-    #: top speed through the water at full surge force (m/s); the Girona 500's estimated
-    #: parameters give 1.43 m/s at 350 N (sim_bridge/vehicles/girona500.yaml)
-    max_speed_m_s: float = 1.4
-
-    def __post_init__(self) -> None:
-        _positive("max_speed_m_s", self.max_speed_m_s, 10.0)
-
-
-@dataclass(frozen=True, slots=True)
 class CompanionConfig:
     guidance: GuidanceParams = field(default_factory=GuidanceParams)
     link: LinkConfig = field(default_factory=LinkConfig)
@@ -169,7 +156,6 @@ class CompanionConfig:
     engage: EngageConfig = field(default_factory=EngageConfig)
     end: EndConfig = field(default_factory=EndConfig)
     log: LogConfig = field(default_factory=LogConfig)
-    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     currents: CurrentsParams = field(default_factory=CurrentsParams)
 
 

@@ -289,8 +289,15 @@ class Follower:
         """Whether `--engage` should ask for GUIDED and arming now (module docstring)."""
         return not self.engaged_this_boot and self.phase in (Phase.READY, Phase.SUSPENDED)
 
-    def on_sample(self, sample: NavSample, *, guided_and_armed: bool) -> Step:
-        """One navigation sample: engage, steer, hold, or stay silent."""
+    def on_sample(
+        self,
+        sample: NavSample,
+        *,
+        guided_and_armed: bool,
+        current_ned_m_s: tuple[float, float] | None = None,
+    ) -> Step:
+        """One navigation sample (with the current estimate at it, when valid): engage,
+        steer, hold, or stay silent."""
         if self.plan is None or self.phase is Phase.NO_MISSION or not guided_and_armed:
             return Step()
         events: list[Event] = []
@@ -305,7 +312,7 @@ class Follower:
         if self._guidance is None or self.phase in (Phase.READY, Phase.SUSPENDED):
             route = self._engage(sample, events)
         assert self._guidance is not None and self.route is not None
-        out = self._guidance.update(sample)
+        out = self._guidance.update(sample, current_ned_m_s)
         target_seq = None
         if self.phase is Phase.ENGAGED:
             target = self.route.target_wp(out.leg)

@@ -15,7 +15,7 @@ Decoded telemetry:
 | `Heartbeat` | HEARTBEAT | mode (ArduSub number), armed, system_status |
 | `LocalPosition` | LOCAL_POSITION_NED | time_boot_ms, north/east/down_m, vel_*_m_s (ground) |
 | `Attitude` | ATTITUDE | time_boot_ms, yaw_rad (from north, clockwise), yaw_rate_rad_s |
-| (a float) | VFR_HUD | airspeed: the speed through the water (`decode_water_speed`) |
+| (two floats) | VFR_HUD | airspeed (through the water), groundspeed (`decode_vfr_hud_speeds`) |
 | `MissionCurrent` | MISSION_CURRENT | seq, total, mission_id (0: none or unsupported) |
 | `GeoOrigin` | GPS_GLOBAL_ORIGIN / HOME_POSITION | lat_deg, lon_deg, alt_m |
 | `CommandAck` | COMMAND_ACK | command, result |
@@ -240,16 +240,6 @@ def decode_local_position(msg: Any) -> LocalPosition:
         vel_east_m_s=float(msg.vy),
         vel_down_m_s=float(msg.vz),
     )
-
-
-def decode_water_speed(msg: Any) -> float:
-    """VFR_HUD -> its airspeed, on a vehicle in water the speed through the water (m/s);
-    PeerMessageError if NaN/inf or negative."""
-    _finite_fields(msg, ("airspeed",))
-    speed = float(msg.airspeed)
-    if speed < 0.0:
-        raise PeerMessageError(f"VFR_HUD: airspeed {speed!r} is negative")
-    return speed
 
 
 def decode_attitude(msg: Any) -> Attitude:

@@ -322,8 +322,6 @@ class Runner:
         self.autopilot: Heartbeat | None = None
         self.commands: CommandTracker | None = None
         self.attitude: Attitude | None = None
-        #: VFR_HUD airspeed (the speed through the water) and the vehicle time it came at.
-        self._water_speed: tuple[float, float] | None = None
         self.origin: GeoOrigin | None = None
         self.home: GeoOrigin | None = None
         self.mission: Mission | None = None
@@ -352,7 +350,11 @@ class Runner:
         self._raw: list[tuple[int, bytes, str]] = []
         self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
         self._phase_reported = self.follower.phase
-        self.currents = CurrentSupervisor(config.currents, config.vehicle.max_speed_m_s)
+        # one current estimate for the guidance's crab angle, the supervisor and the GCS
+        max_speed = config.guidance.water_speed_max_m_s
+        self.currents = CurrentSupervisor(
+            config.currents, math.inf if max_speed is None else max_speed
+        )
         #: latest VFR_HUD airspeed and groundspeed (m/s), and the companion's vehicle time it
         #: arrived at
         self._water_speed: tuple[float, float, float] | None = None  # air, ground, t_s
@@ -665,8 +667,6 @@ class Runner:
         if att is None or abs(pos.time_boot_ms - att.time_boot_ms) > max_age_ms:
             self.stats.dropped_samples += 1
             return
-        water = self._water_speed
-        fresh = water is not None and t_s - water[1] <= self.config.link.stale_after_s
         sample = NavSample(
             t_s=t_s,
             north_m=pos.north_m,
@@ -674,11 +674,18 @@ class Runner:
             yaw_rad=att.yaw_rad,
             vel_north_m_s=pos.vel_north_m_s,
             vel_east_m_s=pos.vel_east_m_s,
-            water_speed_m_s=water[0] if fresh and water is not None else None,
+            water_speed_m_s=self._paired_water_speed(pos.vel_north_m_s, pos.vel_east_m_s),
+        )
+        est = self.currents.observe(
+            t_s, sample.yaw_rad, sample.vel_north_m_s, sample.vel_east_m_s, sample.water_speed_m_s
         )
         ap = self.autopilot
         assert ap is not None
-        step = self.follower.on_sample(sample, guided_and_armed=ap.guided_and_armed)
+        step = self.follower.on_sample(
+            sample,
+            guided_and_armed=ap.guided_and_armed,
+            current_ned_m_s=(est.north_m_s, est.east_m_s) if est.valid else None,
+        )
         step, supervision = self._supervise(sample, step)
         latency_ms = None
         if step.setpoint is not None:
@@ -723,20 +730,24 @@ class Runner:
 
     # --- currents ---------------------------------------------------------------------------------
 
-    def _supervise(self, sample: NavSample, step: Step) -> tuple[Step, Supervision | None]:
-        """The current estimate from every sample; while a leg is steered, the feasibility
-        monitor and its policy (docs/currents.md). Returns the step to act on."""
-        # VFR_HUD has no timestamp: its airspeed is used while fresh, and only when its
-        # groundspeed is this sample's (else it is from another instant: a speed change)
+    def _paired_water_speed(self, vel_north_m_s: float, vel_east_m_s: float) -> float | None:
+        """The latest VFR_HUD airspeed (the speed through the water) for this sample, or None.
+
+        VFR_HUD has no timestamp: its airspeed is used while fresh, and only when its
+        groundspeed is this sample's (else it is from another instant: a speed change)."""
         water = self._water_speed
         self._water_used = None
-        if water is not None and self.t_s - water[2] <= self.config.link.stale_after_s:
-            ground = math.hypot(sample.vel_north_m_s, sample.vel_east_m_s)
-            if abs(water[1] - ground) <= WATER_MATCH_M_S:
-                self._water_used = water[0]
-        self.currents.observe(
-            sample.t_s, sample.yaw_rad, sample.vel_north_m_s, sample.vel_east_m_s, self._water_used
-        )
+        if (
+            water is not None
+            and self.t_s - water[2] <= self.config.link.stale_after_s
+            and abs(water[1] - math.hypot(vel_north_m_s, vel_east_m_s)) <= WATER_MATCH_M_S
+        ):
+            self._water_used = water[0]
+        return self._water_used
+
+    def _supervise(self, sample: NavSample, step: Step) -> tuple[Step, Supervision | None]:
+        """While a leg is steered, the feasibility monitor and its policy on the current
+        estimate of this sample (docs/currents.md). Returns the step to act on."""
         f = self.follower
         out = step.output
         if step.route is not None:
@@ -1004,7 +1015,7 @@ class Runner:
                 "guidance_rate_hz": self.config.link.telemetry_rate_hz,
                 "link": self.link.url,
                 "currents_policy": self.config.currents.policy.value,
-                "max_speed_m_s": self.config.vehicle.max_speed_m_s,
+                "max_speed_m_s": self.currents.max_speed_m_s,
             },
         )
 

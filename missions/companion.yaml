@@ -19,7 +19,6 @@ guidance:
                                # speed through the water (VFR_HUD airspeed / DVL water track),
                                # docs/realistic-actuators.md (C1)-(C3); measured: the paper's
                                # (32)-(33), also used while no speed through the water came
-  current_tau_s: 2.0           # low-pass of the current estimate
   water_speed_max_m_s: 1.43    # the vehicle's top speed through the water (null: unbounded)
   yaw_time_s: 0.431            # sqrt(m33 / tau_N_max) of the vehicle, s (null: no (A1));
                                # 0.431 is the paper's Girona 500 (65 kg m^2, 350 N m); with
@@ -46,8 +45,6 @@ end:
   disarm: false                # with release: disarm at the end
 log:
   raw_mavlink: true            # every frame both ways on /mavlink/raw
-vehicle:
-  max_speed_m_s: 1.4           # top speed through the water at full surge (Girona 500: 1.43)
 currents:                      # a current stronger than the vehicle (docs/currents.md)
   policy: hold                 # hold: best heading, keep trying; skip: next leg; warn: say only
   min_speed_made_good_m_s: 0.1 # the leg is infeasible below this speed made good ...
@@ -55,6 +52,6 @@ currents:                      # a current stronger than the vehicle (docs/curre
   confirm_s: 2.0               # vehicle time each condition must hold
   clear_s: 5.0
   estimate:
-    tau_s: 5.0                 # low-pass (and lag) of the current estimate from water speed
+    tau_s: 2.0                 # low-pass of the current estimate (the guidance's crab uses it)
     rls_forget_s: 60.0         # forgetting time of the estimate without a water speed
     rls_min_info: 0.1          # heading spread that estimate needs to be valid

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from companion.core.current_estimate import CurrentEstimator
 from companion.core.feasibility import (
     CurrentEvent,
     CurrentsParams,
@@ -94,9 +95,8 @@ class ClosedLoopConfig:
     stop_at_completion: bool = True
     noise: NoiseModel | None = None
     noise_seed: int = 0
+    #: The current supervisor's detection and policy (None: off; the estimate still runs).
     currents: CurrentsParams | None = field(default_factory=CurrentsParams)
-    #: The top speed through the water the supervisor assumes (None: the vehicle's own).
-    max_speed_m_s: float | None = None
     #: Whether the vehicle reports its speed through the water (VFR_HUD airspeed); without
     #: it the current estimate is the sway fit (docs/currents.md).
     water_speed: bool = True
@@ -114,8 +114,10 @@ class ClosedLoopConfig:
 
     @property
     def vehicle_max_speed_m_s(self) -> float:
-        if self.max_speed_m_s is not None:
-            return self.max_speed_m_s
+        """The top speed through the water the guidance and the supervisor assume: the
+        guidance's `water_speed_max_m_s`, else the vehicle's own."""
+        if self.guidance.water_speed_max_m_s is not None:
+            return self.guidance.water_speed_max_m_s
         v = self.vehicle
         return top_speed_m_s(v.x_u, v.x_uu, v.tau_x_max_n)
 
@@ -256,6 +258,8 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     supervisor = (
         None if cfg.currents is None else CurrentSupervisor(cfg.currents, cfg.vehicle_max_speed_m_s)
     )
+    # one current estimate for the guidance's crab angle, the supervisor and the log
+    estimator = supervisor.estimator if supervisor is not None else CurrentEstimator()
     supervision: list[Supervision] = []
     n_wp = len(cfg.waypoints_ne_m)
     events: list[CurrentEvent] = []
@@ -265,11 +269,12 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
             cn, ce = current.ned_at(t)
         if k % every == 0:
             sample = noisy_sample(nav_sample(t, s, (cn, ce)), noise)
-            g_state, out = guidance_step(gp, path, g_state, sample)
+            vn, ve = sample.vel_north_m_s, sample.vel_east_m_s
+            water = sample.water_speed_m_s if cfg.water_speed else None
+            est = estimator.update(t, sample.yaw_rad, vn, ve, water)
+            estimate = (est.north_m_s, est.east_m_s) if est.valid else None
+            g_state, out = guidance_step(gp, path, g_state, sample, estimate)
             if supervisor is not None:
-                vn, ve = sample.vel_north_m_s, sample.vel_east_m_s
-                water = sample.water_speed_m_s if cfg.water_speed else None
-                supervisor.observe(t, sample.yaw_rad, vn, ve, water)
                 alpha = path.legs[out.leg].alpha_rad if not out.finished else 0.0
                 sup = supervisor.supervise(out, alpha, vn, ve, _leg_label(out.leg, gp, n_wp))
                 supervision.append(sup)

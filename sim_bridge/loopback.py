@@ -1,9 +1,9 @@
 """The bridge's vehicle in-process, behind a link object the companion can use: no sockets.
 
 `LoopbackLink` has the part of `companion.link.Link` the companion's `Runner` uses (`send`,
-`poll`, `url`, the frame counters, `source_system`, `set_source_system`; no signing). Every message either
-way is packed into real MAVLink 2 frame bytes and decoded again, with the codec the bridge
-uses (`sim_bridge.mav_codec`) on the vehicle's side and pymavlink's parser on the
+`poll`, `url`, the frame counters, `source_system`, `set_source_system`; no signing). Every
+message either way is packed into real MAVLink 2 frame bytes and decoded again, with the
+codec the bridge uses (`sim_bridge.mav_codec`) on the vehicle's side and pymavlink's parser on the
 companion's, so the companion talks to the same `VehicleCore` as `selos-bridge serve` does
 (modes, arming, GUIDED with its timeouts, the mission protocol, telemetry rates) with the
 same encoding, but on a clock the caller advances: `advance(seconds)` runs the vehicle's

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.config import build, load_yaml
-from companion.core.feasibility import CurrentsParams
+from companion.core.feasibility import CurrentsParams, top_speed_m_s
 from companion.core.guidance import GuidanceParams, build_path
 from companion.errors import ConfigError, MissionError
 from sim_bridge.autopilot import AutopilotGains
@@ -216,13 +216,10 @@ def vehicle_guidance_defaults(vehicle: VehicleParams) -> dict[str, float | None]
     them (docs/realistic-actuators.md): the yaw time sqrt(m33 / tau_N_max) of (A1), and
     the top speed through the water, where the surge limit meets the damping
     (X_u u + X_uu u^2 = tau_X_max)."""
-    a, b, c = vehicle.x_uu, vehicle.x_u, vehicle.tau_x_max_n
     out: dict[str, float | None] = {"yaw_time_s": math.sqrt(vehicle.m33 / vehicle.tau_n_max_nm)}
-    if a > 0.0:
-        out["water_speed_max_m_s"] = (-b + math.sqrt(b * b + 4.0 * a * c)) / (2.0 * a)
-    elif b > 0.0:
-        out["water_speed_max_m_s"] = c / b
-    else:
+    try:
+        out["water_speed_max_m_s"] = top_speed_m_s(vehicle.x_u, vehicle.x_uu, vehicle.tau_x_max_n)
+    except ValueError:
         out["water_speed_max_m_s"] = None  # no damping: no top speed
     return out
 

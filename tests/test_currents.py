@@ -309,7 +309,7 @@ def _lag_and_rms(run, max_lag_s: float = 15.0) -> tuple[float, float, float]:
 
 @pytest.mark.parametrize(
     ("waypoints", "lag_s", "rms_m_s"),
-    [(None, 2.9, 0.052), ([[0, 200]], 3.15, 0.021)],
+    [(None, 0.4, 0.085), ([[0, 200]], 0.4, 0.022)],
     ids=["lawnmower", "straight"],
 )
 def test_estimate_follows_a_slowly_varying_current_with_a_stated_lag(
@@ -317,9 +317,10 @@ def test_estimate_follows_a_slowly_varying_current_with_a_stated_lag(
 ) -> None:
     """`current.variation` (+-0.3 m/s, +-30 deg, slowest period 120 s, seed 3) on the
     lawnmower (turns every 30 m) and on one straight 200 m leg: the water-track estimate
-    (tau_s = 5 s) is the simulator's current delayed by about 3 s (docs/currents.md: a
+    (tau_s = 2 s) is the simulator's current delayed by about 0.4 s (docs/currents.md: a
     first-order low-pass delays a sinusoid of angular frequency w by atan(w tau) / w <= tau,
-    4.9 s at the 120 s period, less for the variation's faster components)."""
+    2 s at the 120 s period, less for the variation's faster components; on the lawnmower
+    most of the error is the turns' transients, not the delay)."""
     overrides: dict[str, object] = {
         "current.variation": {
             "speed_amplitude_m_s": 0.3,
@@ -335,8 +336,8 @@ def test_estimate_follows_a_slowly_varying_current_with_a_stated_lag(
     lag, rms_at_lag, rms_now = _lag_and_rms(
         simulate(load_scenario(MISSIONS / "lawnmower.yaml", overrides))
     )
-    assert lag == pytest.approx(lag_s, abs=0.3)  # measured: 2.90 s and 3.15 s
-    assert rms_at_lag < rms_m_s + 0.005  # measured: 0.052 and 0.021 m/s
+    assert lag == pytest.approx(lag_s, abs=0.3)  # measured: 0.4 s and 0.4 s
+    assert rms_at_lag < rms_m_s + 0.005  # measured: 0.084 and 0.021 m/s
     assert rms_now < 2.5 * rms_at_lag + 0.01  # the delay is most of the error on the leg
 
 
@@ -420,7 +421,7 @@ def test_offline_cross_current_stronger_than_the_vehicle_holds_beam_on() -> None
         )
     )
     (event,) = run.events
-    assert event["t_s"] < 5.0 and event["speed_made_good_max_m_s"] is None  # no SMG* at all
+    assert event["t_s"] <= 5.0 and event["speed_made_good_max_m_s"] is None  # no SMG* at all
     late = [g for g in run.guidance if g["t_s"] > event["t_s"] + 10.0]
     assert all(g["holding"] and g["heading_cmd_rad"] == pytest.approx(-math.pi / 2) for g in late)
 
@@ -445,7 +446,7 @@ def test_offline_varying_current_around_the_limit_changes_state_once_per_swing()
         len(kinds) % 2
     )
     gaps = [b["t_s"] - a["t_s"] for a, b in itertools.pairwise(events)]
-    assert min(gaps) > 15.0  # measured >= 18.7 s: one change per swing of the current
+    assert min(gaps) > 10.0  # measured >= 14.2 s: one change per swing of the current
     for e in events:
         if e["kind"] == "infeasible":
             assert e["current_speed_m_s"] > 1.43 - 0.1 - 0.02
@@ -479,8 +480,11 @@ def test_no_false_alarm_in_the_paper_mission_from_any_direction(direction_deg: i
         ("currents: {confirm_s: -1}\n", r"c\.yaml: currents: confirm_s must be in \[0, 600\]"),
         ("currents: {estimate: {tau_s: 0}}\n", r"currents\.estimate: tau_s must be in \(0, 600\]"),
         ("currents: {estimate: {tau: 3}}\n", r"currents\.estimate\.tau: unknown key"),
-        ("vehicle: {max_speed_m_s: 0}\n", r"c\.yaml: vehicle: max_speed_m_s must be \(0, 10\]"),
-        ("vehicle: {top_speed: 1}\n", r"c\.yaml: vehicle\.top_speed: unknown key"),
+        (
+            "guidance: {water_speed_max_m_s: 0}\n",
+            r"c\.yaml: guidance: water_speed_max_m_s must be a finite number > 0 or null",
+        ),
+        ("vehicle: {max_speed_m_s: 1}\n", r"c\.yaml: vehicle: unknown key"),
     ],
 )
 def test_companion_config_rejects_bad_current_keys_with_one_line_exit_2(
@@ -497,11 +501,12 @@ def test_companion_config_rejects_bad_current_keys_with_one_line_exit_2(
 
 def test_companion_config_defaults_and_file(tmp_path) -> None:
     config = load_companion_config(MISSIONS / "companion.yaml")
-    assert config.currents == CurrentsParams() and config.vehicle.max_speed_m_s == 1.4
+    assert config.currents == CurrentsParams()
+    assert config.guidance.water_speed_max_m_s == 1.43  # the supervisor's top speed too
     path = tmp_path / "c.yaml"
-    path.write_text("currents: {policy: skip, estimate: {tau_s: 2}}\n", encoding="utf-8")
+    path.write_text("currents: {policy: skip, estimate: {tau_s: 3}}\n", encoding="utf-8")
     config = load_companion_config(path)
-    assert config.currents.policy is Policy.SKIP and config.currents.estimate.tau_s == 2.0
+    assert config.currents.policy is Policy.SKIP and config.currents.estimate.tau_s == 3.0
 
 
 @pytest.mark.parametrize(

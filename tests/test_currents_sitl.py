@@ -157,7 +157,7 @@ def test_hold_over_udp_detects_once_warns_the_gcs_and_holds_the_line(tmp_path: P
     assert event["kind"] == "infeasible" and event["policy"] == "hold"
     assert event["leg_label"] == "to waypoint 2/3"
     assert 0.0 < event["t_s"] - t_leg <= DETECT_WITHIN_S
-    assert event["current_speed_m_s"] == pytest.approx(1.5, abs=0.1)
+    assert event["current_speed_m_s"] == pytest.approx(1.5, abs=0.15)  # 2 s into the leg
     assert event["speed_made_good_m_s"] < 0.1
     # the operator saw it: one STATUSTEXT, severity WARNING, naming the leg and the current
     warnings = [(sev, text) for sev, text in _statustexts(run["sent"]) if "too strong" in text]

@@ -111,33 +111,30 @@ def _sample(t: float, yaw: float, vn: float, ve: float, water: float | None) -> 
     return NavSample(t, 10.0, 0.3, yaw, vn, ve, water)
 
 
-def test_current_estimate_converges_to_ground_minus_water_velocity() -> None:
+def test_the_crab_comes_from_the_current_estimate_it_is_given() -> None:
+    """(C2)-(C3) on the estimate the caller passes (companion/core/current_estimate.py: the
+    same one the operator sees), whatever the measured crab angle is."""
     p = GuidanceParams(first_leg_from=FirstLeg.FIRST_WAYPOINT)
-    state = GuidanceState()
-    yaw = math.radians(-20.0)
-    water = 1.2
     cur = (0.3, 0.6)
-    vn = water * math.cos(yaw) + cur[0]
-    ve = water * math.sin(yaw) + cur[1]
-    for k in range(200):  # 10 s at 20 Hz, current_tau_s = 2 s
-        state, out = guidance_step(p, NORTH_LEG, state, _sample(0.05 * k, yaw, vn, ve, water))
-    assert state.current_valid
-    assert (state.current_north_m_s, state.current_east_m_s) == pytest.approx(cur, abs=1e-9)
+    state = GuidanceState()
+    for k in range(20):
+        state, out = guidance_step(
+            p, NORTH_LEG, state, _sample(0.05 * k, -0.3, 1.0, 0.2, 1.2), current_ned_m_s=cur
+        )
     course = out.course_cmd_rad
     assert out.heading_cmd_rad == pytest.approx(ssa(course - crab_for_course(p, course, 1.0, *cur)))
     assert out.sideslip_rad == pytest.approx(crab_for_course(p, course, 1.0, *cur))
 
 
-def test_without_water_speed_the_law_is_the_papers() -> None:
+def test_without_a_current_estimate_the_law_is_the_papers() -> None:
     current = GuidanceParams(first_leg_from=FirstLeg.FIRST_WAYPOINT)
     measured = dataclasses.replace(current, crab_source=CrabSource.MEASURED)
     s1 = s2 = GuidanceState()
     for k in range(40):
         sample = _sample(0.05 * k, 0.3 - 0.01 * k, 0.8, 0.5, None)
-        s1, o1 = guidance_step(current, NORTH_LEG, s1, sample)
-        s2, o2 = guidance_step(measured, NORTH_LEG, s2, sample)
-        assert o1.heading_cmd_rad == o2.heading_cmd_rad
-    assert not s1.current_valid
+        s1, o1 = guidance_step(current, NORTH_LEG, s1, sample, current_ned_m_s=None)
+        s2, o2 = guidance_step(measured, NORTH_LEG, s2, sample, current_ned_m_s=(0.5, 0.5))
+        assert o1.heading_cmd_rad == o2.heading_cmd_rad  # `measured` ignores the estimate
 
 
 @settings(max_examples=200, deadline=None)
@@ -154,14 +151,11 @@ def test_heading_command_does_not_depend_on_the_heading(
 ) -> None:
     """What removes the loop that limit-cycles: for a given current estimate the heading
     command is a function of the path geometry only, whatever the vehicle's heading and
-    ground velocity are at this instant (the sample at the same time adds nothing to the
-    filtered estimate). The paper's (33) depends on both."""
+    ground velocity are at this instant. The paper's (33) depends on both."""
     p = GuidanceParams(first_leg_from=FirstLeg.FIRST_WAYPOINT)
-    state = GuidanceState(
-        t_prev_s=1.0, current_north_m_s=cn, current_east_m_s=ce, current_valid=True
-    )
-    _, out = guidance_step(p, NORTH_LEG, state, _sample(1.0, yaw, vn, ve, water))
-    _, ref = guidance_step(p, NORTH_LEG, state, _sample(1.0, 0.0, 1.0, 0.0, 1.0))
+    state = GuidanceState(t_prev_s=1.0)
+    _, out = guidance_step(p, NORTH_LEG, state, _sample(1.0, yaw, vn, ve, water), (cn, ce))
+    _, ref = guidance_step(p, NORTH_LEG, state, _sample(1.0, 0.0, 1.0, 0.0, 1.0), (cn, ce))
     assert out.heading_cmd_rad == pytest.approx(ref.heading_cmd_rad, abs=1e-12)
     assert out.heading_cmd_rad == pytest.approx(
         ssa(out.course_cmd_rad - crab_for_course(p, out.course_cmd_rad, 1.0, cn, ce)), abs=1e-12

@@ -64,7 +64,7 @@ class CurrentEstimateParams:
     | rls_min_info | 1 | weakest-direction information share for a valid sway fit |
     """
 
-    tau_s: float = 5.0
+    tau_s: float = 2.0
     rls_forget_s: float = 60.0
     rls_min_info: float = 0.1
 

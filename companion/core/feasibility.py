@@ -248,7 +248,8 @@ class CurrentSupervisor:
     """
 
     def __init__(self, params: CurrentsParams, max_speed_m_s: float) -> None:
-        if not (math.isfinite(max_speed_m_s) and max_speed_m_s > 0.0):
+        # inf: a vehicle with no top speed (guidance.water_speed_max_m_s null): never infeasible
+        if not max_speed_m_s > 0.0:
             raise ValueError(f"max_speed_m_s must be > 0, got {max_speed_m_s!r}")
         self.params = params
         self.max_speed_m_s = max_speed_m_s

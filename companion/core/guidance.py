@@ -21,10 +21,11 @@ Inputs (`NavSample`):
 | north_m, east_m | m | local NED | position |
 | yaw_rad | rad | from north, clockwise | heading psi |
 | vel_north_m_s, vel_east_m_s | m/s | NED, over ground | ground velocity (DVL / EKF) |
-| water_speed_m_s | m/s | - | through the water (DVL water track, VFR_HUD airspeed), or None |
+| water_speed_m_s | m/s | - | through the water (VFR_HUD airspeed), or None: the estimator's |
 
 Outputs (`GuidanceOutput`): course command chi_d, heading command psi_cmd = chi_d - beta
-(beta from the estimated current, docs/realistic-actuators.md (C2), or measured, (32)),
+(beta from the estimated current the caller passes, docs/realistic-actuators.md (C2), or
+measured, (32)),
 surge command u_d (ground surge, paper (18)), and the setpoint ground velocity in NED
 (`VelocitySetpoint`: by default the one whose body-x component at psi_cmd is u_d).
 """
@@ -85,9 +86,10 @@ class CrabSource(enum.Enum):
     """Where the heading command's crab angle comes from (docs/realistic-actuators.md).
 
     `current` (default): from the estimated current and the desired course, the current
-    triangle (C1)-(C3): it does not depend on the vehicle's instantaneous heading, so it
-    closes no fast loop through the slow yaw. It needs the speed through the water in the
-    sample (`NavSample.water_speed_m_s`); without it the law falls back to `measured`.
+    triangle (C2)-(C3): it does not depend on the vehicle's instantaneous heading, so it
+    closes no fast loop through the slow yaw. The estimate comes from the caller
+    (`guidance_step`'s `current_ned_m_s`: companion/core/current_estimate.py, the same
+    estimate the operator sees); without a valid one the law falls back to `measured`.
     `measured`: the paper's (32)-(33), the crab angle measured from the ground velocity at
     the vehicle's actual heading, low-pass filtered.
     """
@@ -133,7 +135,6 @@ class GuidanceParams:
     | steerage_speed_m_s | m/s | floor of the surge command (MODEL.md §3) |
     | velocity_setpoint | - | `surge` or `course` (`VelocitySetpoint`) |
     | crab_source | - | `current` or `measured` (`CrabSource`) |
-    | current_tau_s | s | low-pass time constant of the current estimate (C1) |
     | water_speed_max_m_s | m/s | the vehicle's top speed through the water (None: unbounded) |
     | yaw_time_s | s | the vehicle's yaw time sqrt(m33 / tau_N_max) (None: no scaling) |
     | radius_yaw_gain | 1 | R_min and R_k are at least this x U_d x yaw_time_s (A1) |
@@ -162,7 +163,6 @@ class GuidanceParams:
     first_leg_from: FirstLeg = FirstLeg.VEHICLE
     velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
     crab_source: CrabSource = CrabSource.CURRENT
-    current_tau_s: float = 2.0
     water_speed_max_m_s: float | None = 1.43
     yaw_time_s: float | None = 0.431
     radius_yaw_gain: float = 1.856
@@ -195,7 +195,6 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
         "lookahead_m": p.lookahead_m,
         "acceptance_radius_m": p.acceptance_radius_m,
         "sideslip_tau_s": p.sideslip_tau_s,
-        "current_tau_s": p.current_tau_s,
     }
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0.0):
@@ -332,8 +331,6 @@ class GuidanceState:
     | y_int_s | s | ILOS integral state |
     | beta_hat_rad | rad | ALOS crab-angle estimate |
     | hold_yaw_rad | rad | heading held after the end of the mission |
-    | current_north_m_s, current_east_m_s | m/s | current estimate (C1), NED, flowing towards |
-    | current_valid | bool | whether the current estimate has been initialised |
     """
 
     leg: int = 0
@@ -343,9 +340,6 @@ class GuidanceState:
     y_int_s: float = 0.0
     beta_hat_rad: float = 0.0
     hold_yaw_rad: float = 0.0
-    current_north_m_s: float = 0.0
-    current_east_m_s: float = 0.0
-    current_valid: bool = False
 
     def finished(self, path: Path) -> bool:
         return self.leg >= len(path.legs)
@@ -450,9 +444,17 @@ def _advance_leg(
 
 
 def guidance_step(
-    p: GuidanceParams, path: Path, state: GuidanceState, sample: NavSample
+    p: GuidanceParams,
+    path: Path,
+    state: GuidanceState,
+    sample: NavSample,
+    current_ned_m_s: tuple[float, float] | None = None,
 ) -> tuple[GuidanceState, GuidanceOutput]:
     """Advance the guidance by one sample. Pure: same inputs, same outputs.
+
+    `current_ned_m_s` is the estimated current (north, east, flowing towards) at this sample,
+    None while there is no valid estimate: `crab_source: current` then uses the measured
+    crab angle.
 
     Raises ValueError for a non-finite sample (the shell must not pass one on).
     """
@@ -462,8 +464,7 @@ def guidance_step(
     yaw = sample.yaw_rad
     vn = sample.vel_north_m_s
     ve = sample.vel_east_m_s
-    water = sample.water_speed_m_s
-    if not math.isfinite(t + north + east + yaw + vn + ve + (water or 0.0)):
+    if not math.isfinite(t + north + east + yaw + vn + ve):
         raise ValueError(f"non-finite navigation sample: {sample!r}")
 
     first = state.t_prev_s is None
@@ -502,26 +503,10 @@ def guidance_step(
         beta_f = ssa(state.beta_f_rad + gain * ssa(beta - state.beta_f_rad))
         sway_f = state.sway_f_m_s + gain * (v_ground - state.sway_f_m_s)
 
-    # (C1): the current is the ground velocity minus the velocity through the water, taken
-    # along the heading (the water sway, a few cm/s, is not reported); low-pass filtered.
-    cur_n, cur_e, cur_ok = state.current_north_m_s, state.current_east_m_s, state.current_valid
-    if water is not None:
-        meas_n = vn - water * cos_yaw
-        meas_e = ve - water * sin_yaw
-        if not cur_ok:
-            cur_n, cur_e, cur_ok = meas_n, meas_e, True
-        else:
-            k_cur = 1.0 - math.exp(-elapsed / p.current_tau_s)
-            cur_n += k_cur * (meas_n - cur_n)
-            cur_e += k_cur * (meas_e - cur_e)
-
     leg_index, along, cross = _advance_leg(path, p, state.leg, north, east)
     legs = path.legs
     if leg_index >= len(legs):
-        done, out = _finished(p, path, state, sample, leg_index, beta_f, sway_f, first)
-        return replace(
-            done, current_north_m_s=cur_n, current_east_m_s=cur_e, current_valid=cur_ok
-        ), out
+        return _finished(p, path, state, sample, leg_index, beta_f, sway_f, first)
 
     leg = legs[leg_index]
     if leg_index != state.leg:
@@ -575,8 +560,10 @@ def guidance_step(
         surge = speed_cmd
         sway_cmd = 0.0
     else:
-        if p.crab_source is CrabSource.CURRENT and cur_ok:
-            crab = crab_for_course(p, course, speed_cmd, cur_n, cur_e)  # (C2)-(C3)
+        if p.crab_source is CrabSource.CURRENT and current_ned_m_s is not None:
+            cur_n, cur_e = current_ned_m_s
+            if math.isfinite(cur_n + cur_e):
+                crab = crab_for_course(p, course, speed_cmd, cur_n, cur_e)  # (C2)-(C3)
         heading = ssa(course - crab) if p.sideslip else course  # paper (33)
         # Paper (16)-(18): u_d = sqrt(U_d^2 - v^2) with the measured ground sway for v_c,
         # floored at steerage speed (MODEL.md §3: spurious drift equilibrium otherwise).
@@ -600,9 +587,6 @@ def guidance_step(
         y_int_s=y_int,
         beta_hat_rad=beta_hat,
         hold_yaw_rad=ssa(yaw),
-        current_north_m_s=cur_n,
-        current_east_m_s=cur_e,
-        current_valid=cur_ok,
     )
     return new_state, GuidanceOutput(
         t_s=t,
@@ -672,8 +656,12 @@ class Guidance:
         self.path = path
         self.state = GuidanceState()
 
-    def update(self, sample: NavSample) -> GuidanceOutput:
-        self.state, out = guidance_step(self.params, self.path, self.state, sample)
+    def update(
+        self, sample: NavSample, current_ned_m_s: tuple[float, float] | None = None
+    ) -> GuidanceOutput:
+        self.state, out = guidance_step(
+            self.params, self.path, self.state, sample, current_ned_m_s
+        )
         return out
 
     @property
