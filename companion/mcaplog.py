@@ -125,8 +125,8 @@ _NULL_NOTE: Final = "; null when unknown"
 
 SIM_STATE_SCHEMA: Final[JsonDict] = _selos_schema(
     "selos.SimState",
-    "Simulator ground truth (3 DOF, NED). u, v: velocity over ground in body axes; "
-    "u_r, v_r: velocity through the water",
+    "Simulator ground truth (4 DOF: surge, sway, heave, yaw; NED). u, v: velocity over "
+    "ground in body axes; u_r, v_r: velocity through the water",
     {
         "t_s": ("number", "simulated time [s]"),
         "north_m": ("number", "position north of the origin [m]"),
@@ -141,6 +141,8 @@ SIM_STATE_SCHEMA: Final[JsonDict] = _selos_schema(
         "tau_n_nm": ("number", "yaw moment applied [N m]"),
         "current_north_m_s": ("number", "ocean current towards north [m/s]"),
         "current_east_m_s": ("number", "ocean current towards east [m/s]"),
+        "down_m": ("number", "depth below the surface, >= 0 [m]"),
+        "w_m_s": ("number", "heave velocity, down positive [m/s]"),
     },
 )
 
@@ -163,8 +165,24 @@ GUIDANCE_STATE_SCHEMA: Final[JsonDict] = _selos_schema(
         "heading_cmd_rad": ("number", "heading command psi_cmd [rad]" + _NULL_NOTE),
         "surge_cmd_m_s": ("number", "surge speed command [m/s]" + _NULL_NOTE),
         "law": ("string", "guidance law name (selos, selos_continuous, elos, ...)"),
+        "depth_m": ("number", "measured depth [m]" + _NULL_NOTE),
+        "depth_cmd_m": (
+            "number",
+            "depth the profile commands here [m]; null when the mission has no depths",
+        ),
+        "depth_error_m": ("number", "depth - depth_cmd, positive too deep [m]" + _NULL_NOTE),
     },
 )
+#: The depth fields (docs/depth.md) and /sim/state's heave are optional: logs written before
+#: them, and hand-built messages, stay valid.
+_OPTIONAL_FIELDS: Final = {
+    "selos.SimState": ("down_m", "w_m_s"),
+    "selos.GuidanceState": ("depth_m", "depth_cmd_m", "depth_error_m"),
+}
+for _schema_ in (SIM_STATE_SCHEMA, GUIDANCE_STATE_SCHEMA):
+    _schema_["required"] = [
+        k for k in _schema_["required"] if k not in _OPTIONAL_FIELDS[_schema_["title"]]
+    ]
 
 _WAYPOINTS_NED_M_SCHEMA: Final[JsonDict] = {
     "type": "array",
@@ -843,9 +861,15 @@ def _read_message(
     messages.setdefault(channel.topic, []).append((record.log_time, message))
 
 
-def guidance_message(out: GuidanceOutput, law: str) -> dict[str, Any]:
+def guidance_message(
+    out: GuidanceOutput,
+    law: str,
+    depth_m: float = math.nan,
+    depth_cmd_m: float = math.nan,
+) -> dict[str, Any]:
     """A `/guidance/state` message (ARCHITECTURE.md) from one guidance output; the same
-    fields for offline, bridge (AUTO) and companion runs."""
+    fields for offline, bridge (AUTO) and companion runs. The depth fields (docs/depth.md)
+    are NaN (null in the log) when unknown or, for `depth_cmd_m`, without a depth profile."""
     return {
         "t_s": out.t_s,
         "leg": out.leg,
@@ -859,4 +883,7 @@ def guidance_message(out: GuidanceOutput, law: str) -> dict[str, Any]:
         "heading_cmd_rad": out.heading_cmd_rad,
         "surge_cmd_m_s": out.surge_cmd_m_s,
         "law": law,
+        "depth_m": depth_m,
+        "depth_cmd_m": depth_cmd_m,
+        "depth_error_m": depth_m - depth_cmd_m,
     }

@@ -159,6 +159,28 @@ def xy_is_position(command: int) -> bool:
     return command not in XY_NOT_POSITION_COMMANDS
 
 
+#: Frames whose z is an altitude relative to home / the EKF origin (for a sub: -depth).
+RELATIVE_ALT_FRAMES: Final = frozenset(
+    {MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+)
+#: Frames whose z is an altitude above mean sea level.
+AMSL_FRAMES: Final = frozenset({MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT})
+
+
+def item_depth_m(item: MissionItem, origin_alt_m: float = 0.0) -> float | None:
+    """The depth (m, down) an item's altitude asks for, as ArduSub reads it; negative means
+    above the surface (callers clip it). GLOBAL_RELATIVE_ALT: -z (home is at the surface);
+    GLOBAL: origin altitude - z (AMSL; ArduSub's origin is the surface, altitude 0);
+    LOCAL_NED: z (down). None for frames without a depth (terrain-relative, others)."""
+    if item.frame in RELATIVE_ALT_FRAMES:
+        return 0.0 - item.z
+    if item.frame in AMSL_FRAMES:
+        return origin_alt_m - item.z
+    if item.frame == MAV_FRAME_LOCAL_NED:
+        return item.z
+    return None
+
+
 def describe_command(command: int) -> str:
     """`"16 (NAV_WAYPOINT)"` for the commands this module names, `"183"` style otherwise."""
     name = _COMMAND_NAMES.get(command)

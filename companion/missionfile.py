@@ -51,6 +51,7 @@ from companion.mission import (
     describe_frame,
     e7_to_deg,
     is_nav_command,
+    item_depth_m,
     xy_is_position,
 )
 
@@ -495,10 +496,14 @@ def mission_from_waypoints_ned(
     )
     items = []
     for index, point in enumerate(waypoints_ned_m):
-        if len(point) != 2 or not all(_is_number(v) and math.isfinite(v) for v in point):
+        if len(point) not in (2, 3) or not all(_is_number(v) and math.isfinite(v) for v in point):
             raise MissionError(
-                f"waypoint {index}: expected [north_m, east_m] finite numbers, got {point!r}"
+                f"waypoint {index}: expected [north_m, east_m] or [north_m, east_m, down_m] "
+                f"finite numbers, got {point!r}"
             )
+        point_depth_m = float(point[2]) if len(point) == 3 else depth_m
+        if point_depth_m < 0.0:
+            raise MissionError(f"waypoint {index}: down_m must be >= 0, got {point_depth_m!r}")
         lat_deg, lon_deg = geodetic_from_ned(
             point[0], point[1], origin_lat_deg=origin_lat_deg, origin_lon_deg=origin_lon_deg
         )
@@ -506,7 +511,7 @@ def mission_from_waypoints_ned(
             seq=index + 1,
             lat_deg=lat_deg,
             lon_deg=lon_deg,
-            alt_m=0.0 - depth_m,  # 0.0 - 0.0 is +0.0, so no "-0.0" in files
+            alt_m=0.0 - point_depth_m,  # 0.0 - 0.0 is +0.0, so no "-0.0" in files
             frame=MAV_FRAME_GLOBAL_RELATIVE_ALT,
             param2=acceptance_radius_m or 0.0,
         )
@@ -516,6 +521,44 @@ def mission_from_waypoints_ned(
             )
         items.append(waypoint)
     return Mission(home=home, items=tuple(items))
+
+
+def waypoint_depths(
+    mission: Mission, *, source: str | None = None
+) -> tuple[tuple[float, ...] | None, list[str]]:
+    """The depth (m, down) of each NAV_WAYPOINT of `mission`, in order, from its altitude and
+    frame (`companion.mission.item_depth_m`), and warnings.
+
+    An item above the surface is clipped to depth 0 with a warning naming it; an item whose
+    frame carries no depth (terrain-relative) keeps the previous waypoint's depth (warning).
+    A mission whose waypoints are all at altitude 0 has no depths (None): it is followed at
+    whatever depth the vehicle is, as before depths existed (docs/depth.md).
+    """
+    prefix = f"{source}: " if source else ""
+    depths: list[float] = []
+    warnings: list[str] = []
+    given = False
+    for item in mission.items:
+        if item.command != MAV_CMD_NAV_WAYPOINT:
+            continue
+        depth = item_depth_m(item)
+        if depth is None:
+            warnings.append(
+                f"{prefix}item {item.seq}: frame {describe_frame(item.frame)} has no depth: "
+                "the previous waypoint's depth is kept"
+            )
+            depths.append(depths[-1] if depths else 0.0)
+            continue
+        if item.z != 0.0:
+            given = True
+        if depth < 0.0:
+            warnings.append(
+                f"{prefix}item {item.seq}: altitude {item.z:g} m is above the surface: "
+                "clipped to depth 0"
+            )
+            depth = 0.0
+        depths.append(depth)
+    return (tuple(depths) if given else None), warnings
 
 
 def waypoints_ned_from_mission(

@@ -10,6 +10,8 @@ References
 - ArduPilot AP_Math `sqrt_controller`: the square-root shaping used by the `shaped` yaw
   mode, the boundary layer that keeps the saturated high-gain loop from limit-cycling
   with realistic yaw authority.
+- ArduPilot AC_PosControl's z axis (depth P with square-root shaping, a velocity loop, the
+  WPNAV_SPEED_UP / WPNAV_SPEED_DN limits): the heave loop of `heave_tau` (docs/depth.md).
 
 The yaw law written out. With psi_t = ssa(psi_cmd - psi), (38)–(39) and s = psi_t' + lambda
 psi_t, the commanded yaw acceleration of (36) is
@@ -59,6 +61,9 @@ class AutopilotGains:
     | yaw_mode | - | `paper` or `shaped` (see the module) |
     | yaw_accel_fraction | 1 | share of tau_N_max / m33 the shaped reference may use |
     | yaw_rate_gain_max_per_s | 1/s | bound on K_r in `shaped` mode (None: K_r itself) |
+    | k_z | 1/s | depth error -> vertical velocity gain (AC_PosControl's PSC_POSZ_P = 1) |
+    | k_w | 1/s | vertical velocity loop gain (w' = k_w (w_ref - w)) |
+    | accel_z_m_s2 | m/s² | the depth loop's deceleration (WPNAV_ACCEL_Z = 1 m/s²) |
     """
 
     lam: float = 120.0
@@ -71,9 +76,12 @@ class AutopilotGains:
     yaw_mode: YawMode = YawMode.SHAPED
     yaw_accel_fraction: float = 0.5
     yaw_rate_gain_max_per_s: float | None = None
+    k_z: float = 1.0
+    k_w: float = 5.0
+    accel_z_m_s2: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("lam", "k_d", "k_psi", "k_u"):
+        for name in ("lam", "k_d", "k_psi", "k_u", "k_z", "k_w", "accel_z_m_s2"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
@@ -208,3 +216,30 @@ def inner_loops(
     u_t = surge_cmd_m_s - (u_r + u_c)
     tau_x = c13 * r + d11 * u_r + vp.m11 * ((g.k_1 + g.k_u) * u_t - r * v_c)
     return saturate(tau_x, vp.tau_x_max_n), saturate(tau_n, vp.tau_n_max_nm)
+
+
+def heave_tau(
+    vp: VehicleParams,
+    g: AutopilotGains,
+    down_m: float,
+    w_m_s: float,
+    depth_target_m: float,
+    vel_down_ff_m_s: float,
+    speed_up_m_s: float,
+    speed_down_m_s: float,
+) -> float:
+    """The vertical thrust tau_Z (N, down positive) of the depth loop, saturated.
+
+    w_ref = w_ff + sqrt_controller(depth_target - depth, k_z, accel_z), limited to
+    [-speed_up, speed_down]; tau_Z = B + d_z(w) w + m_z k_w (w_ref - w) cancels the
+    buoyancy and the damping (as the surge law does, MODEL.md §4), so w' = k_w (w_ref - w)
+    until the thrust saturates.
+    """
+    w_ref = vel_down_ff_m_s + sqrt_controller(depth_target_m - down_m, g.k_z, g.accel_z_m_s2)
+    if w_ref > speed_down_m_s:
+        w_ref = speed_down_m_s
+    elif w_ref < -speed_up_m_s:
+        w_ref = -speed_up_m_s
+    d_z = vp.z_w + vp.z_ww * abs(w_m_s)
+    tau_z = vp.buoyancy_n + d_z * w_m_s + vp.m_z * g.k_w * (w_ref - w_m_s)
+    return saturate(tau_z, vp.tau_z_max_n)

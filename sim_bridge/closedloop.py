@@ -5,6 +5,10 @@ its own rate with a zero-order hold, as the companion does over MAVLink, and its
 passes through the same setpoint mapping the bridge applies to
 SET_POSITION_TARGET_LOCAL_NED (surge target = body-x component of the commanded ground
 velocity at the vehicle's heading, heading target = yaw; MAVLINK.md "Setpoints").
+
+Depth (docs/depth.md): with waypoint depths, the companion's depth law
+(`companion.core.depth`) gives vz at each guidance step, and the autopilot treats it as
+ArduSub GUIDED does (`sim_bridge.heave.DepthTarget`); without depths vz = 0, the depth held.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from companion.core.depth import DepthOutput, DepthParams, DepthProfile, along_speed, depth_step
 from companion.core.guidance import (
     GuidanceOutput,
     GuidanceParams,
@@ -23,6 +28,7 @@ from companion.core.guidance import (
 )
 from sim_bridge.autopilot import AutopilotGains
 from sim_bridge.current import CurrentModel
+from sim_bridge.heave import DepthTarget
 from sim_bridge.plant import Setpoint, plant_step
 from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
 
@@ -57,8 +63,15 @@ class ClosedLoopConfig:
     step_s: float = 0.01
     guidance_rate_hz: float = 20.0
     stop_at_completion: bool = True
+    depths_m: tuple[float, ...] = ()
+    depth: DepthParams = field(default_factory=DepthParams)
 
     def __post_init__(self) -> None:
+        if self.depths_m and len(self.depths_m) != len(self.waypoints_ne_m):
+            raise ValueError(
+                f"depths_m has {len(self.depths_m)} entries for "
+                f"{len(self.waypoints_ne_m)} waypoints: need one each (or none)"
+            )
         if not (0.0 < self.step_s <= MAX_STEP_S):
             raise ValueError(f"step_s must be in (0, {MAX_STEP_S}] s, got {self.step_s!r}")
         if not (self.duration_s > 0.0 and math.isfinite(self.duration_s)):
@@ -89,6 +102,8 @@ class SimTrace:
     tau_n_nm: list[float] = field(default_factory=list)
     current_north_m_s: list[float] = field(default_factory=list)
     current_east_m_s: list[float] = field(default_factory=list)
+    down_m: list[float] = field(default_factory=list)
+    w_m_s: list[float] = field(default_factory=list)
 
     def append(
         self, t: float, s: VehicleState, tau_x: float, tau_n: float, cn: float, ce: float
@@ -104,6 +119,8 @@ class SimTrace:
         self.tau_n_nm.append(tau_n)
         self.current_north_m_s.append(cn)
         self.current_east_m_s.append(ce)
+        self.down_m.append(s.down_m)
+        self.w_m_s.append(s.w_m_s)
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -119,6 +136,8 @@ class SimTrace:
                 self.u_r_m_s[i],
                 self.v_r_m_s[i],
                 self.r_rad_s[i],
+                self.down_m[i],
+                self.w_m_s[i],
             ),
             self.tau_x_n[i],
             self.tau_n_nm[i],
@@ -155,6 +174,8 @@ def sim_state_message(
         "tau_n_nm": tau_n_nm,
         "current_north_m_s": current_north_m_s,
         "current_east_m_s": current_east_m_s,
+        "down_m": s.down_m,
+        "w_m_s": s.w_m_s,
     }
 
 
@@ -166,6 +187,8 @@ class ClosedLoopResult:
     guidance: list[GuidanceOutput]
     t_engage_s: float
     t_complete_s: float | None
+    #: the depth law's output at each guidance step (empty without waypoint depths)
+    depth: list[DepthOutput] = field(default_factory=list)
 
 
 def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
@@ -198,6 +221,10 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     t_complete: float | None = None
     setpoint = Setpoint(0.0, 0.0, s.yaw_rad)
     cn, ce = current.ned_at(0.0)
+    dp = cfg.depth
+    profile = _depth_profile(cfg, path, s.down_m)
+    depth_target = DepthTarget(s.down_m, 0.0)
+    depth_log: list[DepthOutput] = []
     for k in range(n_steps + 1):
         t = k * h
         if current.varies:
@@ -205,7 +232,30 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
         if k % every == 0:
             g_state, out = guidance_step(gp, path, g_state, nav_sample(t, s, (cn, ce)))
             outputs.append(out)
-            setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
+            vz = 0.0
+            if profile is not None:
+                d = depth_step(
+                    dp,
+                    profile,
+                    out.leg,
+                    out.along_track_m,
+                    along_speed(path.waypoints_ne_m, out.leg, *_ground_ne(s, cn, ce)),
+                    s.down_m,
+                )
+                depth_log.append(d)
+                vz = d.vel_down_cmd_m_s
+            if vz != depth_target.vel_down_m_s:
+                depth_target.set_velocity(vz, t, s.down_m)
+            setpoint = Setpoint(
+                out.vel_north_cmd_m_s,
+                out.vel_east_cmd_m_s,
+                out.heading_cmd_rad,
+                heave=True,
+                depth_m=depth_target.advance(t, s.down_m),
+                vel_down_m_s=vz,
+                speed_up_m_s=dp.speed_up_m_s,
+                speed_down_m_s=dp.speed_down_m_s,
+            )
             if out.finished and t_complete is None:
                 t_complete = t
                 if cfg.stop_at_completion:
@@ -224,7 +274,27 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
         guidance=outputs,
         t_engage_s=0.0,
         t_complete_s=t_complete,
+        depth=depth_log,
     )
+
+
+def _ground_ne(s: VehicleState, cn: float, ce: float) -> tuple[float, float]:
+    c = math.cos(s.yaw_rad)
+    sn = math.sin(s.yaw_rad)
+    return s.u_r_m_s * c - s.v_r_m_s * sn + cn, s.u_r_m_s * sn + s.v_r_m_s * c + ce
+
+
+def _depth_profile(cfg: ClosedLoopConfig, path: Path, start_depth_m: float) -> DepthProfile | None:
+    """The depth profile along `path` (None without waypoint depths): the engagement depth
+    for a zeroth waypoint at the vehicle, then the waypoints' own."""
+    if not cfg.depths_m:
+        return None
+    depths = tuple(cfg.depths_m)
+    if len(path.waypoints_ne_m) == len(depths) + 1:
+        depths = (max(start_depth_m, 0.0), *depths)
+    else:  # the path starts at the first waypoint
+        depths = depths[len(depths) - len(path.waypoints_ne_m) :]
+    return DepthProfile.along(path.waypoints_ne_m, depths)
 
 
 __all__ = [

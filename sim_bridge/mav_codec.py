@@ -32,7 +32,9 @@ What the telemetry says where the wire leaves a choice:
 | message | field | value |
 |---|---|---|
 | HEARTBEAT | base_mode | 81, +8 in AUTO/GUIDED/POSHOLD/CIRCLE, +128 armed (ArduSub) |
-| GLOBAL_POSITION_INT | alt, relative_alt | origin altitude (0) - depth, -depth (3 DOF: 0) |
+| GLOBAL_POSITION_INT | alt, relative_alt | origin altitude (0) - depth, -depth (mm) |
+| VFR_HUD | alt, climb | -depth (ArduSub: the depth sensor's altitude), -vz |
+| SCALED_PRESSURE2 | press_abs, temperature | 1013.25 hPa + rho g depth / 100, 15 degrees C |
 | VFR_HUD | airspeed / groundspeed | speed through the water / over ground |
 | VFR_HUD | throttle | surge force in % of its limit |
 | ATTITUDE | roll, pitch | 0 (3 DOF) |
@@ -77,7 +79,12 @@ from companion.mission import (
     e7_to_deg,
     xy_is_position,
 )
-from sim_bridge.mav_telemetry import Msg, Telemetry
+from sim_bridge.mav_telemetry import (
+    WATER_TEMPERATURE_C,
+    Msg,
+    Telemetry,
+    depth_sensor_pressure_pa,
+)
 from sim_bridge.mav_types import (
     AttitudeTarget,
     CommandAck,
@@ -174,6 +181,8 @@ MAV_LANDED_STATE_IN_AIR: Final = 2
 _MM_PER_M: Final = 1000.0
 _CM_PER_M: Final = 100.0
 _CDEG_PER_DEG: Final = 100.0
+_PA_PER_HPA: Final = 100.0
+_CDEGC_PER_DEGC: Final = 100.0
 _MS_PER_S: Final = 1000.0
 _US_PER_S: Final = 1_000_000.0
 _UINT32: Final = 1 << 32
@@ -635,6 +644,15 @@ def encode_telemetry(msg: Msg, tel: Telemetry) -> Outgoing:
                 min(100, round(100.0 * abs(tel.throttle_fraction))),  # uint16 percent
                 tel.alt_m,
                 -tel.vel_down_m_s,
+            )
+        )
+    if msg is Msg.SCALED_PRESSURE2:
+        return Outgoing(
+            mavlink2.MAVLink_scaled_pressure2_message(
+                t_ms,
+                depth_sensor_pressure_pa(tel.down_m) / _PA_PER_HPA,
+                0.0,
+                round(WATER_TEMPERATURE_C * _CDEGC_PER_DEGC),
             )
         )
     if msg is Msg.SYS_STATUS:

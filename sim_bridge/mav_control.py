@@ -24,16 +24,27 @@ goes on; `guided_vel_control_run`); neither = hold the heading at arrival for
 velocity targets, and point at the target for position targets (an underactuated vehicle
 cannot reach a position it does not point at; ArduCopter's default yaw for waypoints).
 
+Depth (docs/depth.md), z and vz in every accepted mask, down positive: a position target's
+z is the depth to reach (LOCAL_NED: absolute, the other frames: an offset from the vehicle's
+depth; never above the surface), at up to WPNAV_SPEED_UP / WPNAV_SPEED_DN; a velocity
+target's vz moves a depth target (`sim_bridge.heave.DepthTarget`, ArduSub's
+`input_vel_accel_z`), so vz = 0 holds the depth; position + velocity moves the depth with vz
+like the horizontal target. After GUID_TIMEOUT vz is zeroed: the depth is held.
+
 SET_ATTITUDE_TARGET: accepted only with the attitude and throttle ignore bits clear; the
-quaternion's yaw is the heading target, surge 0 (`thrust` is a climb rate on a sub, and this
-model has no depth). After GUID_ATT_TIMEOUT roll, pitch and climb rate are zeroed and the
-target yaw is kept, as ArduSub's `guided_angle_control_run` does.
+quaternion's yaw is the heading target, surge 0, and `thrust` is a climb rate as ArduSub
+reads it: 0.5 none, 1 climb at WPNAV_SPEED_UP, 0 descend at WPNAV_SPEED_DN. After
+GUID_ATT_TIMEOUT roll, pitch and climb rate are zeroed and the target yaw is kept, as
+ArduSub's `guided_angle_control_run` does.
 
 AUTO: the mission's NAV_WAYPOINTs (global frames; lat/lon 0 = "here", resolved to the
 previous waypoint) are followed with constant-lookahead LOS and no current compensation
 (`companion.core.guidance`, law LLOS, sideslip off: "the autopilot alone"), WPNAV_RADIUS as
 acceptance radius and WPNAV_SPEED (or DO_CHANGE_SPEED) as speed. Other navigation commands
-are skipped with a warning.
+are skipped with a warning. The depth target moves along each leg from the previous
+waypoint's depth to the next one's, linearly in the along-track distance (ArduSub's wpnav
+target moves along the 3-D segment), with its rate as feed-forward; waypoint depths come from
+the item's altitude and frame (`companion.mission.item_depth_m`), clipped at the surface.
 """
 
 from __future__ import annotations
@@ -45,6 +56,7 @@ from dataclasses import dataclass
 from typing import Final
 
 from companion.core.angles import ssa
+from companion.core.depth import DepthProfile, along_speed
 from companion.core.guidance import (
     FirstLeg,
     Guidance,
@@ -65,7 +77,9 @@ from companion.mission import (
     MAV_FRAME_LOCAL_OFFSET_NED,
     Mission,
     describe_command,
+    item_depth_m,
 )
+from sim_bridge.heave import DepthTarget
 from sim_bridge.mav_types import AttitudeTarget, PositionTarget
 from sim_bridge.plant import NO_THRUST, Setpoint
 
@@ -126,8 +140,8 @@ class GuidedTarget:
     | field | unit | frame |
     |---|---|---|
     | received_s | s | vehicle time |
-    | north_m, east_m | m | local NED (position kinds) |
-    | vel_north_m_s, vel_east_m_s | m/s | NED (velocity kinds) |
+    | north_m, east_m, down_m | m | local NED (position kinds; down_m >= 0) |
+    | vel_north_m_s, vel_east_m_s, vel_down_m_s | m/s | NED (velocity kinds) |
     | yaw_rad | rad | absolute heading target |
     | yaw_rate_rad_s | rad/s | turn rate (RATE, RATE_LIMITED) |
     """
@@ -141,6 +155,8 @@ class GuidedTarget:
     east_m: float = 0.0
     vel_north_m_s: float = 0.0
     vel_east_m_s: float = 0.0
+    down_m: float = 0.0
+    vel_down_m_s: float = 0.0
 
 
 def _rotate(yaw_rad: float, x: float, y: float) -> tuple[float, float]:
@@ -150,8 +166,11 @@ def _rotate(yaw_rad: float, x: float, y: float) -> tuple[float, float]:
     return c * x - s * y, s * x + c * y
 
 
-def resolve_position_target(pt: PositionTarget, nav: NavSample) -> GuidedTarget | DropReason:
-    """A SET_POSITION_TARGET_LOCAL_NED read as ArduSub reads it (see the module table)."""
+def resolve_position_target(
+    pt: PositionTarget, nav: NavSample, depth_m: float = 0.0
+) -> GuidedTarget | DropReason:
+    """A SET_POSITION_TARGET_LOCAL_NED read as ArduSub reads it (see the module table);
+    `depth_m` is the vehicle's depth (offset frames add z to it)."""
     if pt.frame not in SETPOINT_FRAMES:
         return DropReason.BAD_FRAME
     use_pos = not (pt.type_mask & MASK_POSITION)
@@ -162,9 +181,9 @@ def resolve_position_target(pt: PositionTarget, nav: NavSample) -> GuidedTarget 
     use_rate = not (pt.type_mask & MASK_YAW_RATE_IGNORE)
     used = []
     if use_pos:
-        used += [pt.north_m, pt.east_m]
+        used += [pt.north_m, pt.east_m, pt.down_m]
     if use_vel:
-        used += [pt.vel_north_m_s, pt.vel_east_m_s]
+        used += [pt.vel_north_m_s, pt.vel_east_m_s, pt.vel_down_m_s]
     if use_yaw:
         used.append(pt.yaw_rad)
     if use_rate:
@@ -172,11 +191,13 @@ def resolve_position_target(pt: PositionTarget, nav: NavSample) -> GuidedTarget 
     if not all(math.isfinite(v) for v in used):
         return DropReason.NON_FINITE
     body = pt.frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED)
-    north = east = vn = ve = 0.0
+    north = east = vn = ve = down = vd = 0.0
     if use_pos:
         if pt.frame == MAV_FRAME_LOCAL_NED:
             north, east = pt.north_m, pt.east_m
+            down = max(pt.down_m, 0.0)
         else:
+            down = max(depth_m + pt.down_m, 0.0)
             dn, de = (
                 _rotate(nav.yaw_rad, pt.north_m, pt.east_m) if body else (pt.north_m, pt.east_m)
             )
@@ -187,6 +208,7 @@ def resolve_position_target(pt: PositionTarget, nav: NavSample) -> GuidedTarget 
             if body
             else (pt.vel_north_m_s, pt.vel_east_m_s)
         )
+        vd = pt.vel_down_m_s
     yaw = pt.yaw_rad
     if use_yaw and pt.frame == MAV_FRAME_BODY_OFFSET_NED:
         yaw = nav.yaw_rad + yaw
@@ -216,6 +238,8 @@ def resolve_position_target(pt: PositionTarget, nav: NavSample) -> GuidedTarget 
         east_m=east,
         vel_north_m_s=vn,
         vel_east_m_s=ve,
+        down_m=down,
+        vel_down_m_s=vd,
     )
 
 
@@ -239,7 +263,17 @@ def resolve_attitude_target(at: AttitudeTarget, nav: NavSample) -> GuidedTarget 
         received_s=nav.t_s,
         yaw_mode=YawMode.ABSOLUTE,
         yaw_rad=yaw_from_quaternion(w, x, y, z),
+        vel_down_m_s=min(max(at.thrust, 0.0), 1.0),  # the raw thrust; see climb_down_m_s
     )
+
+
+def climb_down_m_s(thrust: float, speed_up_m_s: float, speed_down_m_s: float) -> float:
+    """SET_ATTITUDE_TARGET.thrust as ArduSub reads it, as a vertical velocity (down > 0)."""
+    if thrust > 0.5:
+        return -(thrust - 0.5) * 2.0 * speed_up_m_s
+    if thrust < 0.5:
+        return (0.5 - thrust) * 2.0 * speed_down_m_s
+    return 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -250,22 +284,27 @@ class GuidedLimits:
     attitude_timeout_s: float
     speed_m_s: float
     radius_m: float
+    speed_up_m_s: float = 2.5
+    speed_down_m_s: float = 1.5
 
 
 class GuidedController:
-    """The current GUIDED target and the heading target it implies over time."""
+    """The current GUIDED target and the heading and depth targets it implies over time."""
 
     def __init__(self) -> None:
         self.target: GuidedTarget | None = None
         self._heading_rad = 0.0
         self._expired = False
+        self._depth: DepthTarget | None = None
 
     def reset(self) -> None:
         self.target = None
         self._expired = False
+        self._depth = None
 
-    def accept(self, target: GuidedTarget, nav: NavSample) -> None:
-        """Take a new target; rate modes continue from the current heading target."""
+    def accept(self, target: GuidedTarget, nav: NavSample, depth_m: float = 0.0) -> None:
+        """Take a new target; rate modes continue from the current heading target, velocity
+        targets move the depth target on from where it is (`depth_m`: the vehicle's)."""
         previous = self.target
         rate_before = previous is not None and previous.yaw_mode in (
             YawMode.RATE,
@@ -281,25 +320,67 @@ class GuidedController:
             self._heading_rad = target.yaw_rad
         self.target = target
         self._expired = False
+        if target.kind in (TargetKind.VELOCITY, TargetKind.ATTITUDE):
+            if self._depth is None:
+                self._depth = DepthTarget(depth_m, nav.t_s)
+        else:
+            self._depth = None
 
-    def setpoint(self, nav: NavSample, dt_s: float, limits: GuidedLimits) -> Setpoint:
-        """The setpoint at `nav.t_s`, advancing the heading target by `dt_s`."""
+    def setpoint(
+        self, nav: NavSample, dt_s: float, limits: GuidedLimits, depth_m: float = 0.0
+    ) -> Setpoint:
+        """The setpoint at `nav.t_s`, advancing the heading target by `dt_s` (`depth_m`:
+        the vehicle's depth)."""
         tgt = self.target
         if tgt is None:
             return NO_THRUST
         age = nav.t_s - tgt.received_s
         if tgt.kind is TargetKind.ATTITUDE:
-            # The timeout only matters for the climb rate this model does not have: the
-            # yaw target stays (ArduSub keeps guided_angle_state.yaw_cd).
+            # The yaw target stays after the timeout (ArduSub keeps guided_angle_state.yaw_cd);
+            # the climb rate is zeroed.
             self._expired = age > limits.attitude_timeout_s
             self._heading_rad = tgt.yaw_rad
-            return Setpoint(0.0, 0.0, self._heading_rad)
+            climb = 0.0
+            if not self._expired:
+                climb = climb_down_m_s(tgt.vel_down_m_s, limits.speed_up_m_s, limits.speed_down_m_s)
+            target_m = self._move_depth(climb, nav.t_s, depth_m)
+            return self._with_depth(0.0, 0.0, target_m, climb, limits)
         expired = tgt.kind is not TargetKind.POSITION and age > limits.velocity_timeout_s
         if expired and not self._expired:
             self._expired = True
         vn, ve = self._velocity(tgt, nav, age, expired, limits)
         self._heading_rad = self._advance_heading(tgt, nav, dt_s, expired, limits, vn, ve)
-        return Setpoint(vn, ve, self._heading_rad)
+        vd = 0.0 if expired else tgt.vel_down_m_s
+        vd = min(max(vd, -limits.speed_up_m_s), limits.speed_down_m_s)
+        if tgt.kind is TargetKind.VELOCITY:
+            target_m = self._move_depth(vd, nav.t_s, depth_m)
+        elif tgt.kind is TargetKind.POSITION_VELOCITY:
+            moving_s = min(max(age, 0.0), limits.velocity_timeout_s)
+            target_m = max(tgt.down_m + tgt.vel_down_m_s * moving_s, 0.0)
+        else:
+            target_m = tgt.down_m
+        return self._with_depth(vn, ve, target_m, vd, limits)
+
+    def _move_depth(self, vel_down_m_s: float, t_s: float, depth_m: float) -> float:
+        if self._depth is None:
+            self._depth = DepthTarget(depth_m, t_s)
+        if vel_down_m_s != self._depth.vel_down_m_s:
+            self._depth.set_velocity(vel_down_m_s, t_s, depth_m)
+        return self._depth.advance(t_s, depth_m)
+
+    def _with_depth(
+        self, vn: float, ve: float, depth_m: float, vd: float, limits: GuidedLimits
+    ) -> Setpoint:
+        return Setpoint(
+            vn,
+            ve,
+            self._heading_rad,
+            heave=True,
+            depth_m=depth_m,
+            vel_down_m_s=vd,
+            speed_up_m_s=limits.speed_up_m_s,
+            speed_down_m_s=limits.speed_down_m_s,
+        )
 
     @staticmethod
     def _velocity(
@@ -359,12 +440,14 @@ class GuidedController:
 
 @dataclass(frozen=True, slots=True)
 class AutoWaypoint:
-    """One mission waypoint for AUTO: its seq, local NED position (None: "here") and speed."""
+    """One mission waypoint for AUTO: its seq, local NED position (None: "here"), speed and
+    depth (m, down; None: the previous waypoint's)."""
 
     seq: int
     north_m: float | None
     east_m: float | None
     speed_m_s: float | None
+    depth_m: float | None = None
 
 
 def auto_plan(
@@ -379,8 +462,12 @@ def auto_plan(
             if item.frame not in GLOBAL_FRAMES:
                 warnings.append(f"item {item.seq}: NAV_WAYPOINT frame {item.frame} skipped")
                 continue
+            depth = item_depth_m(item)
+            if depth is not None and depth < 0.0:
+                warnings.append(f"item {item.seq}: above the surface, clipped to depth 0")
+                depth = 0.0
             if item.x == 0 and item.y == 0:
-                waypoints.append(AutoWaypoint(item.seq, None, None, speed))
+                waypoints.append(AutoWaypoint(item.seq, None, None, speed, depth))
                 continue
             north, east = ned_from_geodetic(
                 item.lat_deg,
@@ -388,7 +475,7 @@ def auto_plan(
                 origin_lat_deg=origin_lat_deg,
                 origin_lon_deg=origin_lon_deg,
             )
-            waypoints.append(AutoWaypoint(item.seq, north, east, speed))
+            waypoints.append(AutoWaypoint(item.seq, north, east, speed, depth))
         elif item.command == MAV_CMD_DO_CHANGE_SPEED:
             if item.param1 not in CLIMB_DESCENT_SPEED_TYPES and item.param2 > 0.0:
                 speed = min(item.param2, MAX_AUTO_SPEED_M_S)
@@ -433,16 +520,19 @@ class AutoRunner:
         waypoints: tuple[AutoWaypoint, ...],
         start_seq: int,
         vehicle_ne_m: tuple[float, float],
+        vehicle_depth_m: float = 0.0,
     ) -> None:
         todo = [wp for wp in waypoints if wp.seq >= start_seq]
         if not todo:
             raise ValueError(f"no waypoint at or after item {start_seq}")
         points: list[tuple[float, float]] = []
+        depths: list[float] = [max(vehicle_depth_m, 0.0)]
         previous = vehicle_ne_m
         for wp in todo:
             point = previous if wp.north_m is None or wp.east_m is None else (wp.north_m, wp.east_m)
             points.append(point)
             previous = point
+            depths.append(depths[-1] if wp.depth_m is None else wp.depth_m)
         self.seqs = tuple(wp.seq for wp in todo)
         path = build_path(
             points,
@@ -451,6 +541,7 @@ class AutoRunner:
             speeds_m_s=tuple(wp.speed_m_s for wp in todo),
         )
         self.path_ne_m = path.waypoints_ne_m
+        self.depth_profile = DepthProfile.along(path.waypoints_ne_m, tuple(depths))
         self._guidance = Guidance(params, path)
         self._leg = 0
 
@@ -462,11 +553,27 @@ class AutoRunner:
     def params(self, value: GuidanceParams) -> None:
         self._guidance.params = value
 
-    def update(self, nav: NavSample) -> AutoStep:
+    def update(
+        self,
+        nav: NavSample,
+        speed_up_m_s: float = 2.5,
+        speed_down_m_s: float = 1.5,
+    ) -> AutoStep:
         out = self._guidance.update(nav)
         reached = self.seqs[self._leg : out.leg]
         self._leg = max(self._leg, out.leg)
         finished = out.finished
         current = self.seqs[-1] if finished else self.seqs[out.leg]
-        setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
+        depth_m, slope = self.depth_profile.at(out.leg, out.along_track_m)
+        speed = along_speed(self.path_ne_m, out.leg, nav.vel_north_m_s, nav.vel_east_m_s)
+        setpoint = Setpoint(
+            out.vel_north_cmd_m_s,
+            out.vel_east_cmd_m_s,
+            out.heading_cmd_rad,
+            heave=True,
+            depth_m=depth_m,
+            vel_down_m_s=slope * speed if speed > 0.0 else 0.0,
+            speed_up_m_s=speed_up_m_s,
+            speed_down_m_s=speed_down_m_s,
+        )
         return AutoStep(setpoint, tuple(reached), current, finished, out)

@@ -11,6 +11,8 @@ so ground stations read and set them like a real vehicle's; the accessors of
 | FS_GCS_ENABLE | - | 0 | 0..1 | 1: disarm 5 s after its heartbeats stop (once seen) |
 | WPNAV_RADIUS | cm | scenario | 5..1000 | AUTO acceptance radius |
 | WPNAV_SPEED | cm/s | scenario | 5..500 | AUTO speed (DO_CHANGE_SPEED overrides per leg) |
+| WPNAV_SPEED_UP | cm/s | 250 | 10..1000 | fastest ascent in AUTO / GUIDED (AC_WPNav default) |
+| WPNAV_SPEED_DN | cm/s | 150 | 10..500 | fastest descent in AUTO / GUIDED (AC_WPNav default) |
 | GUID_TIMEOUT | s | 3 | 0.1..30 | GUIDED velocity timeout (then velocity 0) |
 | GUID_ATT_TIMEOUT | s | 1 | 0.1..30 | GUIDED attitude timeout (then hold heading) |
 | SIM_CURRENT_SPD | m/s | scenario | 0..5 | current speed (setting it: constant current) |
@@ -103,6 +105,8 @@ def bridge_param_specs(
             "cm/s",
             "AUTO speed",
         ),
+        ParamSpec("WPNAV_SPEED_UP", ParamType.REAL32, 250.0, 10.0, 1000.0, "cm/s", "ascent speed"),
+        ParamSpec("WPNAV_SPEED_DN", ParamType.REAL32, 150.0, 10.0, 500.0, "cm/s", "descent speed"),
         ParamSpec("GUID_TIMEOUT", ParamType.REAL32, 3.0, 0.1, 30.0, "s", "velocity timeout"),
         ParamSpec("GUID_ATT_TIMEOUT", ParamType.REAL32, 1.0, 0.1, 30.0, "s", "attitude timeout"),
         ParamSpec(
@@ -204,6 +208,14 @@ class ParamTable:
     @property
     def auto_speed_m_s(self) -> float:
         return self._values["WPNAV_SPEED"] / CM_PER_M
+
+    @property
+    def speed_up_m_s(self) -> float:
+        return self._values["WPNAV_SPEED_UP"] / CM_PER_M
+
+    @property
+    def speed_down_m_s(self) -> float:
+        return self._values["WPNAV_SPEED_DN"] / CM_PER_M
 
     @property
     def velocity_timeout_s(self) -> float:

@@ -8,6 +8,7 @@ Default rates are ArduSub's for a link that requested nothing (the `SRn_*` defau
 
 | stream (REQUEST_DATA_STREAM id) | default | messages |
 |---|---|---|
+| RAW_SENSORS (1) | 2 Hz | SCALED_PRESSURE2 (the external depth sensor) |
 | EXTENDED_STATUS (2) | 2 Hz | SYS_STATUS, MISSION_CURRENT |
 | POSITION (6) | 3 Hz | GLOBAL_POSITION_INT, LOCAL_POSITION_NED |
 | EXTRA1 (10) | 10 Hz | ATTITUDE |
@@ -19,6 +20,10 @@ Default rates are ArduSub's for a link that requested nothing (the `SRn_*` defau
 SET_MESSAGE_INTERVAL (per message, per link) overrides the stream rate of one message
 (interval 0: back to the default, -1: off); REQUEST_DATA_STREAM sets a whole stream (id 0:
 all), leaving individually set messages alone.
+
+Depth sensor (SCALED_PRESSURE2, ArduSub's second barometer, the external Bar30-type sensor):
+absolute pressure in hPa = surface pressure + rho g depth, with ArduPilot's SITL values for
+the sea (`AP_Baro::SimpleUnderWaterAtmosphere`: 1024 kg/m³, 101325 Pa at the surface).
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ class Msg(enum.IntEnum):
     MISSION_CURRENT = 42
     GPS_GLOBAL_ORIGIN = 49
     VFR_HUD = 74
+    SCALED_PRESSURE2 = 137
     AUTOPILOT_VERSION = 148
     HOME_POSITION = 242
     EXTENDED_SYS_STATE = 245
@@ -64,7 +70,7 @@ class Stream(enum.IntEnum):
 
 
 STREAM_MESSAGES: Final[dict[Stream, tuple[Msg, ...]]] = {
-    Stream.RAW_SENSORS: (),
+    Stream.RAW_SENSORS: (Msg.SCALED_PRESSURE2,),
     Stream.EXTENDED_STATUS: (Msg.SYS_STATUS, Msg.MISSION_CURRENT),
     Stream.RC_CHANNELS: (),
     Stream.RAW_CONTROLLER: (),
@@ -89,6 +95,18 @@ HEARTBEAT_INTERVAL_S: Final = 1.0
 MIN_INTERVAL_S: Final = 0.01
 _STREAM_OF: Final = {msg: stream for stream, msgs in STREAM_MESSAGES.items() for msg in msgs}
 _US_PER_S: Final = 1e6
+
+#: Pressure at the surface (Pa) and the water's density (kg/m³), ArduPilot's SITL sea.
+SURFACE_PRESSURE_PA: Final = 101325.0
+WATER_DENSITY_KG_M3: Final = 1024.0
+GRAVITY_M_S2: Final = 9.80665
+#: Water temperature the depth sensor reports (degrees C).
+WATER_TEMPERATURE_C: Final = 15.0
+
+
+def depth_sensor_pressure_pa(depth_m: float) -> float:
+    """Absolute pressure (Pa) at `depth_m` below the surface: p0 + rho g depth."""
+    return SURFACE_PRESSURE_PA + WATER_DENSITY_KG_M3 * GRAVITY_M_S2 * depth_m
 
 
 class TelemetryScheduler:

@@ -32,8 +32,14 @@ MISSION_ITEM_REACHED and a STATUSTEXT "Reached command #n", to every link.
 
 Modes: GUIDED, AUTO, POSHOLD and CIRCLE are FAILED without a position estimate, AUTO also
 without a mission waypoint. The vehicle boots disarmed in MANUAL. Only GUIDED with a target
-and AUTO with a mission produce thrust, and only armed; in every other case the vehicle
-drifts with the current (no pilot input exists here).
+and AUTO with a mission produce horizontal thrust, and only armed; in every other case the
+vehicle drifts with the current (no pilot input exists here).
+
+Depth (docs/depth.md), armed only, as ArduSub with its pilot's sticks centred: ALT_HOLD,
+POSHOLD and CIRCLE hold the depth they were entered (or armed) at; GUIDED holds it until
+its first target, then follows the target's z / vz (`mav_control`); AUTO follows the
+waypoint depths; SURFACE rises to the surface at WPNAV_SPEED_UP; MANUAL, STABILIZE, ACRO and
+a disarmed vehicle have idle vertical thrusters, so the slightly buoyant vehicle floats up.
 """
 
 from __future__ import annotations
@@ -225,6 +231,7 @@ class VehicleCore:
         self.path_revision = 0
         self.path_ne_m: tuple[tuple[float, float], ...] = ()
         self._guidance_log: list[GuidanceOutput] = []
+        self._hold_depth_m: float | None = None
 
     # --- time and state ------------------------------------------------------------------------
 
@@ -295,15 +302,38 @@ class VehicleCore:
         if not self.armed:
             self._setpoint = NO_THRUST
             return replies
-        if self.mode is SubMode.GUIDED:
-            self._setpoint = self.guided.setpoint(self.nav(), self._tick_s, self._guided_limits())
-        elif self.mode is SubMode.AUTO and self._auto is not None:
+        mode = self.mode
+        if mode is SubMode.GUIDED:
+            sp = self.guided.setpoint(
+                self.nav(), self._tick_s, self._guided_limits(), self.state.down_m
+            )
+            self._setpoint = self._depth_hold() if sp is NO_THRUST else sp
+        elif mode is SubMode.AUTO and self._auto is not None:
             replies += self._auto_tick()
-        elif self.mode is SubMode.AUTO and self.mission_state is MissionState.COMPLETE:
-            pass  # keep the end-of-mission setpoint (stop, hold heading)
+        elif mode is SubMode.AUTO and self.mission_state is MissionState.COMPLETE:
+            pass  # keep the end-of-mission setpoint (stop, hold heading and depth)
+        elif mode in _DEPTH_HOLD_MODES:
+            self._setpoint = self._depth_hold()
+        elif mode is SubMode.SURFACE:
+            self._setpoint = self._depth_hold(0.0)
         else:
             self._setpoint = NO_THRUST
         return replies
+
+    def _depth_hold(self, depth_m: float | None = None) -> Setpoint:
+        """No horizontal thrust; the depth held (that of entering the mode, by default)."""
+        if depth_m is None:
+            if self._hold_depth_m is None:
+                self._hold_depth_m = self.state.down_m
+            depth_m = self._hold_depth_m
+        p = self.params
+        return Setpoint(
+            thrust=False,
+            heave=True,
+            depth_m=depth_m,
+            speed_up_m_s=p.speed_up_m_s,
+            speed_down_m_s=p.speed_down_m_s,
+        )
 
     def _auto_tick(self) -> list[Reply]:
         assert self._auto is not None
@@ -317,7 +347,7 @@ class VehicleCore:
             vel_north_m_s=est.vel_north_m_s,
             vel_east_m_s=est.vel_east_m_s,
         )
-        step = self._auto.update(sample)
+        step = self._auto.update(sample, self.params.speed_up_m_s, self.params.speed_down_m_s)
         if self.options.keep_guidance:
             self._guidance_log.append(step.output)
         self._setpoint = step.setpoint
@@ -338,6 +368,8 @@ class VehicleCore:
             attitude_timeout_s=p.attitude_timeout_s,
             speed_m_s=p.auto_speed_m_s,
             radius_m=p.acceptance_radius_m,
+            speed_up_m_s=p.speed_up_m_s,
+            speed_down_m_s=p.speed_down_m_s,
         )
 
     def _check_gcs_failsafe(self, replies: list[Reply]) -> None:
@@ -431,18 +463,19 @@ class VehicleCore:
         if self.mode is not SubMode.GUIDED:
             return self._drop(DropReason.NOT_GUIDED, wall_s)
         nav = self.nav()
+        depth = self.state.down_m
         if isinstance(event, PositionTarget):
-            target = resolve_position_target(event, nav)
+            target = resolve_position_target(event, nav, depth)
         else:
             target = resolve_attitude_target(event, nav)
         if isinstance(target, DropReason):
             return self._drop(target, wall_s)
         self.counters["setpoints_accepted"] += 1
-        self.guided.accept(target, nav)
+        self.guided.accept(target, nav, depth)
         if self.armed:
             # Take effect now rather than at the next control tick (the latency of a real
             # autopilot's 400 Hz loop is far below one physics step).
-            self._setpoint = self.guided.setpoint(nav, 0.0, self._guided_limits())
+            self._setpoint = self.guided.setpoint(nav, 0.0, self._guided_limits(), depth)
         return []
 
     def _drop(self, reason: DropReason, wall_s: float) -> list[Reply]:
@@ -478,6 +511,7 @@ class VehicleCore:
         self.mode = mode
         # Until the next control tick decides otherwise: no mode carries its thrust over.
         self._setpoint = NO_THRUST
+        self._hold_depth_m = None
         if previous is SubMode.AUTO:
             self._pause_auto()
         if mode is SubMode.GUIDED:
@@ -492,6 +526,7 @@ class VehicleCore:
             return
         self.armed = True
         self.counters["arms"] += 1
+        self._hold_depth_m = None
         if self.mode is SubMode.AUTO:
             self._engage_auto()
 
@@ -656,7 +691,13 @@ class VehicleCore:
         start = max(self.mission_seq, self._plan[0].seq)
         start = next(wp.seq for wp in self._plan if wp.seq >= start)
         self.mission_seq = start
-        self._auto = AutoRunner(self._auto_params(), self._plan, start, (nav.north_m, nav.east_m))
+        self._auto = AutoRunner(
+            self._auto_params(),
+            self._plan,
+            start,
+            (nav.north_m, nav.east_m),
+            vehicle_depth_m=self.state.down_m,
+        )
         self.mission_state = MissionState.ACTIVE
         self._publish_path(self._auto.path_ne_m)
         self.counters["auto_starts"] += 1
@@ -729,15 +770,15 @@ class VehicleCore:
             t_s=self.t_s,
             north_m=est.north_m,
             east_m=est.east_m,
-            down_m=0.0,
+            down_m=s.down_m,
             lat_deg=lat,
             lon_deg=lon,
-            alt_m=0.0,
+            alt_m=0.0 - s.down_m,  # origin (the surface) at altitude 0
             yaw_rad=est.yaw_rad,
             yaw_rate_rad_s=est.yaw_rate_rad_s,
             vel_north_m_s=est.vel_north_m_s,
             vel_east_m_s=est.vel_east_m_s,
-            vel_down_m_s=0.0,
+            vel_down_m_s=s.w_m_s,
             water_speed_m_s=math.hypot(s.u_r_m_s, s.v_r_m_s),
             throttle_fraction=self.tau_x_n / sc.vehicle.tau_x_max_n,
             mode=self.mode,
@@ -764,6 +805,10 @@ class VehicleCore:
             "mission": dict(self.mission.counters),
             "setpoints_dropped": {r.name.lower(): n for r, n in self.drops.items()},
         }
+
+
+#: Modes that hold the depth they were entered at (ArduSub with the throttle stick centred).
+_DEPTH_HOLD_MODES: Final = frozenset({SubMode.ALT_HOLD, SubMode.POSHOLD, SubMode.CIRCLE})
 
 
 def _finite(*values: float) -> bool:

@@ -13,8 +13,16 @@ import math
 from dataclasses import dataclass
 
 from companion.core.angles import ssa
-from sim_bridge.autopilot import AutopilotGains, inner_loops
-from sim_bridge.vehicle import VehicleParams, VehicleState, derivatives
+from companion.core.depth import DEFAULT_SPEED_DOWN_M_S, DEFAULT_SPEED_UP_M_S
+from sim_bridge.autopilot import AutopilotGains, heave_tau, inner_loops
+from sim_bridge.vehicle import (
+    VehicleParams,
+    VehicleState,
+    derivatives,
+    heave_accel,
+    heave_rk4_step,
+    surface_limit,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -24,12 +32,21 @@ class Setpoint:
     The underactuated vehicle reads it as: surge target = body-x component of the
     commanded ground velocity at the current heading, heading target = yaw
     (MAVLINK.md "Setpoints"). `thrust = False` means no thrust at all.
+
+    Depth (docs/depth.md): with `heave` the autopilot's depth loop holds `depth_m` (m, down)
+    with the feed-forward `vel_down_m_s` (m/s, down) at vertical speeds up to `speed_up_m_s`
+    / `speed_down_m_s`; without it the vertical thrusters are idle (the vehicle floats up).
     """
 
     vel_north_m_s: float = 0.0
     vel_east_m_s: float = 0.0
     yaw_rad: float = 0.0
     thrust: bool = True
+    heave: bool = False
+    depth_m: float = 0.0
+    vel_down_m_s: float = 0.0
+    speed_up_m_s: float = DEFAULT_SPEED_UP_M_S
+    speed_down_m_s: float = DEFAULT_SPEED_DOWN_M_S
 
     def surge_at(self, yaw_rad: float) -> float:
         return self.vel_north_m_s * math.cos(yaw_rad) + self.vel_east_m_s * math.sin(yaw_rad)
@@ -49,7 +66,10 @@ def plant_step(
 ) -> tuple[VehicleState, float, float]:
     """Advance the vehicle and its inner loops by dt_s with RK4.
 
-    Returns the new state and (tau_X, tau_N) at the step's start, for logging.
+    Returns the new state and (tau_X, tau_N) at the step's start, for logging. The heave is
+    decoupled (docs/depth.md) and integrated by its own RK4 over the same step; at rest at
+    the surface with nothing pushing it down it is not integrated at all (the horizontal
+    step costs what it did in 3 DOF).
     """
     cn = current_north_m_s
     ce = current_east_m_s
@@ -76,7 +96,38 @@ def plant_step(
     k3 = stage(y0 + hh * k2[2], u0 + hh * k2[3], v0 + hh * k2[4], r0 + hh * k2[5])[0]
     k4 = stage(y0 + h * k3[2], u0 + h * k3[3], v0 + h * k3[4], r0 + h * k3[5])[0]
     w = h / 6.0
+    z0 = s.down_m
+    wz0 = s.w_m_s
+    if sp.heave:
+        depth_t = sp.depth_m
+        ff = sp.vel_down_m_s
+        up = sp.speed_up_m_s
+        dn = sp.speed_down_m_s
+        if z0 <= 0.0 and wz0 <= 0.0 and depth_t <= 0.0 and ff <= 0.0:
+            z1 = wz1 = 0.0  # held at the surface: w_ref <= 0, the loop does not push down
+        else:
+            t1 = heave_tau(vp, g, z0, wz0, depth_t, ff, up, dn)
+            a1 = heave_accel(vp, wz0, t1)
+            z2 = z0 + hh * wz0
+            wz2 = wz0 + hh * a1
+            a2 = heave_accel(vp, wz2, heave_tau(vp, g, z2, wz2, depth_t, ff, up, dn))
+            z3 = z0 + hh * wz2
+            wz3 = wz0 + hh * a2
+            a3 = heave_accel(vp, wz3, heave_tau(vp, g, z3, wz3, depth_t, ff, up, dn))
+            z4 = z0 + h * wz3
+            wz4 = wz0 + h * a3
+            a4 = heave_accel(vp, wz4, heave_tau(vp, g, z4, wz4, depth_t, ff, up, dn))
+            z1, wz1 = surface_limit(
+                z0 + w * (wz0 + 2.0 * wz2 + 2.0 * wz3 + wz4),
+                wz0 + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+            )
+    elif z0 <= 0.0 and wz0 <= 0.0:
+        z1 = wz1 = 0.0  # floating at the surface
+    else:
+        z1, wz1 = heave_rk4_step(vp, z0, wz0, 0.0, h)
     new = VehicleState(
+        down_m=z1,
+        w_m_s=wz1,
         north_m=n0 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
         east_m=e0 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
         yaw_rad=ssa(y0 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])),

@@ -6,10 +6,11 @@
 | vehicle | string | built-in vehicle (`girona500`) or a vehicle YAML, relative to the file |
 | vehicle_params | mapping | overrides of single vehicle values (`m11`, `n_rr`, ...) |
 | origin | {lat_deg, lon_deg} | EKF origin of local NED |
-| initial | {north_m, east_m, yaw_deg} | start, at rest in the water |
+| initial | {north_m, east_m, down_m, yaw_deg} | start, at rest in the water (down_m >= 0) |
 | current | {speed_m_s, direction_deg, variation?} | towards, clockwise from north |
-| waypoints_ned_m | [[north, east], ...] | the mission, or: |
-| mission | string | a QGC WPL 110 / `.plan` file, relative to the scenario |
+| waypoints_ned_m | [[north, east], ...] or [[north, east, down], ...] | the mission, or: |
+| mission | string | a QGC WPL 110 / `.plan` file, relative to the scenario (depths from |
+| | | the items' altitudes, docs/depth.md) |
 | guidance | mapping | `companion.core.guidance.GuidanceParams` fields |
 | limits | {tau_x_n, tau_n_nm} | input saturation |
 | autopilot | mapping | `sim_bridge.autopilot.AutopilotGains` fields |
@@ -53,7 +54,12 @@ class OriginSection:
 class InitialSection:
     north_m: float = 0.0
     east_m: float = 0.0
+    down_m: float = 0.0
     yaw_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.down_m) and self.down_m >= 0.0):
+            raise ValueError(f"down_m must be >= 0 (below the surface), got {self.down_m!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,17 +143,24 @@ class VehicleFile:
     n_rr: float
     tau_x_max_n: float
     tau_n_max_nm: float
+    m_z: float = 290.0
+    z_w: float = 40.0
+    z_ww: float = 400.0
+    tau_z_max_n: float = 150.0
+    buoyancy_n: float = 10.0
     estimates: bool = False
 
 
 @dataclass(frozen=True, slots=True)
 class Waypoints:
-    """The mission in local NED, with per-waypoint acceptance radius and leg speed."""
+    """The mission in local NED, with per-waypoint acceptance radius, leg speed and depth
+    (`depths_m` empty: no depths, the depth at engagement is held)."""
 
     points_ne_m: tuple[tuple[float, float], ...]
     acceptance_radii_m: tuple[float | None, ...]
     speeds_m_s: tuple[float | None, ...]
     warnings: tuple[str, ...] = ()
+    depths_m: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -183,6 +196,7 @@ class Scenario:
             waypoints_ne_m=self.waypoints.points_ne_m,
             acceptance_radii_m=self.waypoints.acceptance_radii_m,
             speeds_m_s=self.waypoints.speeds_m_s,
+            depths_m=self.waypoints.depths_m,
             initial=self.initial,
             duration_s=self.duration_s,
             step_s=self.sim.step_s,
@@ -227,26 +241,37 @@ def _waypoints_from_list(value: Any, source: str) -> Waypoints:
     if not isinstance(value, list) or not value:
         raise ConfigError(f"{source}: waypoints_ned_m: expected a non-empty list of [north, east]")
     points = []
+    depths = []
+    width = len(value[0]) if isinstance(value[0], (list, tuple)) else 0
     for i, wp in enumerate(value):
         ok = (
             isinstance(wp, (list, tuple))
-            and len(wp) == 2
+            and len(wp) == width
+            and width in (2, 3)
             and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in wp)
             and all(math.isfinite(c) for c in wp)
         )
         if not ok:
             raise ConfigError(
-                f"{source}: waypoints_ned_m[{i}]: expected [north_m, east_m] numbers, got {wp!r}"
+                f"{source}: waypoints_ned_m[{i}]: expected [north_m, east_m] or "
+                f"[north_m, east_m, down_m] numbers, the same for every waypoint, got {wp!r}"
             )
         points.append((float(wp[0]), float(wp[1])))
+        if width == 3:
+            if wp[2] < 0:
+                raise ConfigError(
+                    f"{source}: waypoints_ned_m[{i}]: down_m must be >= 0 (below the "
+                    f"surface), got {wp[2]!r}"
+                )
+            depths.append(float(wp[2]))
     n = len(points)
-    return Waypoints(tuple(points), (None,) * n, (None,) * n)
+    return Waypoints(tuple(points), (None,) * n, (None,) * n, depths_m=tuple(depths))
 
 
 def _waypoints_from_mission(
     spec: Any, base_dir: Path, origin: OriginSection, source: str
 ) -> Waypoints:
-    from companion.missionfile import read_mission, waypoints_ned_from_mission
+    from companion.missionfile import read_mission, waypoint_depths, waypoints_ned_from_mission
 
     if not isinstance(spec, str) or not spec:
         raise ConfigError(f"{source}: mission: expected a file path")
@@ -254,6 +279,7 @@ def _waypoints_from_mission(
     try:
         mission = read_mission(path)
         legs, warnings = waypoints_ned_from_mission(mission, origin.lat_deg, origin.lon_deg)
+        depths, depth_warnings = waypoint_depths(mission)
     except MissionError as exc:
         raise ConfigError(f"{source}: mission: {exc}") from None
     if not legs:
@@ -262,7 +288,8 @@ def _waypoints_from_mission(
         points_ne_m=tuple((n, e) for n, e, _, _ in legs),
         acceptance_radii_m=tuple(r for _, _, r, _ in legs),
         speeds_m_s=tuple(s for _, _, _, s in legs),
-        warnings=tuple(warnings),
+        warnings=(*warnings, *depth_warnings),
+        depths_m=depths or (),
     )
 
 
@@ -353,7 +380,10 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
         origin_lat_deg=origin.lat_deg,
         origin_lon_deg=origin.lon_deg,
         initial=VehicleState(
-            north_m=initial.north_m, east_m=initial.east_m, yaw_rad=math.radians(initial.yaw_deg)
+            north_m=initial.north_m,
+            east_m=initial.east_m,
+            yaw_rad=math.radians(initial.yaw_deg),
+            down_m=initial.down_m,
         ),
         current=current.model(),
         waypoints=waypoints,

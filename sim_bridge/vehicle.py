@@ -1,4 +1,5 @@
-"""3-DOF horizontal vehicle dynamics in an irrotational current (MODEL.md §2).
+"""4-DOF vehicle dynamics in an irrotational current: the horizontal 3-DOF of MODEL.md §2
+and a decoupled heave (docs/depth.md).
 
 References
 ----------
@@ -16,8 +17,16 @@ State (`VehicleState`):
 | yaw_rad | rad | from north, clockwise | heading psi, wrapped to (-pi, pi] |
 | u_r_m_s, v_r_m_s | m/s | body | velocity through the water |
 | r_rad_s | rad/s | body | yaw rate |
+| down_m | m | local NED | depth below the surface, >= 0 (the surface is a hard limit) |
+| w_m_s | m/s | NED, down | heave velocity (no vertical current: over ground = through water) |
 
-Inputs: tau_X (N, surge force) and tau_N (N·m, yaw moment), saturated by `VehicleParams`.
+Inputs: tau_X (N, surge force), tau_N (N·m, yaw moment) and tau_Z (N, vertical thrust,
+positive down), saturated by `VehicleParams`.
+
+Heave (docs/depth.md): decoupled from the horizontal motion, as is usual for the Girona 500
+(it keeps roll and pitch near zero by its metacentric height and has dedicated vertical
+thrusters), m_z w' = tau_Z - B - (z_w + z_ww |w|) w, with B the net buoyancy (upward, > 0
+for a slightly positive vehicle).
 """
 
 from __future__ import annotations
@@ -44,6 +53,12 @@ class VehicleParams:
     | n_r, n_rr | N·m·s, N·m·s² | yaw damping d33 = n_r + n_rr |r| |
     | tau_x_max_n | N | surge force limit |
     | tau_n_max_nm | N·m | yaw moment limit |
+    | m_z | kg | heave mass m - Z_w' (incl. added mass) |
+    | z_w, z_ww | N·s/m, kg/m | heave damping d_z = z_w + z_ww |w| |
+    | tau_z_max_n | N | vertical thrust limit (both ways) |
+    | buoyancy_n | N | net buoyancy B - W, upward (>= 0: the vehicle floats when idle) |
+
+    The heave fields default to the Girona 500 estimates (sim_bridge/vehicles/girona500.yaml).
     """
 
     m11: float
@@ -58,16 +73,26 @@ class VehicleParams:
     n_rr: float
     tau_x_max_n: float
     tau_n_max_nm: float
+    m_z: float = 290.0
+    z_w: float = 40.0
+    z_ww: float = 400.0
+    tau_z_max_n: float = 150.0
+    buoyancy_n: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("m11", "m22", "m33", "tau_x_max_n", "tau_n_max_nm"):
+        for name in ("m11", "m22", "m33", "tau_x_max_n", "tau_n_max_nm", "m_z", "tau_z_max_n"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        for name in ("x_u", "x_uu", "y_v", "y_vv", "n_r", "n_rr"):
+        for name in ("x_u", "x_uu", "y_v", "y_vv", "n_r", "n_rr", "z_w", "z_ww", "buoyancy_n"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if self.buoyancy_n >= self.tau_z_max_n:
+            raise ValueError(
+                f"buoyancy_n={self.buoyancy_n!r} must be below tau_z_max_n={self.tau_z_max_n!r} "
+                "(the vertical thrusters could not hold any depth)"
+            )
         if not math.isfinite(self.m23) or self.det_sway_yaw <= 0.0:
             raise ValueError(
                 f"m23={self.m23!r} makes the sway-yaw mass matrix singular or indefinite "
@@ -90,6 +115,8 @@ class VehicleState:
     u_r_m_s: float = 0.0
     v_r_m_s: float = 0.0
     r_rad_s: float = 0.0
+    down_m: float = 0.0
+    w_m_s: float = 0.0
 
 
 def saturate(value: float, limit: float) -> float:
@@ -133,6 +160,37 @@ def derivatives(
     return north_dot, east_dot, r, u_r_dot, v_r_dot, r_dot
 
 
+def heave_accel(p: VehicleParams, w_m_s: float, tau_z_n: float) -> float:
+    """w' = (tau_Z - B - (z_w + z_ww |w|) w) / m_z (down positive, docs/depth.md)."""
+    return (tau_z_n - p.buoyancy_n - (p.z_w + p.z_ww * abs(w_m_s)) * w_m_s) / p.m_z
+
+
+def surface_limit(down_m: float, w_m_s: float) -> tuple[float, float]:
+    """The surface as a hard limit: depth >= 0 and, at the surface, no upward velocity."""
+    if down_m <= 0.0:
+        return 0.0, (w_m_s if w_m_s > 0.0 else 0.0)
+    return down_m, w_m_s
+
+
+def heave_rk4_step(
+    p: VehicleParams, down_m: float, w_m_s: float, tau_z_n: float, dt_s: float
+) -> tuple[float, float]:
+    """One RK4 step of the open-loop heave with the thrust held (saturated here), then the
+    surface limit."""
+    tz = saturate(tau_z_n, p.tau_z_max_n)
+    h = dt_s
+    k1 = heave_accel(p, w_m_s, tz)
+    w2 = w_m_s + 0.5 * h * k1
+    k2 = heave_accel(p, w2, tz)
+    w3 = w_m_s + 0.5 * h * k2
+    k3 = heave_accel(p, w3, tz)
+    w4 = w_m_s + h * k3
+    k4 = heave_accel(p, w4, tz)
+    down = down_m + h / 6.0 * (w_m_s + 2.0 * w2 + 2.0 * w3 + w4)
+    w = w_m_s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return surface_limit(down, w)
+
+
 def rk4_step(
     p: VehicleParams,
     s: VehicleState,
@@ -141,8 +199,10 @@ def rk4_step(
     current_north_m_s: float,
     current_east_m_s: float,
     dt_s: float,
+    tau_z_n: float = 0.0,
 ) -> VehicleState:
-    """One classical RK4 step of `derivatives`, inputs and current held over the step.
+    """One classical RK4 step of `derivatives` (and of the decoupled heave), inputs and
+    current held over the step.
 
     The inputs are saturated here, so no caller can exceed the limits.
     """
@@ -164,7 +224,10 @@ def rk4_step(
         p, y0 + h * k3[2], u0 + h * k3[3], v0 + h * k3[4], r0 + h * k3[5], tx, tn, cn, ce
     )
     w = h / 6.0
+    down, w_z = heave_rk4_step(p, s.down_m, s.w_m_s, tau_z_n, dt_s)
     return VehicleState(
+        down_m=down,
+        w_m_s=w_z,
         north_m=n0 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
         east_m=e0 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
         yaw_rad=ssa(y0 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])),

@@ -596,6 +596,7 @@ def test_default_rates_are_ardusubs() -> None:
     assert counts == {
         Msg.HEARTBEAT: 10,
         Msg.SYS_STATUS: 20,
+        Msg.SCALED_PRESSURE2: 20,  # RAW_SENSORS at 2 Hz: the depth sensor
         Msg.MISSION_CURRENT: 20,
         Msg.GLOBAL_POSITION_INT: 30,
         Msg.LOCAL_POSITION_NED: 30,
