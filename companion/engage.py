@@ -19,6 +19,11 @@ resuming (after a takeover, an autopilot restart, or a new mission while engaged
 is re-planned from wherever the vehicle is to the waypoint it was heading for, then the rest
 of the mission: SELOS's large-offset approach is made for exactly this. A new mission with
 the same waypoints (re-uploaded, or seen again after a restart) keeps the progress.
+
+Depth (docs/depth.md): with waypoint depths (`MissionPlan.depths_m`), each route gets a
+depth profile (`companion.core.depth`) starting at the vehicle's depth where it engages,
+and the setpoint's vz is the depth law's; a mission without depths streams vz = 0 (the
+autopilot holds the depth it is at), as before depths existed.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import enum
 import math
 from dataclasses import dataclass
 
+from companion.core.depth import DepthOutput, DepthParams, DepthProfile, along_speed, depth_step
 from companion.core.guidance import (
     FirstLeg,
     Guidance,
@@ -38,7 +44,7 @@ from companion.core.guidance import (
 )
 from companion.errors import MissionError
 from companion.mission import MAV_CMD_NAV_WAYPOINT, Mission
-from companion.missionfile import NedWaypoint, waypoints_ned_from_mission
+from companion.missionfile import NedWaypoint, waypoint_depths, waypoints_ned_from_mission
 
 
 class Phase(enum.Enum):
@@ -75,12 +81,14 @@ class Event:
 class MissionPlan:
     """A downloaded mission as waypoints in local NED about the origin.
 
-    `seqs[i]` is the mission sequence number of `waypoints[i]` (for MISSION_SET_CURRENT).
+    `seqs[i]` is the mission sequence number of `waypoints[i]` (for MISSION_SET_CURRENT);
+    `depths_m[i]` its depth (m, down), None for a mission without depths.
     """
 
     waypoints: tuple[NedWaypoint, ...]
     seqs: tuple[int, ...]
     warnings: tuple[str, ...] = ()
+    depths_m: tuple[float, ...] | None = None
 
     @classmethod
     def from_mission(
@@ -96,9 +104,10 @@ class MissionPlan:
         # waypoints_ned_from_mission keeps NAV_WAYPOINTs in order and refuses every other
         # navigation command, so the NAV_WAYPOINT items are the waypoints, one to one.
         seqs = tuple(item.seq for item in mission.items if item.command == MAV_CMD_NAV_WAYPOINT)
-        if len(seqs) != len(waypoints):  # pragma: no cover (guards the invariant above)
-            raise MissionError("mission: waypoint count mismatch")
-        return cls(tuple(waypoints), seqs, tuple(warnings))
+        depths, depth_warnings = waypoint_depths(mission, source="mission")
+        if len(seqs) != len(waypoints) or (depths is not None and len(depths) != len(seqs)):
+            raise MissionError("mission: waypoint count mismatch")  # pragma: no cover
+        return cls(tuple(waypoints), seqs, (*warnings, *depth_warnings), depths)
 
     def __len__(self) -> int:
         return len(self.waypoints)
@@ -159,11 +168,13 @@ def plan_route(
 
 @dataclass(frozen=True, slots=True)
 class Setpoint:
-    """Velocity over ground in NED and the heading to hold (MAVLINK.md "Setpoints")."""
+    """Velocity over ground in NED and the heading to hold (MAVLINK.md "Setpoints"); the
+    vertical velocity (down positive) of the depth law."""
 
     vel_north_m_s: float
     vel_east_m_s: float
     yaw_rad: float
+    vel_down_m_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,6 +188,7 @@ class Step:
     | events | what to say (STATUSTEXT, log) |
     | route | a route planned at this sample (log `/mission/path`), else None |
     | target_seq | mission seq of a newly active target waypoint (MISSION_SET_CURRENT) |
+    | depth | the depth law's output (None when not following or no depth measured) |
     """
 
     output: GuidanceOutput | None = None
@@ -184,6 +196,7 @@ class Step:
     events: tuple[Event, ...] = ()
     route: Route | None = None
     target_seq: int | None = None
+    depth: DepthOutput | None = None
 
 
 class Follower:
@@ -207,6 +220,9 @@ class Follower:
         #: The plan set aside when the mission went away: (plan, progress, engaged).
         self._parked: tuple[MissionPlan, int, bool] | None = None
         self._hold_yaw_rad: float | None = None
+        #: The depth law's gain and the autopilot's vertical speeds (WPNAV_SPEED_UP / _DN).
+        self.depth_params = DepthParams()
+        self._profile: DepthProfile | None = None
 
     # --- inputs -------------------------------------------------------------------------------
 
@@ -289,8 +305,11 @@ class Follower:
         """Whether `--engage` should ask for GUIDED and arming now (module docstring)."""
         return not self.engaged_this_boot and self.phase in (Phase.READY, Phase.SUSPENDED)
 
-    def on_sample(self, sample: NavSample, *, guided_and_armed: bool) -> Step:
-        """One navigation sample: engage, steer, hold, or stay silent."""
+    def on_sample(
+        self, sample: NavSample, *, guided_and_armed: bool, depth_m: float | None = None
+    ) -> Step:
+        """One navigation sample (`depth_m`: the vehicle's depth, m, down): engage, steer,
+        hold, or stay silent."""
         if self.plan is None or self.phase is Phase.NO_MISSION or not guided_and_armed:
             return Step()
         events: list[Event] = []
@@ -303,7 +322,7 @@ class Follower:
                 return Step(setpoint=Setpoint(0.0, 0.0, self._hold_yaw_rad))
             return Step()
         if self._guidance is None or self.phase in (Phase.READY, Phase.SUSPENDED):
-            route = self._engage(sample, events)
+            route = self._engage(sample, events, depth_m)
         assert self._guidance is not None and self.route is not None
         out = self._guidance.update(sample)
         target_seq = None
@@ -323,21 +342,41 @@ class Follower:
                 events.append(
                     Event(Level.INFO, f"waypoint {target + 1}/{len(self.plan)} (item {target_seq})")
                 )
+        depth = self._depth(sample, out, depth_m)
         setpoint = None
         if self.phase is Phase.ENGAGED or self.end_action is EndAction.HOLD:
-            setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
+            setpoint = Setpoint(
+                out.vel_north_cmd_m_s,
+                out.vel_east_cmd_m_s,
+                out.heading_cmd_rad,
+                0.0 if depth is None else depth.vel_down_cmd_m_s,
+            )
             if not (
                 math.isfinite(setpoint.vel_north_m_s)
                 and math.isfinite(setpoint.vel_east_m_s)
                 and math.isfinite(setpoint.yaw_rad)
+                and math.isfinite(setpoint.vel_down_m_s)
             ):
                 events.append(Event(Level.ERROR, "non-finite setpoint from the guidance: not sent"))
                 setpoint = None
-        return Step(out, setpoint, tuple(events), route, target_seq)
+        return Step(out, setpoint, tuple(events), route, target_seq, depth)
+
+    def _depth(
+        self, sample: NavSample, out: GuidanceOutput, depth_m: float | None
+    ) -> DepthOutput | None:
+        """The depth law at this sample (vz 0 and no command without a depth profile)."""
+        if depth_m is None or not math.isfinite(depth_m):
+            return None
+        profile = self._profile
+        if profile is None or self.route is None:
+            return DepthOutput(depth_m, math.nan, math.nan, 0.0)
+        points = self.route.path.waypoints_ne_m
+        speed = along_speed(points, out.leg, sample.vel_north_m_s, sample.vel_east_m_s)
+        return depth_step(self.depth_params, profile, out.leg, out.along_track_m, speed, depth_m)
 
     # --- internals ----------------------------------------------------------------------------
 
-    def _engage(self, sample: NavSample, events: list[Event]) -> Route:
+    def _engage(self, sample: NavSample, events: list[Event], depth_m: float | None) -> Route:
         """Plan the route from the vehicle's position and start steering along it."""
         assert self.plan is not None
         first = not self._ever_engaged_plan
@@ -350,6 +389,14 @@ class Follower:
         )
         self.route = route
         self._guidance = Guidance(self.params, route.path)
+        self._profile = None
+        depths = self.plan.depths_m
+        if depths is not None:
+            start = max(depth_m, 0.0) if depth_m is not None and math.isfinite(depth_m) else 0.0
+            self._profile = DepthProfile.along(
+                route.path.waypoints_ne_m,
+                tuple(start if i is None else depths[i] for i in route.wp_index),
+            )
         self.phase = Phase.ENGAGED
         self.engaged_this_boot = True
         self._ever_engaged_plan = True

@@ -21,7 +21,8 @@ Decoded telemetry:
 
 Setpoint sent (MAVLINK.md "Setpoints", measured on ArduSub SITL): SET_POSITION_TARGET_LOCAL_NED,
 frame LOCAL_NED (1), type_mask 2503 = position, acceleration and yaw_rate ignored: velocity
-(vx, vy over ground, NED, vz = 0) plus yaw (absolute heading, rad).
+(vx, vy over ground, vz: the depth law's, NED, down positive) plus yaw (absolute heading,
+rad). Parameters: `param_request_read_message` / `decode_param_value` (WPNAV_SPEED_UP / _DN).
 
 pymavlink 2.4.50 predates the `mission_id` / `opaque_id` extension fields (MISSION_CURRENT,
 MISSION_COUNT, MISSION_ACK); they are read from the frame's payload bytes here
@@ -355,13 +356,17 @@ def setpoint_message(
     vel_north_m_s: float,
     vel_east_m_s: float,
     yaw_rad: float,
+    vel_down_m_s: float = 0.0,
 ) -> Any:
     """Velocity + yaw in LOCAL_NED, type_mask 2503 (module docstring).
 
     Raises ValueError for a non-finite value: a NaN setpoint is never sent.
     """
     if not (
-        math.isfinite(vel_north_m_s) and math.isfinite(vel_east_m_s) and math.isfinite(yaw_rad)
+        math.isfinite(vel_north_m_s)
+        and math.isfinite(vel_east_m_s)
+        and math.isfinite(yaw_rad)
+        and math.isfinite(vel_down_m_s)
     ):
         raise ValueError(
             f"refusing a non-finite setpoint ({vel_north_m_s!r}, {vel_east_m_s!r}, {yaw_rad!r})"
@@ -377,13 +382,31 @@ def setpoint_message(
         z=0.0,
         vx=vel_north_m_s,
         vy=vel_east_m_s,
-        vz=0.0,
+        vz=vel_down_m_s,
         afx=0.0,
         afy=0.0,
         afz=0.0,
         yaw=math.remainder(yaw_rad, math.tau),
         yaw_rate=0.0,
     )
+
+
+def param_request_read_message(target_system: int, target_component: int, name: str) -> Any:
+    """PARAM_REQUEST_READ of parameter `name` (by name: param_index -1)."""
+    return mavlink.MAVLink_param_request_read_message(
+        target_system, target_component, name.encode("ascii"), -1
+    )
+
+
+def decode_param_value(msg: Any) -> tuple[str, float]:
+    """PARAM_VALUE -> (name, value as a float)."""
+    name = msg.param_id
+    if isinstance(name, bytes):
+        name = name.decode("ascii", errors="replace")
+    value = float(msg.param_value)
+    if not math.isfinite(value):
+        raise PeerMessageError(f"PARAM_VALUE {name}: non-finite value")
+    return str(name).rstrip("\x00"), value
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,6 +11,8 @@ companion runs are measured alike.
 | xte_rms_m, xte_max_m | RMS / max distance to the polyline (zeroth waypoint first), over the run |
 | energy_kj | integral of abs(tau_X u_r) + abs(tau_N r) (None without /sim/state) |
 | saturation_fraction | share of time either input is at its limit (None without limits) |
+| depth_rms_m, depth_max_m | RMS / max of depth - depth command (`/guidance/state`), over the |
+| | run; None when the mission has no depths (docs/depth.md) |
 | law, sideslip | what was run |
 
 "The run" is engagement (the first guidance sample) to completion, or to the last sample
@@ -118,7 +120,17 @@ def compute_metrics(
         "saturation_fraction": None,
         "law": law,
         "sideslip": sideslip,
+        "depth_rms_m": None,
+        "depth_max_m": None,
     }
+    tg = _column(guidance, "t_s")
+    depth_error = _column(guidance, "depth_error_m")
+    in_run = (tg >= t_engage - 1e-9) & (tg <= t_end + 1e-9) & np.isfinite(depth_error)
+    if in_run.any():
+        e = depth_error[in_run]
+        w = _trapezoid_weights(tg[in_run])
+        metrics["depth_rms_m"] = float(math.sqrt(float(np.sum(w * e * e) / np.sum(w))))
+        metrics["depth_max_m"] = float(np.max(np.abs(e)))
     if sim_states:
         tw = t[window]
         tau_x = _column(sim_states, "tau_x_n")[window]

@@ -20,8 +20,9 @@ planned when it was first engaged.
 
 Figures (PNG, matplotlib): `track.png` (track against path), `cross_track.png`,
 `heading.png` (heading against heading and course commands), `speeds.png` (ground speed,
-surge and sway against the surge command), `inputs.png` (tau_X, tau_N: only with
-`/sim/state`). `metrics.json` holds the metrics.
+surge and sway against the surge command), `depth.png` (depth against the depth command:
+only for a mission with depths), `inputs.png` (tau_X, tau_N: only with `/sim/state`).
+`metrics.json` holds the metrics.
 """
 
 from __future__ import annotations
@@ -285,6 +286,28 @@ def write_figures(data: RunData, out: Path) -> list[Path]:
         ax.set_title("Speeds")
         save(fig, "speeds.png")
 
+    depth_cmd = _column(g, "depth_cmd_m") if len(g) else np.zeros(0)
+    if np.isfinite(depth_cmd).any():
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        if data.sim_states:
+            ax.plot(
+                _column(data.sim_states, "t_s"),
+                _column(data.sim_states, "down_m"),
+                "C0",
+                lw=1.0,
+                label="depth (ground truth)",
+            )
+        else:
+            ax.plot(tg, _column(g, "depth_m"), "C0", lw=1.0, label="depth (measured)")
+        ax.plot(tg, depth_cmd, "C1--", lw=1.0, label="depth command")
+        ax.invert_yaxis()
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("depth [m]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        ax.set_title("Depth against command")
+        save(fig, "depth.png")
+
     if data.sim_states:
         s = data.sim_states
         ts = _column(s, "t_s")
@@ -340,6 +363,14 @@ def format_metrics(m: JsonDict) -> str:
         f"  xte rms / max  {num(m.get('xte_rms_m'), '.3f', ' m')}"
         f" / {num(m.get('xte_max_m'), '.3f', ' m')}",
         f"  energy         {num(m.get('energy_kj'), '.2f', ' kJ')}",
+        *(
+            [
+                f"  depth rms/max  {num(m.get('depth_rms_m'), '.3f', ' m')}"
+                f" / {num(m.get('depth_max_m'), '.3f', ' m')}"
+            ]
+            if m.get("depth_rms_m") is not None
+            else []
+        ),
         f"  saturation     {num(None if sat is None else 100 * sat, '.1f', ' % of the time')}",
     ]
     return "\n".join(lines)

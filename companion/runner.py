@@ -43,6 +43,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Final
 
 from companion.companion_config import CompanionConfig, EndMode
+from companion.core.depth import DepthOutput
 from companion.core.guidance import GuidanceOutput, NavSample
 from companion.engage import EndAction, Event, Follower, Level, MissionPlan, Phase, Route
 from companion.errors import LinkError, MissionError
@@ -71,9 +72,11 @@ from companion.link import (
     decode_local_position,
     decode_mission_current,
     decode_origin,
+    decode_param_value,
     heartbeat_message,
     mission_set_current_message,
     mode_name,
+    param_request_read_message,
     request_message,
     set_message_interval,
     set_mode,
@@ -117,6 +120,11 @@ DOWNLOAD_RETRY_MAX_S: Final = 2.0
 RATE_CHECK_S: Final = 2.0
 #: Same message from the same cause at most this often on stderr / STATUSTEXT (s, wall).
 REPEAT_S: Final = 5.0
+#: The autopilot's vertical speed limits (cm/s) the depth law keeps to (docs/depth.md).
+VERTICAL_SPEED_PARAMS: Final = {
+    "WPNAV_SPEED_UP": "speed_up_m_s",
+    "WPNAV_SPEED_DN": "speed_down_m_s",
+}
 #: Wall interval of the progress report (s).
 PROGRESS_S: Final = 0.25
 NS_PER_S: Final = 1_000_000_000
@@ -172,6 +180,7 @@ COMPANION_TOPICS: Final[dict[str, tuple[str, dict[str, Any]]]] = {
                 "vel_north_m_s": ("number", "commanded ground velocity north [m/s]"),
                 "vel_east_m_s": ("number", "commanded ground velocity east [m/s]"),
                 "yaw_rad": ("number", "commanded heading [rad]"),
+                "vel_down_m_s": ("number", "commanded vertical velocity, down positive [m/s]"),
                 "latency_ms": ("number", "receipt of the sample to send of the setpoint [ms]"),
             },
         ),
@@ -366,6 +375,8 @@ class Runner:
                 self._on_origin(decode_origin(msg), now)
             elif kind == "COMMAND_ACK":
                 self._on_command_ack(msg)
+            elif kind == "PARAM_VALUE":
+                self._on_param_value(*decode_param_value(msg))
             elif kind.startswith("MISSION_") and self.download is not None:
                 self._send_all(self.download.handle(msg, now))
                 if self.download.done:
@@ -490,6 +501,10 @@ class Runner:
             )
         )
         self._request_origin(now)
+        ap = self.autopilot
+        assert ap is not None
+        for name in VERTICAL_SPEED_PARAMS:
+            self.link.send(param_request_read_message(ap.system_id, ap.component_id, name))
         self._next_rate_check_s = now + RATE_CHECK_S
         self._samples_since_check = 0
         self._t_at_check_s = None
@@ -555,6 +570,19 @@ class Runner:
                     self.commands.submit(set_message_interval(msg_id, wanted, label), now)
                 )
 
+    def _on_param_value(self, name: str, value: float) -> None:
+        """WPNAV_SPEED_UP / WPNAV_SPEED_DN (cm/s): the depth law's vertical speed limits."""
+        field_name = VERTICAL_SPEED_PARAMS.get(name)
+        if field_name is None:
+            return
+        if not value > 0.0:
+            self._say(Level.WARNING, f"ignored {name} = {value:g}: not a speed", key=name)
+            return
+        params = self.follower.depth_params
+        if getattr(params, field_name) != value / 100.0:
+            self.follower.depth_params = replace(params, **{field_name: value / 100.0})
+            self._say(Level.INFO, f"{name} {value:g} cm/s: vertical speed limit", send=False)
+
     # --- telemetry --------------------------------------------------------------------------------
 
     def _vehicle_time(self, time_boot_ms: int, now: float) -> float:
@@ -615,7 +643,9 @@ class Runner:
         )
         ap = self.autopilot
         assert ap is not None
-        step = self.follower.on_sample(sample, guided_and_armed=ap.guided_and_armed)
+        step = self.follower.on_sample(
+            sample, guided_and_armed=ap.guided_and_armed, depth_m=pos.down_m
+        )
         latency_ms = None
         if step.setpoint is not None:
             sp = step.setpoint
@@ -627,6 +657,7 @@ class Runner:
                     vel_north_m_s=sp.vel_north_m_s,
                     vel_east_m_s=sp.vel_east_m_s,
                     yaw_rad=sp.yaw_rad,
+                    vel_down_m_s=sp.vel_down_m_s,
                 )
             )
             latency_s = time.perf_counter() - t_rx
@@ -639,7 +670,9 @@ class Runner:
             )
         if step.output is not None:
             self._last_output = step.output
-        self._log_sample(t_s, pos.time_boot_ms, pos.down_m, sample, step.output, step.route)
+        self._log_sample(
+            t_s, pos.time_boot_ms, pos.down_m, sample, step.output, step.route, step.depth
+        )
         if step.setpoint is not None and self.log is not None and latency_ms is not None:
             self.log.write(
                 "/companion/setpoint",
@@ -649,6 +682,7 @@ class Runner:
                     "vel_north_m_s": step.setpoint.vel_north_m_s,
                     "vel_east_m_s": step.setpoint.vel_east_m_s,
                     "yaw_rad": step.setpoint.yaw_rad,
+                    "vel_down_m_s": step.setpoint.vel_down_m_s,
                     "latency_ms": latency_ms,
                 },
             )
@@ -882,6 +916,7 @@ class Runner:
         sample: NavSample,
         out: GuidanceOutput | None,
         route: Route | None,
+        depth: DepthOutput | None = None,
     ) -> None:
         log = self.log
         if log is None:
@@ -927,7 +962,14 @@ class Runner:
             else:
                 log.write("/vehicle/location", ns, location_message(t_s, lat, lon, -down_m))
         if out is not None:
-            log.write("/guidance/state", ns, guidance_message(out, self.law))
+            if depth is None:
+                log.write("/guidance/state", ns, guidance_message(out, self.law))
+            else:
+                log.write(
+                    "/guidance/state",
+                    ns,
+                    guidance_message(out, self.law, depth.depth_m, depth.depth_cmd_m),
+                )
 
     def log_raw(self, frame: bytes, direction: str) -> None:
         """`Link` raw sink: every frame on `/mavlink/raw`, written by `_flush_raw` (a

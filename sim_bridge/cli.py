@@ -55,6 +55,8 @@ def _summary(name: str, m: dict[str, Any], log: str | None) -> str:
         f"  energy         {m['energy_kj']:.2f} kJ",
         f"  saturation     {100 * m['saturation_fraction']:.1f} % of the time",
     ]
+    if m.get("depth_rms_m") is not None:
+        lines.append(f"  depth rms/max  {m['depth_rms_m']:.3f} m / {m['depth_max_m']:.3f} m")
     if log is not None:
         lines.append(f"  log            {log}")
     return "\n".join(lines)

@@ -187,7 +187,7 @@ class ClosedLoopResult:
     guidance: list[GuidanceOutput]
     t_engage_s: float
     t_complete_s: float | None
-    #: the depth law's output at each guidance step (empty without waypoint depths)
+    #: the depth law's output at each guidance step (NaN command without waypoint depths)
     depth: list[DepthOutput] = field(default_factory=list)
 
 
@@ -233,7 +233,9 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
             g_state, out = guidance_step(gp, path, g_state, nav_sample(t, s, (cn, ce)))
             outputs.append(out)
             vz = 0.0
-            if profile is not None:
+            if profile is None:
+                depth_log.append(DepthOutput(s.down_m, math.nan, math.nan, 0.0))
+            else:
                 d = depth_step(
                     dp,
                     profile,

@@ -63,7 +63,10 @@ def simulate(scenario: Scenario) -> OfflineRun:
         scenario=scenario,
         result=result,
         sim_states=[trace.row(i) for i in range(len(trace))],
-        guidance=[guidance_message(g, law) for g in result.guidance],
+        guidance=[
+            guidance_message(g, law, d.depth_m, d.depth_cmd_m)
+            for g, d in zip(result.guidance, result.depth, strict=True)
+        ],
         info=run_info(scenario),
     )
 
@@ -94,11 +97,15 @@ def write_log(run: OfflineRun, path: Path) -> None:
             log.write(
                 "/vehicle/pose",
                 t_ns,
-                pose_message(msg["t_s"], msg["north_m"], msg["east_m"], 0.0, msg["yaw_rad"]),
+                pose_message(
+                    msg["t_s"], msg["north_m"], msg["east_m"], msg["down_m"], msg["yaw_rad"]
+                ),
             )
             lat, lon = geodetic_from_ned(
                 msg["north_m"], msg["east_m"], sc.origin_lat_deg, sc.origin_lon_deg
             )
-            log.write("/vehicle/location", t_ns, location_message(msg["t_s"], lat, lon, 0.0))
+            log.write(
+                "/vehicle/location", t_ns, location_message(msg["t_s"], lat, lon, -msg["down_m"])
+            )
         for msg in run.guidance:
             log.write("/guidance/state", round(msg["t_s"] * NS_PER_S), msg)

@@ -13,6 +13,7 @@ PURE = [
     ROOT / "sim_bridge" / "vehicle.py",
     ROOT / "sim_bridge" / "autopilot.py",
     ROOT / "sim_bridge" / "plant.py",
+    ROOT / "sim_bridge" / "heave.py",
     ROOT / "sim_bridge" / "current.py",
     ROOT / "sim_bridge" / "closedloop.py",
 ]

@@ -94,7 +94,8 @@ def test_the_full_loop_completes_the_paper_mission_like_offline(tmp_path, paper_
             NavSample(nav["t_s"], nav["north_m"], nav["east_m"], nav["yaw_rad"],
                       nav["vel_north_m_s"], nav["vel_east_m_s"])
         )  # fmt: skip
-        assert guidance_message(out, "selos_continuous") == logged
+        replayed = guidance_message(out, "selos_continuous", nav["down_m"])  # no depths: NaN cmd
+        assert {k: None if v != v else v for k, v in replayed.items()} == logged  # NaN is null
         assert (out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad) == (
             sent["vel_north_m_s"], sent["vel_east_m_s"], sent["yaw_rad"],
         )  # fmt: skip
