@@ -579,9 +579,10 @@ class Runner:
             self._say(Level.WARNING, f"ignored {name} = {value:g}: not a speed", key=name)
             return
         params = self.follower.depth_params
-        if getattr(params, field_name) != value / 100.0:
-            self.follower.depth_params = replace(params, **{field_name: value / 100.0})
-            self._say(Level.INFO, f"{name} {value:g} cm/s: vertical speed limit", send=False)
+        self.follower.depth_params = replace(params, **{field_name: value / 100.0})
+        self._say(
+            Level.INFO, f"{name} {value:g} cm/s: vz limit of the depth law", send=False, key=name
+        )
 
     # --- telemetry --------------------------------------------------------------------------------
 

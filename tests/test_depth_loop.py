@@ -1,0 +1,150 @@
+"""The paper mission with depths (2, 5, 5, 1, 1 m), followed by the companion.
+
+1. In process, deterministic: the companion's `Follower` against the bridge's `VehicleCore`
+   (its GUIDED reading of type_mask 2503 with vz, its depth loop), one sample and one
+   setpoint every 50 ms of vehicle time, as over MAVLink without the transport. It must
+   agree with offline `simulate` (which runs the same depth law and ArduSub's vz reading) to
+   the float-rounding of the telemetry it skips: the two loops are the same arithmetic.
+2. Over UDP (`run_demo`, two processes, --speedup 5): the mission completes with depth RMS
+   <= 0.15 m, the horizontal RMS within 10 % of the same mission without depths, and depth
+   RMS within 0.05 m of offline from the same engagement (the transport and timing effects
+   of tests/test_sitl_loop.py, which in depth are small: the depth loop is slow).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.core.guidance import GuidanceParams
+from companion.engage import Follower, MissionPlan
+from companion.mcaplog import read_log
+from companion.metrics import distances_to_polyline
+from companion.missionfile import read_mission
+from companion.report import load_runs
+from sim_bridge.demo import run_demo
+from sim_bridge.mav_types import (
+    CommandRequest,
+    MissionCount,
+    MissionItemIn,
+    MissionRequestOut,
+    MissionSetCurrent,
+    Peer,
+    PositionTarget,
+)
+from sim_bridge.mav_vehicle import VehicleCore
+from sim_bridge.offline import simulate
+from sim_bridge.scenario import load_scenario
+from sim_bridge.vehicle import VehicleState
+
+ROOT = Path(__file__).resolve().parent.parent
+DEPTHS_YAML = ROOT / "missions" / "paper_depths.yaml"
+DEPTHS_WPL = ROOT / "missions" / "paper_depths.waypoints"
+PLAIN_YAML = ROOT / "missions" / "paper.yaml"
+GCS = Peer(0, 255, 190)
+COMPANION = Peer(1, 1, 191)
+
+
+def in_process_run(scenario_path: Path, mission_path: Path) -> dict[str, float]:
+    sc = load_scenario(scenario_path)
+    mission = read_mission(mission_path)
+    v = VehicleCore(sc)
+    items = mission.all_items()
+    replies = v.handle(MissionCount(len(items), 0), GCS, 0.0)
+    while isinstance(replies[-1].body, MissionRequestOut):
+        item = items[replies[-1].body.seq]
+        replies = v.handle(MissionItemIn(item.seq, 0, item, True), GCS, 0.0)
+    v.handle(CommandRequest(176, (1, 4, 0, 0, 0, 0, 0)), GCS, 0.0)  # GUIDED
+    v.handle(CommandRequest(400, (1, 0, 0, 0, 0, 0, 0)), GCS, 0.0)  # arm
+    follower = Follower(GuidanceParams())
+    follower.set_plan(MissionPlan.from_mission(mission, sc.origin_lat_deg, sc.origin_lon_deg))
+    errors: list[float] = []
+    track: list[tuple[float, float]] = []
+    path = None
+    t_end = None
+    deepest = 0.0
+    shallowest = math.inf
+    for _ in range(4000):
+        nav = v.nav()
+        step = follower.on_sample(nav, guided_and_armed=True, depth_m=v.state.down_m)
+        if step.route is not None and path is None:
+            path = step.route.path.waypoints_ne_m
+        if step.setpoint is not None:
+            sp = step.setpoint
+            v.handle(
+                PositionTarget(
+                    1, 2503, 0.0, 0.0, 0.0, sp.vel_north_m_s, sp.vel_east_m_s, sp.vel_down_m_s,
+                    sp.yaw_rad, 0.0,
+                ),
+                COMPANION,
+                0.0,
+            )  # fmt: skip
+        if step.target_seq is not None:
+            v.handle(MissionSetCurrent(step.target_seq), COMPANION, 0.0)
+        if step.depth is not None and math.isfinite(step.depth.depth_error_m):
+            errors.append(step.depth.depth_error_m)
+        track.append((v.state.north_m, v.state.east_m))
+        if step.output is not None and step.output.finished:
+            t_end = nav.t_s
+            break
+        v.advance(5)
+        deepest = max(deepest, v.state.down_m)
+        shallowest = min(shallowest, v.state.down_m)
+    assert path is not None and t_end is not None
+    p = np.asarray(track)
+    d = distances_to_polyline(p[:, 0], p[:, 1], path)
+    return {
+        "mission_time_s": t_end,
+        "xte_rms_m": float(np.sqrt(np.mean(d * d))),
+        "depth_rms_m": float(np.sqrt(np.mean(np.square(errors)))) if errors else math.nan,
+        "deepest_m": deepest,
+        "shallowest_m": shallowest,
+    }
+
+
+def test_in_process_bridge_loop_agrees_with_offline_in_depth_and_plane() -> None:
+    bridge = in_process_run(DEPTHS_YAML, DEPTHS_WPL)
+    offline = simulate(load_scenario(DEPTHS_YAML)).metrics()
+    plain = simulate(load_scenario(PLAIN_YAML)).metrics()
+    assert bridge["mission_time_s"] == pytest.approx(offline["mission_time_s"], abs=0.051)
+    assert bridge["depth_rms_m"] == pytest.approx(offline["depth_rms_m"], abs=0.002)
+    assert bridge["xte_rms_m"] == pytest.approx(offline["xte_rms_m"], abs=0.002)
+    assert bridge["depth_rms_m"] <= 0.15
+    # the heave is decoupled: with or without depths the plane is the same (to the 1e-7
+    # degree rounding of the mission file's waypoints, under 1 cm)
+    assert offline["xte_rms_m"] == pytest.approx(plain["xte_rms_m"], abs=1e-3)
+    assert offline["mission_time_s"] == pytest.approx(plain["mission_time_s"], abs=0.051)
+    assert bridge["shallowest_m"] >= 0.0 and bridge["deepest_m"] < 5.3
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_over_udp_the_companion_follows_the_depths(tmp_path: Path) -> None:
+    result = run_demo(
+        tmp_path, scenario=DEPTHS_YAML, mission=DEPTHS_WPL, speedup=5.0, timeout_s=60.0,
+        figures=False,
+    )  # fmt: skip
+    sitl = result.metrics
+    assert sitl is not None, result.problem
+    assert sitl["completed"]
+    assert sitl["depth_rms_m"] is not None and sitl["depth_rms_m"] <= 0.15
+    # the companion read the autopilot's vertical speed limits (the bridge's defaults)
+    events = [m["text"] for _, m in read_log(tmp_path / "companion.mcap").topic("/companion/event")]
+    assert "WPNAV_SPEED_UP 250 cm/s: vz limit of the depth law" in events
+    assert "WPNAV_SPEED_DN 150 cm/s: vz limit of the depth law" in events
+    # offline from the same engagement (the vehicle drifts at the surface until engaged)
+    data = load_runs([tmp_path / "companion.mcap", tmp_path / "bridge.mcap"])
+    t_engage = data.guidance[0]["t_s"]
+    truth = min(data.sim_states, key=lambda s: abs(s["t_s"] - t_engage))
+    assert truth["down_m"] == 0.0 and min(s["down_m"] for s in data.sim_states) >= 0.0
+    start = VehicleState(truth["north_m"], truth["east_m"], truth["yaw_rad"])
+    with_depths = simulate(dataclasses.replace(load_scenario(DEPTHS_YAML), initial=start))
+    without = simulate(dataclasses.replace(load_scenario(PLAIN_YAML), initial=start)).metrics()
+    offline = with_depths.metrics()
+    why = f"SITL {sitl}, offline {offline}"
+    assert sitl["depth_rms_m"] == pytest.approx(offline["depth_rms_m"], abs=0.05), why
+    assert sitl["xte_rms_m"] <= 1.10 * without["xte_rms_m"], why
