@@ -56,7 +56,12 @@ from dataclasses import dataclass
 from typing import Final
 
 from companion.core.angles import ssa
-from companion.core.depth import DepthProfile, along_speed
+from companion.core.depth import (
+    DEFAULT_SPEED_DOWN_M_S,
+    DEFAULT_SPEED_UP_M_S,
+    DepthProfile,
+    along_speed,
+)
 from companion.core.guidance import (
     FirstLeg,
     Guidance,
@@ -284,8 +289,8 @@ class GuidedLimits:
     attitude_timeout_s: float
     speed_m_s: float
     radius_m: float
-    speed_up_m_s: float = 2.5
-    speed_down_m_s: float = 1.5
+    speed_up_m_s: float = DEFAULT_SPEED_UP_M_S
+    speed_down_m_s: float = DEFAULT_SPEED_DOWN_M_S
 
 
 class GuidedController:
@@ -556,8 +561,8 @@ class AutoRunner:
     def update(
         self,
         nav: NavSample,
-        speed_up_m_s: float = 2.5,
-        speed_down_m_s: float = 1.5,
+        speed_up_m_s: float = DEFAULT_SPEED_UP_M_S,
+        speed_down_m_s: float = DEFAULT_SPEED_DOWN_M_S,
     ) -> AutoStep:
         out = self._guidance.update(nav)
         reached = self.seqs[self._leg : out.leg]

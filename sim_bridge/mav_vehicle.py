@@ -230,7 +230,7 @@ class VehicleCore:
         self.failsafe = False
         self.path_revision = 0
         self.path_ne_m: tuple[tuple[float, float], ...] = ()
-        self._guidance_log: list[GuidanceOutput] = []
+        self._guidance_log: list[tuple[GuidanceOutput, float, float]] = []
         self._hold_depth_m: float | None = None
 
     # --- time and state ------------------------------------------------------------------------
@@ -258,8 +258,9 @@ class VehicleCore:
             self.t_s, self.state, self.tau_x_n, self.tau_n_nm, self._cn, self._ce
         )
 
-    def drain_guidance(self) -> list[GuidanceOutput]:
-        """AUTO guidance outputs since the last call (kept only with `keep_guidance`)."""
+    def drain_guidance(self) -> list[tuple[GuidanceOutput, float, float]]:
+        """AUTO guidance outputs since the last call, each with the depth and the depth
+        target at that step (m; kept only with `keep_guidance`)."""
         out, self._guidance_log = self._guidance_log, []
         return out
 
@@ -349,7 +350,7 @@ class VehicleCore:
         )
         step = self._auto.update(sample, self.params.speed_up_m_s, self.params.speed_down_m_s)
         if self.options.keep_guidance:
-            self._guidance_log.append(step.output)
+            self._guidance_log.append((step.output, self.state.down_m, step.setpoint.depth_m))
         self._setpoint = step.setpoint
         replies = [Reply(None, MissionItemReached(seq)) for seq in step.reached]
         for seq in step.reached:

@@ -417,7 +417,7 @@ class Bridge:
                 log.write(
                     "/vehicle/pose",
                     t_ns,
-                    pose_message(t_s, msg["north_m"], msg["east_m"], 0.0, msg["yaw_rad"]),
+                    pose_message(t_s, msg["north_m"], msg["east_m"], msg["down_m"], msg["yaw_rad"]),
                 )
                 lat, lon = geodetic_from_ned(
                     msg["north_m"],
@@ -425,10 +425,16 @@ class Bridge:
                     origin_lat_deg=sc.origin_lat_deg,
                     origin_lon_deg=sc.origin_lon_deg,
                 )
-                log.write("/vehicle/location", t_ns, location_message(t_s, lat, lon, 0.0))
+                log.write(
+                    "/vehicle/location", t_ns, location_message(t_s, lat, lon, -msg["down_m"])
+                )
             self._samples_logged += 1
-        for out in self.vehicle.drain_guidance():
-            log.write("/guidance/state", round(out.t_s * NS_PER_S), guidance_message(out, "llos"))
+        for out, depth_m, depth_cmd_m in self.vehicle.drain_guidance():
+            log.write(
+                "/guidance/state",
+                round(out.t_s * NS_PER_S),
+                guidance_message(out, "llos", depth_m, depth_cmd_m),
+            )
 
     def _check_path(self) -> None:
         vehicle = self.vehicle
