@@ -119,6 +119,10 @@ class SimTrace:
         self.tau_n_nm.append(tau_n)
         self.current_north_m_s.append(cn)
         self.current_east_m_s.append(ce)
+
+    def append_heave(self, s: VehicleState) -> None:
+        """The heave of the record just appended (runs that leave the surface only: without
+        these columns the vehicle is at rest at the surface throughout)."""
         self.down_m.append(s.down_m)
         self.w_m_s.append(s.w_m_s)
 
@@ -136,8 +140,8 @@ class SimTrace:
                 self.u_r_m_s[i],
                 self.v_r_m_s[i],
                 self.r_rad_s[i],
-                self.down_m[i],
-                self.w_m_s[i],
+                self.down_m[i] if self.down_m else 0.0,
+                self.w_m_s[i] if self.w_m_s else 0.0,
             ),
             self.tau_x_n[i],
             self.tau_n_nm[i],
@@ -187,7 +191,8 @@ class ClosedLoopResult:
     guidance: list[GuidanceOutput]
     t_engage_s: float
     t_complete_s: float | None
-    #: the depth law's output at each guidance step (NaN command without waypoint depths)
+    #: the depth law's output at each guidance step (NaN command without waypoint depths;
+    #: empty when the vehicle stays at the surface throughout: no depths, starting at 0 m)
     depth: list[DepthOutput] = field(default_factory=list)
 
 
@@ -221,10 +226,12 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     t_complete: float | None = None
     setpoint = Setpoint(0.0, 0.0, s.yaw_rad)
     cn, ce = current.ned_at(0.0)
-    dp = cfg.depth
     profile = _depth_profile(cfg, path, s.down_m)
     depth_target = DepthTarget(s.down_m, 0.0)
     depth_log: list[DepthOutput] = []
+    # Without depths and from the surface the vehicle stays there (vz = 0 holds it): the
+    # run is the 3-DOF one, with nothing spent on the heave.
+    heave = profile is not None or s.down_m > 0.0
     for k in range(n_steps + 1):
         t = k * h
         if current.varies:
@@ -232,42 +239,30 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
         if k % every == 0:
             g_state, out = guidance_step(gp, path, g_state, nav_sample(t, s, (cn, ce)))
             outputs.append(out)
-            vz = 0.0
-            if profile is None:
-                depth_log.append(DepthOutput(s.down_m, math.nan, math.nan, 0.0))
-            else:
-                d = depth_step(
-                    dp,
-                    profile,
-                    out.leg,
-                    out.along_track_m,
-                    along_speed(path.waypoints_ne_m, out.leg, *_ground_ne(s, cn, ce)),
-                    s.down_m,
+            if heave:
+                setpoint = _guided_setpoint(
+                    cfg, path, profile, depth_target, depth_log, out, s, t, cn, ce
                 )
-                depth_log.append(d)
-                vz = d.vel_down_cmd_m_s
-            if vz != depth_target.vel_down_m_s:
-                depth_target.set_velocity(vz, t, s.down_m)
-            setpoint = Setpoint(
-                out.vel_north_cmd_m_s,
-                out.vel_east_cmd_m_s,
-                out.heading_cmd_rad,
-                heave=True,
-                depth_m=depth_target.advance(t, s.down_m),
-                vel_down_m_s=vz,
-                speed_up_m_s=dp.speed_up_m_s,
-                speed_down_m_s=dp.speed_down_m_s,
-            )
+            else:
+                setpoint = Setpoint(
+                    out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad
+                )
             if out.finished and t_complete is None:
                 t_complete = t
                 if cfg.stop_at_completion:
                     trace.append(t, s, 0.0, 0.0, cn, ce)
+                    if heave:
+                        trace.append_heave(s)
                     break
         if k == n_steps:
             trace.append(t, s, 0.0, 0.0, cn, ce)
+            if heave:
+                trace.append_heave(s)
             break
         s_next, tau_x, tau_n = plant_step(vp, gains, s, setpoint, cn, ce, h)
         trace.append(t, s, tau_x, tau_n, cn, ce)
+        if heave:
+            trace.append_heave(s)
         s = s_next
     return ClosedLoopResult(
         config=cfg,
@@ -277,6 +272,43 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
         t_engage_s=0.0,
         t_complete_s=t_complete,
         depth=depth_log,
+    )
+
+
+def _guided_setpoint(
+    cfg: ClosedLoopConfig,
+    path: Path,
+    profile: DepthProfile | None,
+    depth_target: DepthTarget,
+    depth_log: list[DepthOutput],
+    out: GuidanceOutput,
+    s: VehicleState,
+    t: float,
+    cn: float,
+    ce: float,
+) -> Setpoint:
+    """The companion's setpoint with its vz (the depth law; 0 without a profile), as the
+    autopilot's GUIDED reads it (the depth target moves with vz)."""
+    dp = cfg.depth
+    vz = 0.0
+    if profile is None:
+        depth_log.append(DepthOutput(s.down_m, math.nan, math.nan, 0.0))
+    else:
+        speed = along_speed(path.waypoints_ne_m, out.leg, *_ground_ne(s, cn, ce))
+        d = depth_step(dp, profile, out.leg, out.along_track_m, speed, s.down_m)
+        depth_log.append(d)
+        vz = d.vel_down_cmd_m_s
+    if vz != depth_target.vel_down_m_s:
+        depth_target.set_velocity(vz, t, s.down_m)
+    return Setpoint(
+        out.vel_north_cmd_m_s,
+        out.vel_east_cmd_m_s,
+        out.heading_cmd_rad,
+        heave=True,
+        depth_m=depth_target.advance(t, s.down_m),
+        vel_down_m_s=vz,
+        speed_up_m_s=dp.speed_up_m_s,
+        speed_down_m_s=dp.speed_down_m_s,
     )
 
 

@@ -66,7 +66,9 @@ def simulate(scenario: Scenario) -> OfflineRun:
         guidance=[
             guidance_message(g, law, d.depth_m, d.depth_cmd_m)
             for g, d in zip(result.guidance, result.depth, strict=True)
-        ],
+        ]
+        if result.depth
+        else [guidance_message(g, law, 0.0) for g in result.guidance],  # at the surface
         info=run_info(scenario),
     )
 

@@ -96,43 +96,38 @@ def plant_step(
     k3 = stage(y0 + hh * k2[2], u0 + hh * k2[3], v0 + hh * k2[4], r0 + hh * k2[5])[0]
     k4 = stage(y0 + h * k3[2], u0 + h * k3[3], v0 + h * k3[4], r0 + h * k3[5])[0]
     w = h / 6.0
+    north = n0 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+    east = e0 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    yaw = ssa(y0 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]))
+    u_r = u0 + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+    v_r = v0 + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+    r = r0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
     z0 = s.down_m
     wz0 = s.w_m_s
+    if z0 <= 0.0 and wz0 <= 0.0 and not (sp.heave and (sp.depth_m > 0.0 or sp.vel_down_m_s > 0.0)):
+        # At rest at the surface and nothing pushes it down (idle thrusters and the
+        # buoyancy, or a depth loop whose w_ref <= 0): it stays there, nothing to integrate.
+        return VehicleState(north, east, yaw, u_r, v_r, r), tau_x0, tau_n0
     if sp.heave:
         depth_t = sp.depth_m
         ff = sp.vel_down_m_s
         up = sp.speed_up_m_s
         dn = sp.speed_down_m_s
-        if z0 <= 0.0 and wz0 <= 0.0 and depth_t <= 0.0 and ff <= 0.0:
-            z1 = wz1 = 0.0  # held at the surface: w_ref <= 0, the loop does not push down
-        else:
-            t1 = heave_tau(vp, g, z0, wz0, depth_t, ff, up, dn)
-            a1 = heave_accel(vp, wz0, t1)
-            z2 = z0 + hh * wz0
-            wz2 = wz0 + hh * a1
-            a2 = heave_accel(vp, wz2, heave_tau(vp, g, z2, wz2, depth_t, ff, up, dn))
-            z3 = z0 + hh * wz2
-            wz3 = wz0 + hh * a2
-            a3 = heave_accel(vp, wz3, heave_tau(vp, g, z3, wz3, depth_t, ff, up, dn))
-            z4 = z0 + h * wz3
-            wz4 = wz0 + h * a3
-            a4 = heave_accel(vp, wz4, heave_tau(vp, g, z4, wz4, depth_t, ff, up, dn))
-            z1, wz1 = surface_limit(
-                z0 + w * (wz0 + 2.0 * wz2 + 2.0 * wz3 + wz4),
-                wz0 + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
-            )
-    elif z0 <= 0.0 and wz0 <= 0.0:
-        z1 = wz1 = 0.0  # floating at the surface
+        t1 = heave_tau(vp, g, z0, wz0, depth_t, ff, up, dn)
+        a1 = heave_accel(vp, wz0, t1)
+        z2 = z0 + hh * wz0
+        wz2 = wz0 + hh * a1
+        a2 = heave_accel(vp, wz2, heave_tau(vp, g, z2, wz2, depth_t, ff, up, dn))
+        z3 = z0 + hh * wz2
+        wz3 = wz0 + hh * a2
+        a3 = heave_accel(vp, wz3, heave_tau(vp, g, z3, wz3, depth_t, ff, up, dn))
+        z4 = z0 + h * wz3
+        wz4 = wz0 + h * a3
+        a4 = heave_accel(vp, wz4, heave_tau(vp, g, z4, wz4, depth_t, ff, up, dn))
+        z1, wz1 = surface_limit(
+            z0 + w * (wz0 + 2.0 * wz2 + 2.0 * wz3 + wz4),
+            wz0 + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+        )
     else:
         z1, wz1 = heave_rk4_step(vp, z0, wz0, 0.0, h)
-    new = VehicleState(
-        down_m=z1,
-        w_m_s=wz1,
-        north_m=n0 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-        east_m=e0 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-        yaw_rad=ssa(y0 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])),
-        u_r_m_s=u0 + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-        v_r_m_s=v0 + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-        r_rad_s=r0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-    )
-    return new, tau_x0, tau_n0
+    return VehicleState(north, east, yaw, u_r, v_r, r, z1, wz1), tau_x0, tau_n0
