@@ -18,6 +18,8 @@ PAPER_KEYS = {
     "xte_max_m",
     "energy_kj",
     "saturation_fraction",
+    "depth_rms_m",  # docs/depth.md: None for a mission without depths
+    "depth_max_m",
     "law",
     "sideslip",
 }
