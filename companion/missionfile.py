@@ -498,8 +498,8 @@ def mission_from_waypoints_ned(
     for index, point in enumerate(waypoints_ned_m):
         if len(point) not in (2, 3) or not all(_is_number(v) and math.isfinite(v) for v in point):
             raise MissionError(
-                f"waypoint {index}: expected [north_m, east_m] or [north_m, east_m, down_m] "
-                f"finite numbers, got {point!r}"
+                f"waypoint {index}: expected [north_m, east_m] finite numbers, got {point!r} "
+                "(or [north_m, east_m, down_m])"
             )
         point_depth_m = float(point[2]) if len(point) == 3 else depth_m
         if point_depth_m < 0.0:

@@ -154,6 +154,10 @@ class Sitl:
 
     def command(self, command: mav.Command) -> int:
         """Send a COMMAND_LONG as the ground station; the COMMAND_ACK's result."""
+        # Drain what the bridge streamed meanwhile: at 20x a socket left unread for seconds
+        # fills its receive buffer, and the kernel would drop the answer.
+        for _ in self.gcs.poll(0.0):
+            pass
         self.gcs.send(command.message(1, 1, 0))
         end = time.monotonic() + 5.0
         while time.monotonic() < end:
