@@ -31,11 +31,12 @@ class Setpoint:
 
     The underactuated vehicle reads it as: surge target = body-x component of the
     commanded ground velocity at the current heading, heading target = yaw
-    (MAVLINK.md "Setpoints"). `thrust = False` means no thrust at all.
+    (MAVLINK.md "Setpoints"). `thrust = False` means no horizontal thrust.
 
     Depth (docs/depth.md): with `heave` the autopilot's depth loop holds `depth_m` (m, down)
     with the feed-forward `vel_down_m_s` (m/s, down) at vertical speeds up to `speed_up_m_s`
     / `speed_down_m_s`; without it the vertical thrusters are idle (the vehicle floats up).
+    `NO_THRUST`: no thrust at all.
     """
 
     vel_north_m_s: float = 0.0

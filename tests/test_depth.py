@@ -404,3 +404,51 @@ def test_the_follower_streams_vz_for_a_mission_with_depths() -> None:
     step = f2.on_sample(at_rest, guided_and_armed=True, depth_m=3.0)
     assert step.setpoint is not None and step.setpoint.vel_down_m_s == 0.0  # 3 m held
     assert step.depth is not None and math.isnan(step.depth.depth_cmd_m)
+
+
+# --- the moving depth target of vz setpoints --------------------------------------------------
+
+
+def test_the_depth_target_moves_with_vz_within_its_leash_and_never_above_the_surface() -> None:
+    from sim_bridge.heave import LEASH_M, DepthTarget
+
+    target = DepthTarget(2.0, 0.0)
+    target.set_velocity(0.5, 0.0, 2.0)
+    assert target.advance(1.0, 2.4) == pytest.approx(2.5)  # 2 + 0.5 * 1 s
+    assert target.advance(5.0, 2.4) == pytest.approx(2.4 + LEASH_M)  # held within the leash
+    target.set_velocity(-1.0, 5.0, 0.2)
+    assert target.advance(9.0, 0.2) == 0.0  # up to the surface, not above it
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.tuples(st.floats(-3.0, 3.0), st.floats(0.0, 2.0), st.floats(0.0, 30.0))))
+def test_the_depth_target_is_never_above_the_surface(
+    steps: list[tuple[float, float, float]],
+) -> None:
+    from sim_bridge.heave import LEASH_M, DepthTarget
+
+    target = DepthTarget(1.0, 0.0)
+    t = 0.0
+    for vz, dt, depth in steps:
+        t += dt
+        target.set_velocity(vz, t, depth)
+        d = target.advance(t, depth)
+        assert d >= 0.0 and abs(d - depth) <= LEASH_M + 1e-9
+
+
+def test_a_resumed_route_starts_its_depth_profile_at_the_vehicle() -> None:
+    from companion.core.guidance import GuidanceParams, NavSample
+
+    plan = MissionPlan.from_mission(
+        read_mission(ROOT / "missions" / "paper_depths.waypoints"), 41.9794, 2.8214
+    )
+    f = Follower(GuidanceParams())
+    f.set_plan(plan)
+    f.on_sample(NavSample(0.0, 4.0, 5.0, 0.0, 0.0, 0.0), guided_and_armed=True, depth_m=0.0)
+    f.on_vehicle(guided_and_armed=False, mode="MANUAL", armed=True)  # pilot takes over
+    # back in GUIDED at 3.2 m, still heading for waypoint 1 (2 m): the resumed first leg
+    # runs from 3.2 m to 2 m, so at its start the command is the vehicle's own depth
+    step = f.on_sample(NavSample(9.0, 4.5, 5.0, 0.0, 0.0, 0.0), guided_and_armed=True, depth_m=3.2)
+    assert step.route is not None and step.depth is not None
+    assert step.depth.depth_cmd_m == pytest.approx(3.2)
+    assert step.setpoint is not None and step.setpoint.vel_down_m_s == pytest.approx(0.0)
