@@ -113,6 +113,11 @@ class MissionPlan:
         return len(self.waypoints)
 
 
+def _same_route(a: MissionPlan, b: MissionPlan) -> bool:
+    """The same waypoints at the same depths: progress carries over from one to the other."""
+    return a.waypoints == b.waypoints and a.depths_m == b.depths_m
+
+
 @dataclass(frozen=True, slots=True)
 class Route:
     """The path being followed and, for each of its points, the mission waypoint index
@@ -254,12 +259,12 @@ class Follower:
             self._ever_engaged_plan = False
             tail = ": setpoints stopped" if was_steering else ""
             return [Event(level, f"no mission to follow{tail}{': ' + why if why else ''}")]
-        if self.plan is not None and plan.waypoints == self.plan.waypoints:
+        if self.plan is not None and _same_route(plan, self.plan):
             self.plan = plan
             return []
         parked = self._parked
         self._parked = None
-        if self.plan is None and parked is not None and parked[0].waypoints == plan.waypoints:
+        if self.plan is None and parked is not None and _same_route(parked[0], plan):
             # The same mission back (an autopilot that restarted without it, then got it
             # again): carry on where it was, re-planned from the vehicle.
             self.plan = plan

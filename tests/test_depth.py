@@ -452,3 +452,19 @@ def test_a_resumed_route_starts_its_depth_profile_at_the_vehicle() -> None:
     assert step.route is not None and step.depth is not None
     assert step.depth.depth_cmd_m == pytest.approx(3.2)
     assert step.setpoint is not None and step.setpoint.vel_down_m_s == pytest.approx(0.0)
+
+
+def test_a_mission_whose_depths_change_is_a_new_mission() -> None:
+    from companion.core.guidance import GuidanceParams, NavSample
+
+    mission = read_mission(ROOT / "missions" / "paper_depths.waypoints")
+    plan = MissionPlan.from_mission(mission, 41.9794, 2.8214)
+    f = Follower(GuidanceParams())
+    f.set_plan(plan)
+    f.on_sample(NavSample(0.0, 4.0, 5.0, 0.0, 0.0, 0.0), guided_and_armed=True, depth_m=0.0)
+    assert f.set_plan(plan) == []  # the same mission again: nothing to say, progress kept
+    flat = MissionPlan.from_mission(
+        read_mission(ROOT / "missions" / "paper.waypoints"), 41.9794, 2.8214
+    )
+    events = f.set_plan(flat)  # same horizontal waypoints (to 1e-7 degree), no depths
+    assert events and "new mission" in events[0].text
