@@ -468,3 +468,19 @@ def test_a_mission_whose_depths_change_is_a_new_mission() -> None:
     )
     events = f.set_plan(flat)  # same horizontal waypoints (to 1e-7 degree), no depths
     assert events and "new mission" in events[0].text
+
+
+def test_position_and_velocity_moves_the_depth_until_the_timeout(paper: Scenario) -> None:
+    # z = 1 m with vz = 0.2 m/s, sent once: the target moves with vz until GUID_TIMEOUT
+    # (3 s), then holds: 1 + 0.2 * 3 = 1.6 m.
+    v = armed_in(paper, SubMode.GUIDED)
+    v.handle(ParamSet("SIM_CURRENT_SPD", 0.0, 9), GCS, 0.0)
+    start = v.nav()
+    pos_vel = PositionTarget(
+        1, 0b1_1100_0000 | (1 << 10) | (1 << 11), start.north_m, start.east_m, 1.0,
+        0.0, 0.0, 0.2, 0.0, 0.0,
+    )  # fmt: skip
+    v.handle(pos_vel, GCS, 0.0)
+    depths = run(v, 30.0)
+    assert depths[-1] == pytest.approx(1.6, abs=0.03)
+    assert max(depths) < 1.7
