@@ -63,6 +63,8 @@ def _summary(name: str, m: dict[str, Any], log: str | None) -> str:
         else f"  saturation     {100 * m['saturation_fraction']:.1f} % of the time",
         f"  yaw reversals  {m['torque_reversals']} full-scale",
     ]
+    if m.get("depth_rms_m") is not None:
+        lines.append(f"  depth rms/max  {m['depth_rms_m']:.3f} m / {m['depth_max_m']:.3f} m")
     if log is not None:
         lines.append(f"  log            {log}")
     return "\n".join(lines)

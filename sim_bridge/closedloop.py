@@ -10,6 +10,10 @@ The current supervisor (`companion.core.feasibility`, docs/currents.md) runs as 
 companion: it estimates the current from each sample (ground velocity, heading, and the
 speed through the water the bridge reports as VFR_HUD airspeed), watches whether the leg
 can be made good and applies the policy (`currents`; None: off).
+
+Depth (docs/depth.md): with waypoint depths, the companion's depth law
+(`companion.core.depth`) gives vz at each guidance step, and the autopilot treats it as
+ArduSub GUIDED does (`sim_bridge.heave.DepthTarget`); without depths vz = 0, the depth held.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import math
 from dataclasses import dataclass, field
 
 from companion.core.current_estimate import CurrentEstimator
+from companion.core.depth import DepthOutput, DepthParams, DepthProfile, along_speed, depth_step
 from companion.core.feasibility import (
     CurrentEvent,
     CurrentsParams,
@@ -38,6 +43,7 @@ from companion.core.guidance import (
 )
 from sim_bridge.autopilot import AutopilotGains
 from sim_bridge.current import CurrentModel
+from sim_bridge.heave import DepthTarget
 from sim_bridge.navnoise import NavNoise, NoiseModel
 from sim_bridge.plant import Setpoint, plant_step
 from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
@@ -100,8 +106,15 @@ class ClosedLoopConfig:
     #: Whether the vehicle reports its speed through the water (VFR_HUD airspeed); without
     #: it the current estimate is the sway fit (docs/currents.md).
     water_speed: bool = True
+    depths_m: tuple[float, ...] = ()
+    depth: DepthParams = field(default_factory=DepthParams)
 
     def __post_init__(self) -> None:
+        if self.depths_m and len(self.depths_m) != len(self.waypoints_ne_m):
+            raise ValueError(
+                f"depths_m has {len(self.depths_m)} entries for "
+                f"{len(self.waypoints_ne_m)} waypoints: need one each (or none)"
+            )
         if not (0.0 < self.step_s <= MAX_STEP_S):
             raise ValueError(f"step_s must be in (0, {MAX_STEP_S}] s, got {self.step_s!r}")
         if not (self.duration_s > 0.0 and math.isfinite(self.duration_s)):
@@ -141,6 +154,8 @@ class SimTrace:
     tau_n_nm: list[float] = field(default_factory=list)
     current_north_m_s: list[float] = field(default_factory=list)
     current_east_m_s: list[float] = field(default_factory=list)
+    down_m: list[float] = field(default_factory=list)
+    w_m_s: list[float] = field(default_factory=list)
 
     def append(
         self, t: float, s: VehicleState, tau_x: float, tau_n: float, cn: float, ce: float
@@ -157,6 +172,12 @@ class SimTrace:
         self.current_north_m_s.append(cn)
         self.current_east_m_s.append(ce)
 
+    def append_heave(self, s: VehicleState) -> None:
+        """The heave of the record just appended (runs that leave the surface only: without
+        these columns the vehicle is at rest at the surface throughout)."""
+        self.down_m.append(s.down_m)
+        self.w_m_s.append(s.w_m_s)
+
     def __len__(self) -> int:
         return len(self.t_s)
 
@@ -171,6 +192,8 @@ class SimTrace:
                 self.u_r_m_s[i],
                 self.v_r_m_s[i],
                 self.r_rad_s[i],
+                self.down_m[i] if self.down_m else 0.0,
+                self.w_m_s[i] if self.w_m_s else 0.0,
             ),
             self.tau_x_n[i],
             self.tau_n_nm[i],
@@ -207,6 +230,8 @@ def sim_state_message(
         "tau_n_nm": tau_n_nm,
         "current_north_m_s": current_north_m_s,
         "current_east_m_s": current_east_m_s,
+        "down_m": s.down_m,
+        "w_m_s": s.w_m_s,
     }
 
 
@@ -221,6 +246,9 @@ class ClosedLoopResult:
     #: the supervisor's answer at each guidance step (empty with `currents` None)
     supervision: list[Supervision] = field(default_factory=list)
     events: list[CurrentEvent] = field(default_factory=list)
+    #: the depth law's output at each guidance step (NaN command without waypoint depths;
+    #: empty when the vehicle stays at the surface throughout: no depths, starting at 0 m)
+    depth: list[DepthOutput] = field(default_factory=list)
 
 
 def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
@@ -263,6 +291,12 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     supervision: list[Supervision] = []
     n_wp = len(cfg.waypoints_ne_m)
     events: list[CurrentEvent] = []
+    profile = _depth_profile(cfg, path, s.down_m)
+    depth_target = DepthTarget(s.down_m, 0.0)
+    depth_log: list[DepthOutput] = []
+    # Without depths and from the surface the vehicle stays there (vz = 0 holds it): the
+    # run is the 3-DOF one, with nothing spent on the heave.
+    heave = profile is not None or s.down_m > 0.0
     for k in range(n_steps + 1):
         t = k * h
         if current.varies:
@@ -284,17 +318,30 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
                 if sup.skip_leg:
                     g_state = skip_leg(g_state)
             outputs.append(out)
-            setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
+            if heave:
+                setpoint = _guided_setpoint(
+                    cfg, path, profile, depth_target, depth_log, out, s, t, cn, ce
+                )
+            else:
+                setpoint = Setpoint(
+                    out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad
+                )
             if out.finished and t_complete is None:
                 t_complete = t
                 if cfg.stop_at_completion:
                     trace.append(t, s, 0.0, 0.0, cn, ce)
+                    if heave:
+                        trace.append_heave(s)
                     break
         if k == n_steps:
             trace.append(t, s, 0.0, 0.0, cn, ce)
+            if heave:
+                trace.append_heave(s)
             break
         s_next, tau_x, tau_n = plant_step(vp, gains, s, setpoint, cn, ce, h)
         trace.append(t, s, tau_x, tau_n, cn, ce)
+        if heave:
+            trace.append_heave(s)
         s = s_next
     return ClosedLoopResult(
         config=cfg,
@@ -305,6 +352,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
         t_complete_s=t_complete,
         supervision=supervision,
         events=events,
+        depth=depth_log,
     )
 
 
@@ -313,6 +361,62 @@ def _leg_label(leg: int, gp: GuidanceParams, count: int) -> str:
     the companion names it."""
     target = leg + (1 if gp.first_leg_from is FirstLeg.VEHICLE else 2)
     return f"to waypoint {target}/{count}"
+
+
+def _guided_setpoint(
+    cfg: ClosedLoopConfig,
+    path: Path,
+    profile: DepthProfile | None,
+    depth_target: DepthTarget,
+    depth_log: list[DepthOutput],
+    out: GuidanceOutput,
+    s: VehicleState,
+    t: float,
+    cn: float,
+    ce: float,
+) -> Setpoint:
+    """The companion's setpoint with its vz (the depth law; 0 without a profile), as the
+    autopilot's GUIDED reads it (the depth target moves with vz)."""
+    dp = cfg.depth
+    vz = 0.0
+    if profile is None:
+        depth_log.append(DepthOutput(s.down_m, math.nan, math.nan, 0.0))
+    else:
+        speed = along_speed(path.waypoints_ne_m, out.leg, *_ground_ne(s, cn, ce))
+        d = depth_step(dp, profile, out.leg, out.along_track_m, speed, s.down_m)
+        depth_log.append(d)
+        vz = d.vel_down_cmd_m_s
+    if vz != depth_target.vel_down_m_s:
+        depth_target.set_velocity(vz, t, s.down_m)
+    return Setpoint(
+        out.vel_north_cmd_m_s,
+        out.vel_east_cmd_m_s,
+        out.heading_cmd_rad,
+        heave=True,
+        depth_m=depth_target.advance(t, s.down_m),
+        vel_down_m_s=vz,
+        speed_up_m_s=dp.speed_up_m_s,
+        speed_down_m_s=dp.speed_down_m_s,
+    )
+
+
+def _ground_ne(s: VehicleState, cn: float, ce: float) -> tuple[float, float]:
+    c = math.cos(s.yaw_rad)
+    sn = math.sin(s.yaw_rad)
+    return s.u_r_m_s * c - s.v_r_m_s * sn + cn, s.u_r_m_s * sn + s.v_r_m_s * c + ce
+
+
+def _depth_profile(cfg: ClosedLoopConfig, path: Path, start_depth_m: float) -> DepthProfile | None:
+    """The depth profile along `path` (None without waypoint depths): the engagement depth
+    for a zeroth waypoint at the vehicle, then the waypoints' own."""
+    if not cfg.depths_m:
+        return None
+    depths = tuple(cfg.depths_m)
+    if len(path.waypoints_ne_m) == len(depths) + 1:
+        depths = (max(start_depth_m, 0.0), *depths)
+    else:  # the path starts at the first waypoint
+        depths = depths[len(depths) - len(path.waypoints_ne_m) :]
+    return DepthProfile.along(path.waypoints_ne_m, depths)
 
 
 __all__ = [

@@ -8,6 +8,7 @@ the metrics from those same messages with `companion.metrics.compute_metrics`.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -67,13 +68,17 @@ def simulate(scenario: Scenario) -> OfflineRun:
     supervision: list[Supervision | None] = list(result.supervision) or [None] * len(
         result.guidance
     )
+    # the depth law's (measured, commanded) depth per step; at the surface without depths
+    depths = [(d.depth_m, d.depth_cmd_m) for d in result.depth] or [(0.0, math.nan)] * len(
+        result.guidance
+    )
     return OfflineRun(
         scenario=scenario,
         result=result,
         sim_states=[trace.row(i) for i in range(len(trace))],
         guidance=[
-            guidance_message(g, law, sup)
-            for g, sup in zip(result.guidance, supervision, strict=True)
+            guidance_message(g, law, sup, depth_m=d[0], depth_cmd_m=d[1])
+            for g, sup, d in zip(result.guidance, supervision, depths, strict=True)
         ],
         info=run_info(scenario),
         events=[guidance_event_message(e) for e in result.events],
@@ -106,12 +111,16 @@ def write_log(run: OfflineRun, path: Path) -> None:
             log.write(
                 "/vehicle/pose",
                 t_ns,
-                pose_message(msg["t_s"], msg["north_m"], msg["east_m"], 0.0, msg["yaw_rad"]),
+                pose_message(
+                    msg["t_s"], msg["north_m"], msg["east_m"], msg["down_m"], msg["yaw_rad"]
+                ),
             )
             lat, lon = geodetic_from_ned(
                 msg["north_m"], msg["east_m"], sc.origin_lat_deg, sc.origin_lon_deg
             )
-            log.write("/vehicle/location", t_ns, location_message(msg["t_s"], lat, lon, 0.0))
+            log.write(
+                "/vehicle/location", t_ns, location_message(msg["t_s"], lat, lon, -msg["down_m"])
+            )
         for msg in run.guidance:
             log.write("/guidance/state", round(msg["t_s"] * NS_PER_S), msg)
         for msg in run.events:

@@ -19,6 +19,8 @@ PAPER_KEYS = {
     "energy_kj",
     "saturation_fraction",
     "torque_reversals",
+    "depth_rms_m",  # docs/depth.md: None for a mission without depths
+    "depth_max_m",
     "law",
     "sideslip",
 }
