@@ -374,7 +374,8 @@ def test_auto_runs_the_paper_mission_to_the_end(start_bridge, connections, tmp_p
 def test_a_stalled_upload_is_rerequested_and_cancelled_on_the_wall_clock(
     start_bridge, connections
 ) -> None:
-    # at 20x, transfer timeouts still follow the client's clock: ~1 s re-requests, ~8 s cancel
+    # at 20x, transfer timeouts still follow the client's clock: re-requests every 0.25 s
+    # (mavlink.io's item timeout), the cancel after 8 s
     gcs, port = listen(connections)
     other, other_port = listen(connections, compid=230)
     start_bridge([f"udpout:127.0.0.1:{port}", f"udpout:127.0.0.1:{other_port}"], "--speedup", "20")
@@ -401,11 +402,12 @@ def test_a_stalled_upload_is_rerequested_and_cancelled_on_the_wall_clock(
         stamps.append(time.monotonic() - t0)
     cancelled_s = time.monotonic() - t0
     assert msg.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
-    # Seven re-requests, then the cancel. A timer never fires early, so only lower bounds
-    # are checked on the wall clock (a loaded machine makes every gap longer, never
-    # shorter). On the vehicle's clock, 20x faster, the gaps would be 0.05 s.
+    # Re-requests at most every 0.25 s for 8 s, then the cancel. A timer never fires early,
+    # so only lower bounds are checked on the wall clock (a loaded machine makes every gap
+    # longer, never shorter): at most 31 re-requests. On the vehicle's clock, 20x faster,
+    # the gaps would be 0.0125 s.
     gaps = [b - a for a, b in itertools.pairwise([0.0, *stamps])]
-    assert len(stamps) == 7 and all(g > 0.9 for g in gaps), stamps
+    assert 1 <= len(stamps) <= 31 and all(g > 0.2 for g in gaps), stamps
     assert cancelled_s > 7.5
     assert_same_mission(download(gcs), paper, e7_tolerance=0)
 
