@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from companion.core.current_estimate import CurrentEstimator
 from companion.core.guidance import GuidanceParams
 from companion.engage import Follower, MissionPlan
 from companion.mcaplog import read_log
@@ -68,9 +69,18 @@ def in_process_run(scenario_path: Path, mission_path: Path) -> dict[str, float]:
     t_end = None
     deepest = 0.0
     shallowest = math.inf
+    estimator = CurrentEstimator()  # the companion's: its estimate gives the crab angle
     for _ in range(4000):
         nav = v.nav()
-        step = follower.on_sample(nav, guided_and_armed=True, depth_m=v.state.down_m)
+        est = estimator.update(
+            nav.t_s, nav.yaw_rad, nav.vel_north_m_s, nav.vel_east_m_s, nav.water_speed_m_s
+        )
+        step = follower.on_sample(
+            nav,
+            guided_and_armed=True,
+            current_ned_m_s=(est.north_m_s, est.east_m_s) if est.valid else None,
+            depth_m=v.state.down_m,
+        )
         if step.route is not None and path is None:
             path = step.route.path.waypoints_ne_m
         if step.setpoint is not None:
