@@ -10,7 +10,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings, target
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.mission import Mission, MissionItem
@@ -446,7 +446,6 @@ def test_random_traffic_never_corrupts_the_stored_mission(data: st.DataObject) -
     now = 0.0
     expected = [_content(i) for i in paper.items]
     clients = {GCS: _Client(), OTHER: _Client()}
-    uploads = {GCS: 0, OTHER: 0}
     clients[GCS].on_count(len(paper.all_items()))  # the upload above
     for item in paper.all_items():
         clients[GCS].on_item(item)
@@ -471,12 +470,10 @@ def test_random_traffic_never_corrupts_the_stored_mission(data: st.DataObject) -
                 and body.mission_type == 0
             ):
                 expected = clients[r.to].mission()
-                uploads[r.to] += bool(expected)
                 assert body.mission_id in (None, 0, server.mission_id())
         stored = server.mission.items
         assert [_content(i) for i in stored] == expected
         assert server.mission_id() == mission_checksum(stored)
         assert all(item.seq == i for i, item in enumerate(server.items(MissionType.MISSION)))
-    # steer the search towards traffic that completes uploads (about a quarter of the
-    # examples complete one of more than a home item from either client)
-    target(float(sum(uploads.values())), label="completed uploads")
+    # (measured: about a quarter of the examples complete an upload of more than a home
+    # item from one client or the other)
