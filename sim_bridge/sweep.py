@@ -169,9 +169,29 @@ def load_grid(path: str | Path) -> Grid:
                 raise ConfigError(
                     f"{source}: variants[{i}]: expected {{law, sideslip?, label?}}, got {v!r}"
                 )
-            variants.append(Variant(str(v["law"]), v.get("sideslip"), v.get("label")))
-    directions: list[float | None] = list(data.get("current_directions_deg") or [None])
-    seeds: list[int | None] = list(data.get("seeds") or [None])
+            sideslip, label = v.get("sideslip"), v.get("label")
+            if not isinstance(v["law"], str) or not isinstance(sideslip, bool | None) or not (
+                label is None or isinstance(label, str)
+            ):
+                raise ConfigError(
+                    f"{source}: variants[{i}]: expected law: a name, sideslip: true or false, "
+                    f"label: a string, got {v!r}"
+                )
+            variants.append(Variant(v["law"], sideslip, label))
+    directions: list[float | None] = [None]
+    if "current_directions_deg" in data:
+        directions = list(_list(data, "current_directions_deg", source, []))
+        for i, d in enumerate(directions):
+            if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d):
+                raise ConfigError(
+                    f"{source}: current_directions_deg[{i}]: expected a number, got {d!r}"
+                )
+    seeds: list[int | None] = [None]
+    if "seeds" in data:
+        seeds = list(_list(data, "seeds", source, []))
+        for i, seed in enumerate(seeds):
+            if isinstance(seed, bool) or not isinstance(seed, int):
+                raise ConfigError(f"{source}: seeds[{i}]: expected an integer, got {seed!r}")
     repeats = data.get("repeats", 1)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise ConfigError(f"{source}: repeats: expected an integer >= 1, got {repeats!r}")
@@ -216,7 +236,12 @@ def load_grid(path: str | Path) -> Grid:
         signature = json.dumps([spec.scenario_path, spec.all_overrides()], sort_keys=True)
         if signature not in checked:
             checked.add(signature)
-            load_scenario(spec.scenario_path, spec.all_overrides())
+            try:
+                load_scenario(spec.scenario_path, spec.all_overrides())
+            except ConfigError as exc:
+                # the value is the grid's: say so, and which run set it
+                given = ", ".join(f"{k}={v!r}" for k, v in spec.all_overrides().items())
+                raise ConfigError(f"{source}: the run with {given}: {exc}") from None
     ids = [s.run_id for s in specs]
     if len(set(ids)) != len(ids):
         raise ConfigError(f"{source}: the grid names the same run twice")
