@@ -37,6 +37,7 @@ from typing import Any, Final, NamedTuple, TypeGuard
 
 from companion.errors import MissionError
 from companion.geodesy import geodetic_from_ned, ned_from_geodetic
+from companion.mavenums import MAV_FRAME_ENUM_END
 from companion.mission import (
     GLOBAL_FRAMES,
     LOCAL_FRAMES,
@@ -160,6 +161,14 @@ def _deg_from_xy(command: int, value: int) -> float:
     return e7_to_deg(value) if xy_is_position(command) else float(value)
 
 
+def _check_frame(where: str, frame: int) -> None:
+    if not 0 <= frame < MAV_FRAME_ENUM_END:
+        raise MissionError(
+            f"{where}: unknown frame {frame}: MAV_FRAME is 0..{MAV_FRAME_ENUM_END - 1} "
+            "(3: GLOBAL_RELATIVE_ALT for a waypoint)"
+        )
+
+
 def parse_wpl(text: str, *, source: str = "<string>") -> Mission:
     """The mission in QGC WPL 110 text; `source` names the file in error messages."""
     lines = text.removeprefix("\ufeff").splitlines()
@@ -187,6 +196,7 @@ def parse_wpl(text: str, *, source: str = "<string>") -> Mission:
             for name, value in zip(WPL_FIELDS[4:11], fields[4:11], strict=True)
         )
         autocontinue = _wpl_int(source, line_no, WPL_FIELDS[11], fields[11])
+        _check_frame(f"{source}:{line_no}", frame)
         if index != len(items):
             raise MissionError(
                 f"{source}:{line_no}: non-monotonic index {index}, expected {len(items)} "
@@ -345,6 +355,7 @@ def _plan_item(where: str, raw: object, *, seq: int) -> MissionItem:
         raise MissionError(f"{where}: unknown item type {item_type!r}, expected 'SimpleItem'")
     command = _plan_int(where, obj, "command")
     frame = _plan_int(where, obj, "frame")
+    _check_frame(where, frame)
     auto_continue = _plan_key(where, obj, "autoContinue")
     if not isinstance(auto_continue, bool) and auto_continue not in (0, 1):
         raise MissionError(f"{where}: autoContinue must be true or false, got {auto_continue!r}")

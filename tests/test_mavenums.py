@@ -38,3 +38,10 @@ def test_command_and_mode_flag_numbers_match_pymavlink() -> None:
     assert len(names) >= 14
     for name in names:
         assert getattr(mavlink, name) == getattr(enums, name), name
+
+
+def test_the_frame_bound_is_pymavlinks() -> None:
+    from companion.mavenums import MAV_FRAME_ENUM_END
+
+    frames = [v for v in mavlink.enums["MAV_FRAME"] if v != mavlink.MAV_FRAME_ENUM_END]
+    assert mavlink.MAV_FRAME_ENUM_END == MAV_FRAME_ENUM_END == max(frames) + 1
