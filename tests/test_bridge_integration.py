@@ -53,7 +53,10 @@ def free_port() -> int:
 class BridgeProcess:
     """The bridge as a child process; stdout is read by a thread (never blocks the bridge)."""
 
+    last: BridgeProcess | None = None  # the one started last (for failure messages)
+
     def __init__(self, links: list[str], *args: str, scenario: Path = PAPER_YAML) -> None:
+        BridgeProcess.last = self
         cmd = [sys.executable, "-m", "sim_bridge.cli", "serve", str(scenario)]
         for link in links:
             cmd += ["--link", link]
@@ -239,7 +242,13 @@ def set_param(conn: Any, name: str, value: float) -> float:
 
 def connect(conn: Any) -> Any:
     hb = conn.wait_heartbeat(timeout=10)
-    assert hb is not None, "no heartbeat from the bridge"
+    if hb is None:  # say what the bridge was doing (seen once in five runs under load)
+        bridge = BridgeProcess.last
+        state = "no bridge" if bridge is None else (
+            f"bridge alive: {bridge.alive()}, stdout: {''.join(bridge.stdout)!r}, "
+            f"stderr: {''.join(bridge.stderr)!r}"
+        )  # fmt: skip
+        raise AssertionError(f"no heartbeat from the bridge within 10 s ({state})")
     conn.mav.heartbeat_send(6, 8, 0, 0, 4)  # a GCS heartbeat
     return hb
 
