@@ -295,13 +295,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         udp = importlib.import_module("sim_bridge.bench_udp")
         udp_rows = udp.udp_figures(out / "udp")
         figures.extend(udp_rows)
+    if not args.skip_udp and importlib.util.find_spec("sim_bridge.bench_transfer") is not None:
+        print("mission transfer over a bad radio: 10 + 5 round trips ...", flush=True)
+        transfer = importlib.import_module("sim_bridge.bench_transfer")
+        figures.extend(transfer.transfer_figures())
 
     report += [
         "## Compute",
         "",
         "Each figure against its baseline, measured in the same run: numpy versions of the",
         "same steps (`sim_bridge/baseline.py`, checked equal by `tests/test_baseline.py`);",
-        "for the sweep, the sum of its runs' own wall times (one process, no parallelism).",
+        "for the sweep, the sum of its runs' own wall times (one process, no parallelism);",
+        "for the mission round trip over a bad radio (`sim_bridge/bench_transfer.py`), the",
+        "same client with mavlink.io's fixed timeouts (no measured round-trip time).",
         "",
         _md_table(
             ["figure", "value", "unit", "target", "baseline", "baseline / value"],

@@ -27,6 +27,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from companion.errors import SelosError
 from companion.mission import Mission, MissionItem
+from companion.mission_client import TransferConfig
 from sim_bridge.impair import ImpairSpec
 from sim_bridge.udp_proxy import UdpProxy
 
@@ -90,19 +91,14 @@ def stop_bridge(proc: subprocess.Popen[str]) -> str:
 
 
 def round_trips(
-    port: int, rounds: int, *, deadline_s: float = 120.0, mission: Mission | None = None
+    port: int, rounds: int, *, config: TransferConfig | None = None, mission: Mission | None = None
 ) -> list[RoundTrip]:
     """Upload then download `mission` `rounds` times through UDP port `port`."""
     from companion.link import GCS_COMPONENT_ID, Link, wait_for_autopilot
-    from companion.mission_client import (
-        MissionDownload,
-        MissionUpload,
-        TransferConfig,
-        run_transfer,
-    )
+    from companion.mission_client import MissionDownload, MissionUpload, run_transfer
 
     mission = mission or waypoint_mission()
-    config = TransferConfig(deadline_s=deadline_s)
+    config = config or TransferConfig()
     link = Link(f"udpout:127.0.0.1:{port}", source_system=255, source_component=GCS_COMPONENT_ID)
     results: list[RoundTrip] = []
     try:
@@ -133,15 +129,42 @@ def round_trips(
     return results
 
 
-def measure(rounds: int, spec: ImpairSpec = BAD_RADIO) -> tuple[list[RoundTrip], str]:
+def measure(
+    rounds: int, spec: ImpairSpec = BAD_RADIO, config: TransferConfig | None = None
+) -> tuple[list[RoundTrip], str]:
     """Round trips through the proxy, and the bridge's summary line."""
     proc, port = start_bridge()
     try:
         with UdpProxy(("127.0.0.1", port), spec) as proxy:
-            results = round_trips(proxy.address[1], rounds)
+            results = round_trips(proxy.address[1], rounds, config=config)
     finally:
         summary = stop_bridge(proc)
     return results, summary
+
+
+#: The baseline: the same client with mavlink.io's fixed timeouts (no measured round trip).
+FIXED_TIMEOUTS: Final = TransferConfig(min_timeout_s=1.5)
+
+
+def transfer_figures(rounds: int = 10, baseline_rounds: int = 5) -> list[dict[str, object]]:
+    """The `make bench` row: median round trip over issue 10's radio, against fixed
+    timeouts measured in the same run."""
+    ours, _ = measure(rounds)
+    fixed, _ = measure(baseline_rounds, config=FIXED_TIMEOUTS)
+    ok = [r.total_s for r in ours if r.error is None]
+    ok_fixed = [r.total_s for r in fixed if r.error is None]
+    median = statistics.median(ok) if ok else float("nan")
+    median_fixed = statistics.median(ok_fixed) if ok_fixed else float("nan")
+    return [
+        {
+            "figure": f"mission round trip, {WAYPOINTS} waypoints, 30 % loss each way (median)",
+            "value": median,
+            "unit": f"s ({len(ok)}/{len(ours)} ok, max {max(ok, default=float('nan')):.1f} s)",
+            "target": "10/10 ok, median <= 15 s",
+            "baseline": median_fixed,
+            "ratio": median_fixed / median if ok else float("nan"),
+        }
+    ]
 
 
 def describe(results: list[RoundTrip]) -> str:
