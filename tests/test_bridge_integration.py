@@ -372,7 +372,8 @@ def test_auto_runs_the_paper_mission_to_the_end(start_bridge, connections, tmp_p
 def test_a_stalled_upload_is_rerequested_and_cancelled_on_the_wall_clock(
     start_bridge, connections
 ) -> None:
-    # at 20x, transfer timeouts still follow the client's clock: ~1 s re-requests, ~8 s cancel
+    # at 20x, transfer timeouts still follow the client's clock: 0.25 s re-requests (mavlink.io's
+    # item timeout), ~8 s cancel
     gcs, port = listen(connections)
     other, other_port = listen(connections, compid=230)
     start_bridge([f"udpout:127.0.0.1:{port}", f"udpout:127.0.0.1:{other_port}"], "--speedup", "20")
@@ -400,7 +401,7 @@ def test_a_stalled_upload_is_rerequested_and_cancelled_on_the_wall_clock(
     assert msg.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
     assert 7.5 < cancelled_s < 9.5
     gaps = [b - a for a, b in itertools.pairwise([0.0, *stamps])]
-    assert len(stamps) == 7 and all(0.9 < g < 1.5 for g in gaps), stamps
+    assert 28 <= len(stamps) <= 32 and all(0.2 < g < 0.6 for g in gaps), stamps
     assert_same_mission(download(gcs), paper, e7_tolerance=0)
 
 

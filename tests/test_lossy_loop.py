@@ -1,22 +1,27 @@
 """The full loop over a bad radio: bridge and companion as two processes over UDP, the
 bridge's link to the companion losing 20 % of the datagrams and delaying each by 50 ms,
-both ways (`--link udpout:...?loss=0.2&delay_ms=50`).
+both ways (`--link udpout:...?loss=0.2&delay_ms=50`), against the same loop on a clean link.
 
-At `--speedup 1`, about 65 s of wall time: the radio's delay and every wall-clock timeout
-of the companion (mission download, GUIDED and arm commands) are then what they would be
-on a vehicle. (At 5x the 1.5 s wall-clock timeouts become 7.5 s of vehicle time, the
-vehicle drifts far upstream before it is engaged, and the comparison says more about the
-test's time compression than about the radio.)
+Both at `--speedup 1`, about 65 s of wall time each: the radio's delay and every wall-clock
+timeout of the companion (mission download, GUIDED and arm commands) are then what they
+would be on a vehicle. (At 5x the 1.5 s wall-clock timeouts become 7.5 s of vehicle time,
+the vehicle drifts far upstream before it is engaged, and the comparison says more about
+the test's time compression than about the radio.)
 
-The clean link is an offline run started from the bridge's ground truth at the companion's
-engagement (as in `test_sitl_loop.py`): the same start, a perfect link. A clean SITL link
-agrees with it within 0.003-0.023 m (`test_sitl_loop.py`), so this is the stricter
-reference. Measured: 20 % loss alone +3 %, 50 ms delay alone +12 % (at 5x), both +11 %.
+Where the companion engages changes the RMS more than the radio does (the vehicle drifts
+with the current until then; a late engagement starts upstream, on a first leg into the
+current): 0.23 m from the scenario's start, 0.36 m from 4 s later. So each run is measured
+against an offline run started from the bridge's ground truth at its own engagement (a
+perfect link, as in `test_sitl_loop.py`), and the radio's run must stay within 15 % of the
+clean link's on that measure: both runs see the same machine load. Measured on an idle
+machine: clean 1.00, radio 1.11, 1.12, 1.11 (20 % loss alone +3 %, 50 ms alone +12 %);
+under the full suite's load the radio's reached 1.15.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 
@@ -30,28 +35,38 @@ from sim_bridge.vehicle import VehicleState
 RADIO = "loss=0.2&delay_ms=50&seed=4"
 
 
-@pytest.mark.integration
-@pytest.mark.slow
-def test_the_paper_mission_over_a_lossy_delayed_link_stays_within_15_percent(
-    tmp_path, paper_yaml
-) -> None:
-    # GIVEN the demo's loop with a bad radio on the companion's link, in real time
-    result = run_demo(tmp_path, speedup=1.0, timeout_s=150.0, figures=False, companion_radio=RADIO)
+def against_a_perfect_link(run_dir: Path, paper_yaml: Path, radio: str) -> tuple[float, str]:
+    """The run's RMS over an offline run's from the same engagement, and what both were."""
+    result = run_demo(run_dir, speedup=1.0, timeout_s=150.0, figures=False, companion_radio=radio)
     sitl = result.metrics
     assert sitl is not None, result.problem
-    # THEN the mission is completed ...
     assert sitl["completed"], sitl
-    # ... the radio really was in the way (about a fifth lost each way) ...
-    stats = read_log(tmp_path / "bridge.mcap").topic("/bridge/stats")[-1][1]
-    (radio,) = [c for url, c in stats["links"].items() if "loss=0.2" in url]
-    for side in ("in", "out"):
-        assert 0.15 < radio[f"{side}_dropped"] / radio[f"{side}_offered"] < 0.25, radio
-    # ... and the distance-to-path RMS is within 15 % of a perfect link's from the same start
-    data = load_runs([tmp_path / "companion.mcap", tmp_path / "bridge.mcap"])
+    data = load_runs([run_dir / "companion.mcap", run_dir / "bridge.mcap"])
     t_engage = data.guidance[0]["t_s"]
     truth = min(data.sim_states, key=lambda s: abs(s["t_s"] - t_engage))
     start = VehicleState(truth["north_m"], truth["east_m"], truth["yaw_rad"])
-    clean = simulate(dataclasses.replace(load_scenario(paper_yaml), initial=start)).metrics()
-    assert clean["completed"]
-    why = f"over the radio {sitl}, clean from the same engagement at {t_engage:.2f} s {clean}"
-    assert sitl["xte_rms_m"] <= 1.15 * clean["xte_rms_m"], why
+    offline = simulate(dataclasses.replace(load_scenario(paper_yaml), initial=start)).metrics()
+    assert offline["completed"]
+    ratio = sitl["xte_rms_m"] / offline["xte_rms_m"]
+    return ratio, (
+        f"{radio or 'clean'}: engaged at {t_engage:.2f} s, RMS {sitl['xte_rms_m']:.3f} m over "
+        f"the link, {offline['xte_rms_m']:.3f} m offline from there ({ratio:.3f})"
+    )
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_the_paper_mission_over_a_lossy_delayed_link_stays_within_15_percent_of_clean(
+    tmp_path, paper_yaml
+) -> None:
+    # GIVEN the demo's loop in real time, once on a clean link and once with the radio
+    clean, clean_why = against_a_perfect_link(tmp_path / "clean", paper_yaml, "")
+    lossy, lossy_why = against_a_perfect_link(tmp_path / "radio", paper_yaml, RADIO)
+    # THEN the radio really was in the way (about a fifth lost each way) ...
+    stats = read_log(tmp_path / "radio" / "bridge.mcap").topic("/bridge/stats")[-1][1]
+    (radio,) = [c for url, c in stats["links"].items() if "loss=0.2" in url]
+    for side in ("in", "out"):
+        assert 0.15 < radio[f"{side}_dropped"] / radio[f"{side}_offered"] < 0.25, radio
+    # ... both completed the mission, and the radio's distance-to-path RMS is within 15 %
+    # of the clean link's (each against a perfect link from its own engagement)
+    assert lossy <= 1.15 * clean, f"{lossy_why}; {clean_why}"
