@@ -153,7 +153,10 @@ class _Transfer:
         mission_type: int = MAV_MISSION_TYPE_MISSION,
         config: TransferConfig = TransferConfig(),
         on_progress: ProgressSink | None = None,
+        srtt_s: float | None = None,
     ) -> None:
+        """`srtt_s`: a round-trip time already measured on this link (an earlier
+        transfer's `srtt_s`), so that even the first message is resent on it."""
         self.own = own
         self.target = target
         self.mission_type = mission_type
@@ -174,8 +177,8 @@ class _Transfer:
         self._waiting_for = ""
         self._started_s: float | None = None
         #: smoothed round-trip time and its variation (RFC 6298); None until measured
-        self.srtt_s: float | None = None
-        self._rttvar_s = 0.0
+        self.srtt_s: float | None = srtt_s
+        self._rttvar_s = 0.0 if srtt_s is None else srtt_s / 2.0
 
     @property
     def ok(self) -> bool:

@@ -316,6 +316,7 @@ class Runner:
         self._statustext_id = 0  # id of the last chunked STATUSTEXT (MAVLink 2)
         self._last_output: GuidanceOutput | None = None
         self._id_at_download = 0
+        self._download_srtt_s: float | None = None
         self._raw: list[tuple[int, bytes, str]] = []
         self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
         self._phase_reported = self.follower.phase
@@ -716,6 +717,7 @@ class Runner:
             own=(self.link.source_system, COMPANION_COMPONENT_ID),
             target=(ap.system_id, ap.component_id),
             config=self.config.mission.transfer(),
+            srtt_s=self._download_srtt_s,  # the link's round trip, from the last download
         )
         self._id_at_download = self.mission_id_seen
         self._send_all(self.download.start(now))
@@ -724,6 +726,7 @@ class Runner:
         download = self.download
         assert download is not None
         self.download = None
+        self._download_srtt_s = download.srtt_s or self._download_srtt_s
         if download.error is not None:
             self._say(Level.WARNING, f"{download.error}; trying again", key="download")
             self._download_after_s = now + self._download_backoff_s
@@ -734,7 +737,8 @@ class Runner:
         # The id MISSION_CURRENT streams is the one to compare with later (MISSION_COUNT's
         # opaque_id should be the same on ArduPilot; it is the fallback).
         self.mission_id = self.mission_id_seen or download.opaque_id
-        if self.mission_id_seen != self._id_at_download:
+        got_the_new_one = download.opaque_id != 0 and download.opaque_id == self.mission_id_seen
+        if self.mission_id_seen != self._id_at_download and not got_the_new_one:
             self._start_download(now)  # changed again while downloading
             return
         self._apply_mission()

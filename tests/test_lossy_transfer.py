@@ -331,3 +331,10 @@ def test_the_issue_radio_median_round_trip_on_the_virtual_clock() -> None:
         assert up.ok and down.ok and down.mission is not None and down.mission.items == m.items
     times.sort()
     assert times[len(times) // 2] < 12.0, times
+
+
+def test_a_round_trip_measured_before_resends_even_the_first_message_sooner() -> None:
+    # the runner hands each new download the last one's round trip
+    dl = MissionDownload(own=ME, target=AP, srtt_s=0.01)
+    dl.start(0.0)
+    assert dl.poll(0.09) == [] and len(dl.poll(0.1)) == 1  # min_timeout_s, not 1.5 s
