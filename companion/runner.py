@@ -395,10 +395,9 @@ class Runner:
             self.stats.wall_s = time.monotonic() - start_wall
             self.stats.cpu_s = time.process_time() - start_cpu
             self.stats.bad_frames = self.link.bad_frames
-            # (getattr: the runner tests' stand-in links have no signing)
-            self.stats.signed = getattr(self.link, "signed", False)
-            self.stats.unsigned_frames = getattr(self.link, "unsigned_frames", 0)
-            self.stats.bad_signature_frames = getattr(self.link, "bad_signature_frames", 0)
+            self.stats.signed = self.link.signed
+            self.stats.unsigned_frames = self.link.unsigned_frames
+            self.stats.bad_signature_frames = self.link.bad_signature_frames
             self._write_stats()
         return self.stats
 
