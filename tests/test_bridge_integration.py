@@ -412,11 +412,11 @@ def test_a_stalled_upload_is_rerequested_and_cancelled_on_the_wall_clock(
     cancelled_s = time.monotonic() - t0
     assert msg.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
     # Re-requests at most every 0.25 s for 8 s, then the cancel. A timer never fires early,
-    # so only lower bounds are checked on the wall clock (a loaded machine makes every gap
-    # longer, never shorter): at most 31 re-requests. On the vehicle's clock, 20x faster,
-    # the gaps would be 0.0125 s.
-    gaps = [b - a for a, b in itertools.pairwise([0.0, *stamps])]
-    assert 1 <= len(stamps) <= 31 and all(g > 0.2 for g in gaps), stamps
+    # so only bounds a loaded machine cannot break are checked on the wall clock: at most
+    # 8 / 0.25 = 32 re-requests (single gaps can look shorter, when one request is received
+    # late and the next on time), and the cancel not before 7.5 s. On the vehicle's clock,
+    # 20x faster, the gaps would be 0.0125 s.
+    assert 1 <= len(stamps) <= 32, stamps
     assert cancelled_s > 7.5
     assert_same_mission(download(gcs), paper, e7_tolerance=0)
 
