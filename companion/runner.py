@@ -161,6 +161,10 @@ COMPANION_TOPICS: Final[dict[str, tuple[str, dict[str, Any]]]] = {
                 "yaw_rad": ("number", "ATTITUDE yaw, from north clockwise [rad]"),
                 "vel_north_m_s": ("number", "ground velocity north [m/s]"),
                 "vel_east_m_s": ("number", "ground velocity east [m/s]"),
+                "water_speed_m_s": (
+                    "number",
+                    "VFR_HUD airspeed, the speed through the water [m/s]; null: none fresh",
+                ),
             },
         ),
     ),
@@ -919,6 +923,7 @@ class Runner:
                 "yaw_rad": sample.yaw_rad,
                 "vel_north_m_s": sample.vel_north_m_s,
                 "vel_east_m_s": sample.vel_east_m_s,
+                "water_speed_m_s": sample.water_speed_m_s,
             },
         )
         log.write(

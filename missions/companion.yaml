@@ -17,7 +17,7 @@ guidance:
                                # ArduSub (BlueROV2), best with sideslip: false
   crab_source: current         # current: crab angle from the current estimated with the
                                # speed through the water (VFR_HUD airspeed / DVL water track),
-                               # docs/realistic-actuators.md (C1)-(C3); measured: the paper's
+                               # docs/realistic-actuators.md (C1)-(C4); measured: the paper's
                                # (32)-(33), also used while no speed through the water came
   current_tau_s: 2.0           # low-pass of the current estimate
   water_speed_max_m_s: 1.43    # the vehicle's top speed through the water (null: unbounded)

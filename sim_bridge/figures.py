@@ -250,8 +250,12 @@ def write_figures(out_dir: Path) -> list[Path]:
         ax[0].legend(fontsize=8, loc="upper right")
         ax[1].step(tg, np.degrees([g["sideslip_rad"] for g in r.guidance]), where="post")
         ax[1].set(ylabel="crab used [deg]")
-        ax[2].plot(t, _series(r, "tau_n_nm"), lw=0.8)
+        tau_n = _series(r, "tau_n_nm")
+        ax[2].plot(t, tau_n, lw=0.5, label="tau_N")
+        window = max(1, round(0.5 / r.scenario.sim.step_s))
+        ax[2].plot(t, np.convolve(tau_n, np.ones(window) / window, "same"), label="0.5 s mean")
         ax[2].set(ylabel="tau_N [N m]")
+        ax[2].legend(fontsize=8, loc="upper right")
         ax[3].plot(t, np.hypot(_series(r, "u_m_s"), _series(r, "v_m_s")))
         ax[3].set(ylabel="ground speed [m/s]", xlabel="t [s]")
         status = "completed" if m["completed"] else "NOT completed"

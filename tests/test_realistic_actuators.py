@@ -22,6 +22,7 @@ from companion.core.guidance import (
     GuidanceState,
     NavSample,
     crab_for_course,
+    current_triangle,
     guidance_step,
 )
 from companion.core.guidance import Path as GuidancePath
@@ -105,6 +106,11 @@ def test_crab_for_course_hand_derived() -> None:
     )
     # No current, no crab.
     assert crab_for_course(p, 1.0, 1.0, 0.0, 0.0) == 0.0
+    # The ground speed along the course: U_d when the triangle closes, more with the floor
+    # (0.2 m/s through the water + 1.5 m/s of current), less when W caps it.
+    assert current_triangle(p, 0.0, 1.0, 0.0, 0.5)[1] == pytest.approx(1.0)
+    assert current_triangle(p, 0.0, 1.0, 1.5, 0.1)[1] == pytest.approx(1.7)
+    assert current_triangle(capped, 0.0, 1.0, 0.0, 0.5)[1] == pytest.approx(math.sqrt(0.75))
 
 
 def _sample(t: float, yaw: float, vn: float, ve: float, water: float | None) -> NavSample:
@@ -126,6 +132,13 @@ def test_current_estimate_converges_to_ground_minus_water_velocity() -> None:
     course = out.course_cmd_rad
     assert out.heading_cmd_rad == pytest.approx(ssa(course - crab_for_course(p, course, 1.0, *cur)))
     assert out.sideslip_rad == pytest.approx(crab_for_course(p, course, 1.0, *cur))
+    # (C4): the setpoint is the triangle's ground velocity, along chi_d; its body-x
+    # component at psi_cmd is the surge command.
+    beta, along = current_triangle(p, course, 1.0, *cur)
+    assert (out.vel_north_cmd_m_s, out.vel_east_cmd_m_s) == pytest.approx(
+        (along * math.cos(course), along * math.sin(course)), abs=1e-12
+    )
+    assert out.surge_cmd_m_s == pytest.approx(along * math.cos(beta))
 
 
 def test_without_water_speed_the_law_is_the_papers() -> None:

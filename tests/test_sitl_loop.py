@@ -92,7 +92,7 @@ def test_the_full_loop_completes_the_paper_mission_like_offline(tmp_path, paper_
     for nav, logged, sent in zip(samples, guidance, setpoints, strict=True):
         out = replay.update(
             NavSample(nav["t_s"], nav["north_m"], nav["east_m"], nav["yaw_rad"],
-                      nav["vel_north_m_s"], nav["vel_east_m_s"])
+                      nav["vel_north_m_s"], nav["vel_east_m_s"], nav["water_speed_m_s"])
         )  # fmt: skip
         assert guidance_message(out, "selos_continuous") == logged
         assert (out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad) == (

@@ -82,7 +82,7 @@ class CrabSource(enum.Enum):
     """Where the heading command's crab angle comes from (docs/realistic-actuators.md).
 
     `current` (default): from the estimated current and the desired course, the current
-    triangle (C1)-(C3): it does not depend on the vehicle's instantaneous heading, so it
+    triangle (C1)-(C4): it does not depend on the vehicle's instantaneous heading, so it
     closes no fast loop through the slow yaw. It needs the speed through the water in the
     sample (`NavSample.water_speed_m_s`); without it the law falls back to `measured`.
     `measured`: the paper's (32)-(33), the crab angle measured from the ground velocity at
@@ -384,6 +384,13 @@ def _radius(p: GuidanceParams, abs_y_m: float, actuator_radius_m: float = 0.0) -
 def crab_for_course(
     p: GuidanceParams, course_rad: float, speed_m_s: float, cur_n: float, cur_e: float
 ) -> float:
+    """The crab angle of `current_triangle` (rad)."""
+    return current_triangle(p, course_rad, speed_m_s, cur_n, cur_e)[0]
+
+
+def current_triangle(
+    p: GuidanceParams, course_rad: float, speed_m_s: float, cur_n: float, cur_e: float
+) -> tuple[float, float]:
     """(C2)-(C3): the crab angle beta = chi - psi that makes good the course chi_d at the
     desired ground speed in the estimated current (the current triangle).
 
@@ -393,6 +400,8 @@ def crab_for_course(
     than U_d), and when the vehicle's top speed through the water W cannot give it, the
     along-course part is what W leaves after cancelling c_perp: the crab that still holds
     the course, at a lower ground speed.
+
+    Returns (beta rad, the ground speed along the course this gives, a + c_par, m/s).
     """
     cos_c = math.cos(course_rad)
     sin_c = math.sin(course_rad)
@@ -403,7 +412,7 @@ def crab_for_course(
     w_max = p.water_speed_max_m_s
     if w_max is not None and along * along + c_perp * c_perp > w_max * w_max:
         along = max(math.sqrt(max(w_max * w_max - c_perp * c_perp, 0.0)), floor)
-    return math.atan2(c_perp, along)
+    return math.atan2(c_perp, along), along + c_par
 
 
 def _advance_leg(
@@ -492,10 +501,20 @@ def guidance_step(
 
     # (C1): the current is the ground velocity minus the velocity through the water, taken
     # along the heading (the water sway, a few cm/s, is not reported); low-pass filtered.
+    # The speed through the water is a magnitude: in a following current stronger than
+    # U_d the autopilot backs the vehicle through the water, so of the two readings
+    # (ahead, astern) the one nearer the estimate so far is taken (ahead at the start).
     cur_n, cur_e, cur_ok = state.current_north_m_s, state.current_east_m_s, state.current_valid
     if water is not None:
         meas_n = vn - water * cos_yaw
         meas_e = ve - water * sin_yaw
+        if cur_ok:
+            back_n = vn + water * cos_yaw
+            back_e = ve + water * sin_yaw
+            if (back_n - cur_n) ** 2 + (back_e - cur_e) ** 2 < (meas_n - cur_n) ** 2 + (
+                meas_e - cur_e
+            ) ** 2:
+                meas_n, meas_e = back_n, back_e
         if not cur_ok:
             cur_n, cur_e, cur_ok = meas_n, meas_e, True
         else:
@@ -563,13 +582,20 @@ def guidance_step(
         surge = speed_cmd
         sway_cmd = 0.0
     else:
-        if p.crab_source is CrabSource.CURRENT and cur_ok:
-            crab = crab_for_course(p, course, speed_cmd, cur_n, cur_e)  # (C2)-(C3)
-        heading = ssa(course - crab) if p.sideslip else course  # paper (33)
-        # Paper (16)-(18): u_d = sqrt(U_d^2 - v^2) with the measured ground sway for v_c,
-        # floored at steerage speed (MODEL.md §3: spurious drift equilibrium otherwise).
-        surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
-        sway_cmd = sway_f
+        if p.sideslip and p.crab_source is CrabSource.CURRENT and cur_ok:
+            # (C2)-(C4): the triangle's crab, and its ground velocity (along chi_d) in the
+            # commanded heading's axes as the surge and sway commands.
+            crab, along_m_s = current_triangle(p, course, speed_cmd, cur_n, cur_e)
+            heading = ssa(course - crab)
+            surge = along_m_s * math.cos(crab)
+            sway_cmd = along_m_s * math.sin(crab)
+        else:
+            heading = ssa(course - crab) if p.sideslip else course  # paper (33)
+            # Paper (16)-(18): u_d = sqrt(U_d^2 - v^2) with the measured ground sway for
+            # v_c, floored at steerage speed (MODEL.md §3: spurious drift equilibrium
+            # otherwise).
+            surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
+            sway_cmd = sway_f
     surge = max(surge, min(p.steerage_speed_m_s, speed_cmd))
     if p.velocity_setpoint is VelocitySetpoint.COURSE:
         vel_north = speed_cmd * math.cos(course)
