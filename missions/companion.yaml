@@ -20,9 +20,9 @@ guidance:
                                # docs/realistic-actuators.md (C1)-(C4); measured: the paper's
                                # (32)-(33), also used while no speed through the water came
   current_tau_s: 2.0           # low-pass of the current estimate
-  water_speed_max_m_s: 1.43    # the vehicle's top speed through the water (null: unbounded)
-  yaw_time_s: 0.431            # sqrt(m33 / tau_N_max) of the vehicle, s (null: no (A1));
-                               # 0.431 is the paper's Girona 500 (65 kg m^2, 350 N m); with
+  water_speed_max_m_s: 1.4308  # the vehicle's top speed through the water (null: unbounded)
+  yaw_time_s: 0.43095          # sqrt(m33 / tau_N_max) of the vehicle, s (null: no (A1));
+                               # 0.43095: the paper's Girona 500 (65 kg m^2, 350 N m); with
                                # 100 N m of yaw torque: 0.806
   radius_yaw_gain: 1.856       # (A1): R_min and the circle of acceptance are at least
                                # radius_yaw_gain x U_d x yaw_time_s (0.8 m for the paper's)

@@ -160,8 +160,8 @@ class GuidanceParams:
     velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
     crab_source: CrabSource = CrabSource.CURRENT
     current_tau_s: float = 2.0
-    water_speed_max_m_s: float | None = 1.43
-    yaw_time_s: float | None = 0.431
+    water_speed_max_m_s: float | None = 1.4308
+    yaw_time_s: float | None = 0.43095
     radius_yaw_gain: float = 1.856
 
     def __post_init__(self) -> None:
