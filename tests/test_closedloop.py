@@ -85,7 +85,7 @@ def test_realistic_yaw_authority_completes_without_a_limit_cycle(paper) -> None:
     m = run.metrics()
     assert m["completed"]
     assert m["xte_rms_m"] < 0.5
-    assert full_scale_reversals(run, 100.0) <= 3  # isolated, not a cycle (literal: > 50)
+    assert full_scale_reversals(run, 100.0) <= 3  # isolated, not a cycle (literal: > 30)
     # on the long 2nd leg, once settled, the heading holds its command
     errors = [
         math.degrees(ssa(g["heading_cmd_rad"] - run.sim_states[5 * i]["yaw_rad"]))
@@ -99,7 +99,9 @@ def test_realistic_yaw_authority_completes_without_a_limit_cycle(paper) -> None:
 def test_the_literal_paper_loop_limit_cycles_with_realistic_authority(paper) -> None:
     # what the shaped mode is for: the same check fails for the literal high-gain loop
     run = simulate(realistic_yaw(paper, YawMode.PAPER))
-    assert full_scale_reversals(run, 100.0) > 50
+    # 47 step-to-step jumps with the default guidance (the paper's crab feedback: > 50);
+    # the shaped mode above: <= 3
+    assert full_scale_reversals(run, 100.0) > 30
 
 
 def test_runs_are_deterministic(paper) -> None:

@@ -146,8 +146,9 @@ class FakeAutopilot:
         if t % 500 == 0:
             self.mission_current()
         if self.vfr_hud and t % 100 == 0:
-            # still water: the speed through the water is the ground speed
-            speed = math.hypot(vn, ve) + 0.25
+            # a 0.25 m/s current towards the south: the speed through the water is the
+            # ground velocity's difference from it
+            speed = math.hypot(vn + 0.25, ve)
             self.water_speeds.append(speed)
             self.send(mavlink.MAVLink_vfr_hud_message(speed, math.hypot(vn, ve), 0, 0, 0, 0))
         for msg_id, default_ms in ((30, 100), (32, 300)):  # ATTITUDE first, like the bridge
@@ -426,14 +427,15 @@ def test_an_unreachable_autopilot_ends_the_run_with_a_link_error() -> None:
 def test_the_speed_through_the_water_reaches_the_current_estimate() -> None:
     """VFR_HUD's airspeed is the speed through the water: the guidance's current estimate
     (docs/realistic-actuators.md (C1)) is ground velocity minus it along the heading. The
-    fake reports 0.25 m/s more than the ground speed, i.e. a 0.25 m/s current from ahead."""
+    fake moves at the commanded ground velocity in a 0.25 m/s current towards the south
+    and heads where the companion says; that is consistent when the estimate is right."""
     w = World(vfr_hud=True)
     w.run(20.0)
     assert w.phase is Phase.ENGAGED and w.ap.water_speeds
     state = w.runner.follower._guidance.state  # type: ignore[union-attr]
     assert state.current_valid
-    assert math.hypot(state.current_north_m_s, state.current_east_m_s) == pytest.approx(
-        0.25, abs=0.02
+    assert (state.current_north_m_s, state.current_east_m_s) == pytest.approx(
+        (-0.25, 0.0), abs=0.02
     )
     without = World()
     without.run(20.0)
