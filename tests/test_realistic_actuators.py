@@ -84,7 +84,7 @@ def test_torque_reversals_in_the_metrics() -> None:
     t = [s["t_s"] for s in run.sim_states]
     tau = [s["tau_n_nm"] for s in run.sim_states]
     assert m["torque_reversals"] == torque_reversals(t, tau, 350.0)
-    assert 0 <= m["torque_reversals"] <= 4
+    assert 0 <= m["torque_reversals"] <= 2
 
 
 # --- the crab angle from the current triangle --------------------------------------------------
