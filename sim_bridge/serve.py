@@ -520,7 +520,11 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log", metavar="RUN.mcap", help="write an MCAP log")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S s of vehicle time")
     p.add_argument(
-        "--noise-seed", type=int, metavar="N", help="add seeded sensor noise to telemetry"
+        "--noise-seed",
+        type=int,
+        metavar="N",
+        help="seeded INS/DVL sensor noise on telemetry (sim_bridge.navnoise; default: the "
+        "scenario's sim.noise_seed, else none)",
     )
     p.add_argument(
         "--ekf-delay",
@@ -538,6 +542,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 
 def options_from_args(args: argparse.Namespace) -> ServeOptions:
     links = tuple(parse_link_url(url) for url in (args.link or [DEFAULT_LINK]))
+    if args.noise_seed is not None and not 0 <= args.noise_seed < 2**63:
+        raise ConfigError(f"--noise-seed: expected an integer in [0, 2^63), got {args.noise_seed}")
     noise = NoiseModel() if args.noise_seed is not None else None
     if not (math.isfinite(args.ekf_delay) and args.ekf_delay >= 0.0):
         raise ConfigError(f"--ekf-delay: expected a number >= 0, got {args.ekf_delay!r}")
@@ -559,6 +565,8 @@ def options_from_args(args: argparse.Namespace) -> ServeOptions:
 def run_serve(args: argparse.Namespace) -> int:
     """The `serve` handler: 0 after a normal stop; ConfigError for bad input."""
     scenario = load_scenario(args.scenario)
+    if args.noise_seed is None and scenario.sim.noise_seed is not None:
+        args.noise_seed = scenario.sim.noise_seed  # the scenario's `sim.noise_seed`
     options = options_from_args(args)
     stop = {"requested": False}
 

@@ -115,3 +115,21 @@ def test_human_summary(paper_yaml, capsys) -> None:
     out = capsys.readouterr().out
     assert "paper: selos_continuous (sideslip on): completed" in out
     assert "xte rms / max" in out
+
+
+def test_noise_seed_gives_reproducible_noisy_runs_and_bad_seeds_exit_2(
+    tmp_path: Path, capsys
+) -> None:
+    path = write(tmp_path, GOOD)
+
+    def run(*extra: str) -> dict:
+        assert main(["simulate", str(path), "--json", *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    clean = run()
+    noisy = run("--noise-seed", "4")
+    assert noisy == run("--noise-seed", "4")
+    assert noisy["xte_rms_m"] != clean["xte_rms_m"] and noisy["completed"]
+    assert main(["simulate", str(path), "--noise-seed", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "noise_seed" in err and "Traceback" not in err
