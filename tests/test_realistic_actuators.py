@@ -295,3 +295,18 @@ def test_completes_in_every_direction(mission: str, tau_n: float) -> None:
         rms.append(m["xte_rms_m"])
     if tau_n == 100.0:
         assert statistics.fmean(rms) <= 0.30
+
+
+def test_the_failing_run_of_the_analysis_before_and_after() -> None:
+    """docs/realistic-actuators.md's failing run (paper mission, 100 N m, current towards
+    180 deg): the paper's crab feedback limit-cycles on the leg into the current, the
+    default law completes it with no full-scale reversal."""
+    from sim_bridge.figures import realistic_yaw_runs
+
+    before, after = realistic_yaw_runs()
+    mb, ma = before.metrics(), after.metrics()
+    assert not mb["completed"] and mb["torque_reversals"] > 30
+    # the limit cycle: the heading swings by more than +-60 deg on the 3rd leg
+    yaw = [math.degrees(s["yaw_rad"]) for s in before.sim_states if s["t_s"] > 60.0]
+    assert max(yaw) > 60.0 and min(yaw) < -60.0
+    assert ma["completed"] and ma["torque_reversals"] == 0 and ma["xte_rms_m"] < 0.2
