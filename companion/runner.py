@@ -369,7 +369,6 @@ class Runner:
         #: arrived at
         self._water_speed: tuple[float, float, float] | None = None  # air, ground, t_s
         self._next_current_report_s = -math.inf
-        self._water_used: float | None = None  # the water speed of the latest sample
         if log is not None:
             for topic, (name, schema) in COMPANION_TOPICS.items():
                 log.register(topic, name, schema)
@@ -776,14 +775,13 @@ class Runner:
         VFR_HUD has no timestamp: its airspeed is used while fresh, and only when its
         groundspeed is this sample's (else it is from another instant: a speed change)."""
         water = self._water_speed
-        self._water_used = None
         if (
             water is not None
             and self.t_s - water[2] <= self.config.link.stale_after_s
             and abs(water[1] - math.hypot(vel_north_m_s, vel_east_m_s)) <= WATER_MATCH_M_S
         ):
-            self._water_used = water[0]
-        return self._water_used
+            return water[0]
+        return None
 
     def _supervise(self, sample: NavSample, step: Step) -> tuple[Step, Supervision | None]:
         """While a leg is steered, the feasibility monitor and its policy on the current
@@ -1100,7 +1098,7 @@ class Runner:
                 "yaw_rad": sample.yaw_rad,
                 "vel_north_m_s": sample.vel_north_m_s,
                 "vel_east_m_s": sample.vel_east_m_s,
-                "water_speed_m_s": self._water_used,
+                "water_speed_m_s": sample.water_speed_m_s,
             },
         )
         log.write(

@@ -22,6 +22,7 @@ from companion.core.guidance import (
     GuidanceState,
     NavSample,
     crab_for_course,
+    current_triangle,
     guidance_step,
 )
 from companion.core.guidance import Path as GuidancePath
@@ -83,7 +84,7 @@ def test_torque_reversals_in_the_metrics() -> None:
     t = [s["t_s"] for s in run.sim_states]
     tau = [s["tau_n_nm"] for s in run.sim_states]
     assert m["torque_reversals"] == torque_reversals(t, tau, 350.0)
-    assert 0 <= m["torque_reversals"] <= 4
+    assert 0 <= m["torque_reversals"] <= 2
 
 
 # --- the crab angle from the current triangle --------------------------------------------------
@@ -105,6 +106,11 @@ def test_crab_for_course_hand_derived() -> None:
     )
     # No current, no crab.
     assert crab_for_course(p, 1.0, 1.0, 0.0, 0.0) == 0.0
+    # The ground speed along the course: U_d when the triangle closes, more with the floor
+    # (0.2 m/s through the water + 1.5 m/s of current), less when W caps it.
+    assert current_triangle(p, 0.0, 1.0, 0.0, 0.5)[1] == pytest.approx(1.0)
+    assert current_triangle(p, 0.0, 1.0, 1.5, 0.1)[1] == pytest.approx(1.7)
+    assert current_triangle(capped, 0.0, 1.0, 0.0, 0.5)[1] == pytest.approx(math.sqrt(0.75))
 
 
 def _sample(t: float, yaw: float, vn: float, ve: float, water: float | None) -> NavSample:
@@ -124,6 +130,13 @@ def test_the_crab_comes_from_the_current_estimate_it_is_given() -> None:
     course = out.course_cmd_rad
     assert out.heading_cmd_rad == pytest.approx(ssa(course - crab_for_course(p, course, 1.0, *cur)))
     assert out.sideslip_rad == pytest.approx(crab_for_course(p, course, 1.0, *cur))
+    # (C4): the setpoint is the triangle's ground velocity, along chi_d; its body-x
+    # component at psi_cmd is the surge command.
+    beta, along = current_triangle(p, course, 1.0, *cur)
+    assert (out.vel_north_cmd_m_s, out.vel_east_cmd_m_s) == pytest.approx(
+        (along * math.cos(course), along * math.sin(course)), abs=1e-12
+    )
+    assert out.surge_cmd_m_s == pytest.approx(along * math.cos(beta))
 
 
 def test_without_a_current_estimate_the_law_is_the_papers() -> None:
@@ -276,3 +289,18 @@ def test_completes_in_every_direction(mission: str, tau_n: float) -> None:
         rms.append(m["xte_rms_m"])
     if tau_n == 100.0:
         assert statistics.fmean(rms) <= 0.30
+
+
+def test_the_failing_run_of_the_analysis_before_and_after() -> None:
+    """docs/realistic-actuators.md's failing run (paper mission, 100 N m, current towards
+    180 deg): the paper's crab feedback limit-cycles on the leg into the current, the
+    default law completes it with no full-scale reversal."""
+    from sim_bridge.figures import realistic_yaw_runs
+
+    before, after = realistic_yaw_runs()
+    mb, ma = before.metrics(), after.metrics()
+    assert not mb["completed"] and mb["torque_reversals"] > 30
+    # the limit cycle: the heading swings by more than +-60 deg on the 3rd leg
+    yaw = [math.degrees(s["yaw_rad"]) for s in before.sim_states if s["t_s"] > 60.0]
+    assert max(yaw) > 60.0 and min(yaw) < -60.0
+    assert ma["completed"] and ma["torque_reversals"] == 0 and ma["xte_rms_m"] < 0.2

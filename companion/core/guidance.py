@@ -86,7 +86,7 @@ class CrabSource(enum.Enum):
     """Where the heading command's crab angle comes from (docs/realistic-actuators.md).
 
     `current` (default): from the estimated current and the desired course, the current
-    triangle (C2)-(C3): it does not depend on the vehicle's instantaneous heading, so it
+    triangle (C2)-(C4): it does not depend on the vehicle's instantaneous heading, so it
     closes no fast loop through the slow yaw. The estimate comes from the caller
     (`guidance_step`'s `current_ned_m_s`: companion/core/current_estimate.py, the same
     estimate the operator sees); without a valid one the law falls back to `measured`.
@@ -163,8 +163,8 @@ class GuidanceParams:
     first_leg_from: FirstLeg = FirstLeg.VEHICLE
     velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
     crab_source: CrabSource = CrabSource.CURRENT
-    water_speed_max_m_s: float | None = 1.43
-    yaw_time_s: float | None = 0.431
+    water_speed_max_m_s: float | None = 1.4308
+    yaw_time_s: float | None = 0.43095
     radius_yaw_gain: float = 1.856
 
     def __post_init__(self) -> None:
@@ -390,6 +390,13 @@ def _radius(p: GuidanceParams, abs_y_m: float, actuator_radius_m: float = 0.0) -
 def crab_for_course(
     p: GuidanceParams, course_rad: float, speed_m_s: float, cur_n: float, cur_e: float
 ) -> float:
+    """The crab angle of `current_triangle` (rad)."""
+    return current_triangle(p, course_rad, speed_m_s, cur_n, cur_e)[0]
+
+
+def current_triangle(
+    p: GuidanceParams, course_rad: float, speed_m_s: float, cur_n: float, cur_e: float
+) -> tuple[float, float]:
     """(C2)-(C3): the crab angle beta = chi - psi that makes good the course chi_d at the
     desired ground speed in the estimated current (the current triangle).
 
@@ -399,6 +406,8 @@ def crab_for_course(
     than U_d), and when the vehicle's top speed through the water W cannot give it, the
     along-course part is what W leaves after cancelling c_perp: the crab that still holds
     the course, at a lower ground speed.
+
+    Returns (beta rad, the ground speed along the course this gives, a + c_par, m/s).
     """
     cos_c = math.cos(course_rad)
     sin_c = math.sin(course_rad)
@@ -409,7 +418,7 @@ def crab_for_course(
     w_max = p.water_speed_max_m_s
     if w_max is not None and along * along + c_perp * c_perp > w_max * w_max:
         along = max(math.sqrt(max(w_max * w_max - c_perp * c_perp, 0.0)), floor)
-    return math.atan2(c_perp, along)
+    return math.atan2(c_perp, along), along + c_par
 
 
 def _advance_leg(
@@ -560,15 +569,25 @@ def guidance_step(
         surge = speed_cmd
         sway_cmd = 0.0
     else:
-        if p.crab_source is CrabSource.CURRENT and current_ned_m_s is not None:
-            cur_n, cur_e = current_ned_m_s
-            if math.isfinite(cur_n + cur_e):
-                crab = crab_for_course(p, course, speed_cmd, cur_n, cur_e)  # (C2)-(C3)
-        heading = ssa(course - crab) if p.sideslip else course  # paper (33)
-        # Paper (16)-(18): u_d = sqrt(U_d^2 - v^2) with the measured ground sway for v_c,
-        # floored at steerage speed (MODEL.md §3: spurious drift equilibrium otherwise).
-        surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
-        sway_cmd = sway_f
+        if (
+            p.sideslip
+            and p.crab_source is CrabSource.CURRENT
+            and current_ned_m_s is not None
+            and math.isfinite(current_ned_m_s[0] + current_ned_m_s[1])
+        ):
+            # (C2)-(C4): the triangle's crab, and its ground velocity (along chi_d) in the
+            # commanded heading's axes as the surge and sway commands.
+            crab, along_m_s = current_triangle(p, course, speed_cmd, *current_ned_m_s)
+            heading = ssa(course - crab)
+            surge = along_m_s * math.cos(crab)
+            sway_cmd = along_m_s * math.sin(crab)
+        else:
+            heading = ssa(course - crab) if p.sideslip else course  # paper (33)
+            # Paper (16)-(18): u_d = sqrt(U_d^2 - v^2) with the measured ground sway for
+            # v_c, floored at steerage speed (MODEL.md §3: spurious drift equilibrium
+            # otherwise).
+            surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
+            sway_cmd = sway_f
     surge = max(surge, min(p.steerage_speed_m_s, speed_cmd))
     if p.velocity_setpoint is VelocitySetpoint.COURSE:
         vel_north = speed_cmd * math.cos(course)
