@@ -331,7 +331,8 @@ def test_a_long_pause_lets_the_autopilot_stop_the_vehicle(paper_scenario) -> Non
     # setpoint timeout (the bridge's GUIDED controller) then stops the vehicle over ground
     w = World(paper_scenario)
     w.run(8.0)
-    assert ground_surge_m_s(w.vehicle) > 0.5
+    nav = w.vehicle.nav()
+    assert math.hypot(nav.vel_north_m_s, nav.vel_east_m_s) > 0.5  # under way (crabbing)
     w.link.paused = True
     last_setpoint_s = w.setpoints()[-1][0]
     w.run(6.0)

@@ -502,7 +502,7 @@ def test_companion_config_rejects_bad_current_keys_with_one_line_exit_2(
 def test_companion_config_defaults_and_file(tmp_path) -> None:
     config = load_companion_config(MISSIONS / "companion.yaml")
     assert config.currents == CurrentsParams()
-    assert config.guidance.water_speed_max_m_s == 1.43  # the supervisor's top speed too
+    assert config.guidance.water_speed_max_m_s == 1.4308  # the supervisor's top speed too
     path = tmp_path / "c.yaml"
     path.write_text("currents: {policy: skip, estimate: {tau_s: 3}}\n", encoding="utf-8")
     config = load_companion_config(path)

@@ -233,7 +233,7 @@ def test_figures_from_the_command_line_writes_the_papers_figures(tmp_path: Path,
     listed = [Path(line) for line in capsys.readouterr().out.splitlines()]
     names = sorted(p.name for p in listed)
     assert names == ["fig2_radius.png", "fig3_paths.png", "fig5_speeds.png",
-                     "fig6_heading_xte.png", "laws_paper.png"]  # fmt: skip
+                     "fig6_heading_xte.png", "laws_paper.png", "realistic_yaw.png"]  # fmt: skip
     assert sorted(p.name for p in out.iterdir()) == names
     for p in listed:
         data = p.read_bytes()
