@@ -25,7 +25,7 @@ the file, the key and what was expected (`companion.config.build`).
 | `end.mode` | null | a mode to ask for at the final waypoint (`poshold`, `alt_hold`, ...) |
 | `end.disarm` | false | disarm at the final waypoint |
 | `log.raw_mavlink` | true | log every MAVLink frame on `/mavlink/raw` |
-| `currents.policy` | hold | a leg the current forbids: `hold`, `skip`, `warn` (docs/currents.md) |
+| `currents.policy` | hold | a leg the current forbids: `hold`, `skip`, `warn` (docs/MODEL.md §9) |
 | `currents.min_speed_made_good_m_s` | 0.1 | infeasible below this speed made good along the leg |
 | `currents.resume_speed_made_good_m_s` | 0.25 | feasible again above this achievable one |
 | `currents.confirm_s` / `clear_s` | 2 / 5 | how long each condition must hold (vehicle s) |

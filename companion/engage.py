@@ -20,7 +20,7 @@ is re-planned from wherever the vehicle is to the waypoint it was heading for, t
 of the mission: SELOS's large-offset approach is made for exactly this. A new mission with
 the same waypoints (re-uploaded, or seen again after a restart) keeps the progress.
 
-Depth (docs/depth.md): with waypoint depths (`MissionPlan.depths_m`), each route gets a
+Depth (docs/MODEL.md §10): with waypoint depths (`MissionPlan.depths_m`), each route gets a
 depth profile (`companion.core.depth`) starting at the vehicle's depth where it engages,
 and the setpoint's vz is the depth law's; a mission without depths streams vz = 0 (the
 autopilot holds the depth it is at), as before depths existed.
@@ -385,7 +385,7 @@ class Follower:
         return depth_step(self.depth_params, profile, out.leg, out.along_track_m, speed, depth_m)
 
     def skip_leg(self) -> None:
-        """Give up the active leg (current policy `skip`, docs/currents.md): the next
+        """Give up the active leg (current policy `skip`, docs/MODEL.md §9): the next
         sample heads for the next waypoint, or completes the mission."""
         if self._guidance is not None and self.phase is Phase.ENGAGED:
             self._guidance.skip_leg()

@@ -176,7 +176,7 @@ GUIDANCE_STATE_SCHEMA: Final[JsonDict] = _selos_schema(
         "depth_error_m": ("number", "depth - depth_cmd, positive too deep [m]" + _NULL_NOTE),
     },
 )
-#: The depth fields (docs/depth.md) and /sim/state's heave are optional: logs written before
+#: The depth fields (docs/MODEL.md §10) and /sim/state's heave are optional: logs written before
 #: them, and hand-built messages, stay valid.
 _OPTIONAL_FIELDS: Final = {
     "selos.SimState": ("down_m", "w_m_s"),
@@ -187,7 +187,7 @@ for _schema_ in (SIM_STATE_SCHEMA, GUIDANCE_STATE_SCHEMA):
         k for k in _schema_["required"] if k not in _OPTIONAL_FIELDS[_schema_["title"]]
     ]
 
-#: Optional `/guidance/state` fields: the current supervisor (docs/currents.md), present in
+#: Optional `/guidance/state` fields: the current supervisor (docs/MODEL.md §9), present in
 #: companion and offline runs, absent from the bridge's AUTO guidance.
 CURRENT_STATE_FIELDS: Final[dict[str, tuple[str, str]]] = {
     "current_north_m_s": ("number", "estimated current towards north [m/s]"),
@@ -213,7 +213,7 @@ GUIDANCE_STATE_SCHEMA["properties"].update(
 
 GUIDANCE_EVENT_SCHEMA: Final[JsonDict] = _selos_schema(
     "selos.GuidanceEvent",
-    "A change of a leg's feasibility in the current (docs/currents.md)",
+    "A change of a leg's feasibility in the current (docs/MODEL.md §9)",
     {
         "t_s": ("number", "vehicle time [s]"),
         "kind": ("string", "infeasible or feasible"),
@@ -268,7 +268,7 @@ RUN_INFO_SCHEMA: Final[JsonDict] = {
         "duration_s": _field("number", "run duration [s]"),
         "step_s": _field("number", "simulation step [s]"),
         "guidance_rate_hz": _field("number", "guidance rate [Hz]"),
-        "currents_policy": _field("string", "infeasible-current policy (docs/currents.md)"),
+        "currents_policy": _field("string", "infeasible-current policy (docs/MODEL.md §9)"),
         "max_speed_m_s": _field("number", "top speed through the water assumed [m/s]"),
     },
 }
@@ -921,7 +921,7 @@ def guidance_message(
 ) -> dict[str, Any]:
     """A `/guidance/state` message (ARCHITECTURE.md) from one guidance output; the same
     fields for offline, bridge (AUTO) and companion runs, plus `CURRENT_STATE_FIELDS` when
-    the current supervisor ran (`supervision`). The depth fields (docs/depth.md) are NaN
+    the current supervisor ran (`supervision`). The depth fields (docs/MODEL.md §10) are NaN
     (null in the log) when unknown or, for `depth_cmd_m`, without a depth profile."""
     message = {
         "t_s": out.t_s,

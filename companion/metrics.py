@@ -13,7 +13,7 @@ companion runs are measured alike.
 | saturation_fraction | share of time either input is at its limit (None without limits) |
 | torque_reversals | full-scale yaw-torque reversals (`torque_reversals`; None without limits) |
 | depth_rms_m, depth_max_m | RMS / max of depth - depth command (`/guidance/state`), over the |
-| | run; None when the mission has no depths (docs/depth.md) |
+| | run; None when the mission has no depths (docs/MODEL.md §10) |
 | law, sideslip | what was run |
 
 "The run" is engagement (the first guidance sample) to completion, or to the last sample

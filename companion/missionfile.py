@@ -543,7 +543,7 @@ def waypoint_depths(
     An item above the surface is clipped to depth 0 with a warning naming it; an item whose
     frame carries no depth (terrain-relative) keeps the previous waypoint's depth (warning).
     A mission whose waypoints are all at altitude 0 has no depths (None): it is followed at
-    whatever depth the vehicle is, as before depths existed (docs/depth.md).
+    whatever depth the vehicle is, as before depths existed (docs/MODEL.md §10).
     """
     prefix = f"{source}: " if source else ""
     depths: list[float] = []

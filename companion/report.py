@@ -332,7 +332,7 @@ def write_figures(data: RunData, out: Path) -> list[Path]:
 
 
 def _current_figure(plt: Any, data: RunData) -> Any:
-    """Estimated current (speed, direction towards) against the simulator's (docs/currents.md)."""
+    """Estimated current (speed, direction towards) against the simulator's (docs/MODEL.md §9)."""
     g = data.guidance
     tg = _column(g, "t_s")
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)

@@ -25,7 +25,7 @@ Recovery:
 | pilot takeover | HEARTBEAT: not GUIDED, or | setpoints stop at once; back in GUIDED: |
 | | disarmed | resume from where the vehicle is |
 
-Currents (docs/currents.md): every sample also feeds the current estimator (with
+Currents (docs/MODEL.md §9): every sample also feeds the current estimator (with
 VFR_HUD's airspeed, the speed through the water, when it is fresh); while a leg is
 steered the supervisor watches whether it can be made good and applies
 `currents.policy`; a change is said once (STATUSTEXT, `/guidance/event`). The estimate
@@ -142,7 +142,7 @@ DOWNLOAD_RETRY_MAX_S: Final = 2.0
 RATE_CHECK_S: Final = 2.0
 #: Same message from the same cause at most this often on stderr / STATUSTEXT (s, wall).
 REPEAT_S: Final = 5.0
-#: The autopilot's vertical speed limits (cm/s) the depth law keeps to (docs/depth.md).
+#: The autopilot's vertical speed limits (cm/s) the depth law keeps to (docs/MODEL.md §10).
 VERTICAL_SPEED_PARAMS: Final = {
     "WPNAV_SPEED_UP": "speed_up_m_s",
     "WPNAV_SPEED_DN": "speed_down_m_s",
@@ -548,7 +548,7 @@ class Runner:
         for msg_id, label in (
             (MSG_ID_LOCAL_POSITION_NED, "LOCAL_POSITION_NED"),
             (MSG_ID_ATTITUDE, "ATTITUDE"),
-            (MSG_ID_VFR_HUD, "VFR_HUD"),  # airspeed: the current estimate (docs/currents.md)
+            (MSG_ID_VFR_HUD, "VFR_HUD"),  # airspeed: the current estimate (docs/MODEL.md §9)
         ):
             self.link.send(self.commands.submit(set_message_interval(msg_id, rate, label), now))
         # MISSION_CURRENT carries mission_id, how a new upload is noticed: do not rely on the
@@ -785,7 +785,7 @@ class Runner:
 
     def _supervise(self, sample: NavSample, step: Step) -> tuple[Step, Supervision | None]:
         """While a leg is steered, the feasibility monitor and its policy on the current
-        estimate of this sample (docs/currents.md). Returns the step to act on."""
+        estimate of this sample (docs/MODEL.md §9). Returns the step to act on."""
         f = self.follower
         out = step.output
         if step.route is not None:

@@ -17,7 +17,7 @@ guidance:
                                # ArduSub (BlueROV2), best with sideslip: false
   crab_source: current         # current: crab angle from the current estimated with the
                                # speed through the water (VFR_HUD airspeed / DVL water track),
-                               # docs/realistic-actuators.md (C1)-(C4); measured: the paper's
+                               # docs/MODEL.md §8 (C1)-(C4); measured: the paper's
                                # (32)-(33), also used while no speed through the water came
   water_speed_max_m_s: 1.4308  # the vehicle's top speed through the water (null: unbounded)
   yaw_time_s: 0.43095          # sqrt(m33 / tau_N_max) of the vehicle, s (null: no (A1));
@@ -45,7 +45,7 @@ end:
   disarm: false                # with release: disarm at the end
 log:
   raw_mavlink: true            # every frame both ways on /mavlink/raw
-currents:                      # a current stronger than the vehicle (docs/currents.md)
+currents:                      # a current stronger than the vehicle (docs/MODEL.md §9)
   policy: hold                 # hold: best heading, keep trying; skip: next leg; warn: say only
   min_speed_made_good_m_s: 0.1 # the leg is infeasible below this speed made good ...
   resume_speed_made_good_m_s: 0.25  # ... and feasible again above this one

@@ -2,7 +2,7 @@
 # full surge), against the second leg: the first leg runs with it, the second straight
 # into it (cannot be made good), the third with it again. The companion and the offline
 # loop detect the second leg within a few seconds, say so once and follow the
-# `currents.policy` (docs/currents.md): `hold` (default) keeps the best heading on the
+# `currents.policy` (docs/MODEL.md §9): `hold` (default) keeps the best heading on the
 # line and keeps trying; `skip` goes on to the third leg, which completes the mission.
 name: current_against_leg
 vehicle: girona500

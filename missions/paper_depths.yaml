@@ -1,6 +1,6 @@
 # The paper mission (missions/paper.yaml) with depths: 2, 5, 5, 1 and 1 m (mission items at
 # altitudes -2, -5, -5, -1, -1 m, frame GLOBAL_RELATIVE_ALT), from the surface. The horizontal
-# path, current and guidance are the paper's; docs/depth.md has the results.
+# path, current and guidance are the paper's; docs/MODEL.md §10 has the results.
 name: paper_depths
 vehicle: girona500
 origin: {lat_deg: 41.9794, lon_deg: 2.8214}

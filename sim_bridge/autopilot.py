@@ -11,7 +11,7 @@ References
   mode, the boundary layer that keeps the saturated high-gain loop from limit-cycling
   with realistic yaw authority.
 - ArduPilot AC_PosControl's z axis (depth P with square-root shaping, a velocity loop, the
-  WPNAV_SPEED_UP / WPNAV_SPEED_DN limits): the heave loop of `heave_tau` (docs/depth.md).
+  WPNAV_SPEED_UP / WPNAV_SPEED_DN limits): the heave loop of `heave_tau` (docs/MODEL.md §10).
 
 The yaw law written out. With psi_t = ssa(psi_cmd - psi), (38)–(39) and s = psi_t' + lambda
 psi_t, the commanded yaw acceleration of (36) is

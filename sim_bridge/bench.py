@@ -423,7 +423,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     report += [
         "## Realistic actuators: yaw authority 350 / 100 / 70 N m, with and without noise",
         "",
-        "`missions/grids/realistic_actuators.yaml` (docs/realistic-actuators.md): the paper,",
+        "`missions/grids/realistic_actuators.yaml` (docs/MODEL.md §8): the paper,",
         "lawnmower and zigzag missions, current in 8 directions, guidance at 20 Hz. selos_paper33",
         "is the paper's law (crab angle measured at the heading, (32)-(33), R_min = R_k = 0.8 m),",
         "the default before this table; selos_continuous, llos: crab angle from the estimated",

@@ -6,12 +6,12 @@ passes through the same setpoint mapping the bridge applies to
 SET_POSITION_TARGET_LOCAL_NED (surge target = body-x component of the commanded ground
 velocity at the vehicle's heading, heading target = yaw; MAVLINK.md "Setpoints").
 
-The current supervisor (`companion.core.feasibility`, docs/currents.md) runs as in the
+The current supervisor (`companion.core.feasibility`, docs/MODEL.md §9) runs as in the
 companion: it estimates the current from each sample (ground velocity, heading, and the
 speed through the water the bridge reports as VFR_HUD airspeed), watches whether the leg
 can be made good and applies the policy (`currents`; None: off).
 
-Depth (docs/depth.md): with waypoint depths, the companion's depth law
+Depth (docs/MODEL.md §10): with waypoint depths, the companion's depth law
 (`companion.core.depth`) gives vz at each guidance step, and the autopilot treats it as
 ArduSub GUIDED does (`sim_bridge.heave.DepthTarget`); without depths vz = 0, the depth held.
 """
@@ -104,7 +104,7 @@ class ClosedLoopConfig:
     #: The current supervisor's detection and policy (None: off; the estimate still runs).
     currents: CurrentsParams | None = field(default_factory=CurrentsParams)
     #: Whether the vehicle reports its speed through the water (VFR_HUD airspeed); without
-    #: it the current estimate is the sway fit (docs/currents.md).
+    #: it the current estimate is the sway fit (docs/MODEL.md §9).
     water_speed: bool = True
     depths_m: tuple[float, ...] = ()
     depth: DepthParams = field(default_factory=DepthParams)

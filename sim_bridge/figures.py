@@ -10,7 +10,7 @@
 | realistic_yaw.png | - | 100 N m: the paper's crab feedback limit-cycles, the default does not |
 
 The paper's figures use the paper's law (crab angle measured, (32)-(33), R_min and R_k as
-given): `paper_scenario()`. The default law (docs/realistic-actuators.md) is drawn only in
+given): `paper_scenario()`. The default law (docs/MODEL.md §8) is drawn only in
 realistic_yaw.png, against the paper's.
 
 Fig. 2 uses the paper's gains R_min = 3, a = 1, d = 0.05, c = 0.01, which violate the
@@ -72,7 +72,7 @@ def fig2_curves(abs_y_m: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]
     return curves
 
 
-#: The failing run of docs/realistic-actuators.md: paper mission, 100 N m, current from north.
+#: The failing run of docs/MODEL.md §8: paper mission, 100 N m, current from north.
 REALISTIC_YAW_NM = 100.0
 REALISTIC_CURRENT_DEG = 180.0
 

@@ -24,7 +24,7 @@ goes on; `guided_vel_control_run`); neither = hold the heading at arrival for
 velocity targets, and point at the target for position targets (an underactuated vehicle
 cannot reach a position it does not point at; ArduCopter's default yaw for waypoints).
 
-Depth (docs/depth.md), z and vz in every accepted mask, down positive: a position target's
+Depth (docs/MODEL.md §10), z and vz in every accepted mask, down positive: a position target's
 z is the depth to reach (LOCAL_NED: absolute, the other frames: an offset from the vehicle's
 depth; never above the surface), at up to WPNAV_SPEED_UP / WPNAV_SPEED_DN; a velocity
 target's vz moves a depth target (`sim_bridge.heave.DepthTarget`, ArduSub's

@@ -35,7 +35,7 @@ without a mission waypoint. The vehicle boots disarmed in MANUAL. Only GUIDED wi
 and AUTO with a mission produce horizontal thrust, and only armed; in every other case the
 vehicle drifts with the current (no pilot input exists here).
 
-Depth (docs/depth.md), armed only, as ArduSub with its pilot's sticks centred: ALT_HOLD,
+Depth (docs/MODEL.md §10), armed only, as ArduSub with its pilot's sticks centred: ALT_HOLD,
 POSHOLD and CIRCLE hold the depth they were entered (or armed) at; GUIDED holds it until
 its first target, then follows the target's z / vz (`mav_control`); AUTO follows the
 waypoint depths; SURFACE rises to the surface at WPNAV_SPEED_UP; MANUAL, STABILIZE, ACRO and

@@ -1,4 +1,4 @@
-"""Navigation sensor noise like an INS aided by a DVL (docs/realistic-actuators.md). Pure.
+"""Navigation sensor noise like an INS aided by a DVL (docs/MODEL.md §8). Pure.
 
 What the autopilot reports is the truth plus these errors (one sigma):
 

@@ -33,7 +33,7 @@ class Setpoint:
     commanded ground velocity at the current heading, heading target = yaw
     (MAVLINK.md "Setpoints"). `thrust = False` means no horizontal thrust.
 
-    Depth (docs/depth.md): with `heave` the autopilot's depth loop holds `depth_m` (m, down)
+    Depth (docs/MODEL.md §10): with `heave` the autopilot's depth loop holds `depth_m` (m, down)
     with the feed-forward `vel_down_m_s` (m/s, down) at vertical speeds up to `speed_up_m_s`
     / `speed_down_m_s`; without it the vertical thrusters are idle (the vehicle floats up).
     `NO_THRUST`: no thrust at all.
@@ -68,7 +68,7 @@ def plant_step(
     """Advance the vehicle and its inner loops by dt_s with RK4.
 
     Returns the new state and (tau_X, tau_N) at the step's start, for logging. The heave is
-    decoupled (docs/depth.md) and integrated by its own RK4 over the same step; at rest at
+    decoupled (docs/MODEL.md §10) and integrated by its own RK4 over the same step; at rest at
     the surface with nothing pushing it down it is not integrated at all (the horizontal
     step costs what it did in 3 DOF).
     """

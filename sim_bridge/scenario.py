@@ -10,7 +10,7 @@
 | current | {speed_m_s, direction_deg, variation?} | towards, clockwise from north |
 | waypoints_ned_m | [[north, east], ...] or [[north, east, down], ...] | the mission, or: |
 | mission | string | a QGC WPL 110 / `.plan` file, relative to the scenario (depths from |
-| | | the items' altitudes, docs/depth.md) |
+| | | the items' altitudes, docs/MODEL.md §10) |
 | guidance | mapping | `companion.core.guidance.GuidanceParams` fields |
 | limits | {tau_x_n, tau_n_nm} | input saturation |
 | autopilot | mapping | `sim_bridge.autopilot.AutopilotGains` fields |
@@ -227,7 +227,7 @@ class Scenario:
 
 def vehicle_guidance_defaults(vehicle: VehicleParams) -> dict[str, float | None]:
     """The guidance values a scenario derives from its vehicle unless its `guidance` sets
-    them (docs/realistic-actuators.md): the yaw time sqrt(m33 / tau_N_max) of (A1), and
+    them (docs/MODEL.md §8): the yaw time sqrt(m33 / tau_N_max) of (A1), and
     the top speed through the water, where the surge limit meets the damping
     (X_u u + X_uu u^2 = tau_X_max)."""
     out: dict[str, float | None] = {"yaw_time_s": math.sqrt(vehicle.m33 / vehicle.tau_n_max_nm)}

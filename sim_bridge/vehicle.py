@@ -1,5 +1,5 @@
 """4-DOF vehicle dynamics in an irrotational current: the horizontal 3-DOF of MODEL.md §2
-and a decoupled heave (docs/depth.md).
+and a decoupled heave (docs/MODEL.md §10).
 
 References
 ----------
@@ -23,7 +23,7 @@ State (`VehicleState`):
 Inputs: tau_X (N, surge force), tau_N (N·m, yaw moment) and tau_Z (N, vertical thrust,
 positive down), saturated by `VehicleParams`.
 
-Heave (docs/depth.md): decoupled from the horizontal motion, as is usual for the Girona 500
+Heave (docs/MODEL.md §10): decoupled from the horizontal motion, as is usual for the Girona 500
 (it keeps roll and pitch near zero by its metacentric height and has dedicated vertical
 thrusters), m_z w' = tau_Z - B - (z_w + z_ww |w|) w, with B the net buoyancy (upward, > 0
 for a slightly positive vehicle).
@@ -161,7 +161,7 @@ def derivatives(
 
 
 def heave_accel(p: VehicleParams, w_m_s: float, tau_z_n: float) -> float:
-    """w' = (tau_Z - B - (z_w + z_ww |w|) w) / m_z (down positive, docs/depth.md)."""
+    """w' = (tau_Z - B - (z_w + z_ww |w|) w) / m_z (down positive, docs/MODEL.md §10)."""
     return (tau_z_n - p.buoyancy_n - (p.z_w + p.z_ww * abs(w_m_s)) * w_m_s) / p.m_z
 
 

@@ -19,7 +19,7 @@ PAPER_KEYS = {
     "energy_kj",
     "saturation_fraction",
     "torque_reversals",
-    "depth_rms_m",  # docs/depth.md: None for a mission without depths
+    "depth_rms_m",  # docs/MODEL.md §10: None for a mission without depths
     "depth_max_m",
     "law",
     "sideslip",

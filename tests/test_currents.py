@@ -1,4 +1,4 @@
-"""The current estimate and the infeasible-current supervisor (docs/currents.md).
+"""The current estimate and the infeasible-current supervisor (docs/MODEL.md §9).
 
 Hand-derived values for the pure pieces, hypothesis properties for the detector's
 hysteresis, the estimator's accuracy on the bridge's in-process vehicle (with its sensor
@@ -317,7 +317,7 @@ def test_estimate_follows_a_slowly_varying_current_with_a_stated_lag(
 ) -> None:
     """`current.variation` (+-0.3 m/s, +-30 deg, slowest period 120 s, seed 3) on the
     lawnmower (turns every 30 m) and on one straight 200 m leg: the water-track estimate
-    (tau_s = 2 s) is the simulator's current delayed by about 0.4 s (docs/currents.md: a
+    (tau_s = 2 s) is the simulator's current delayed by about 0.4 s (docs/MODEL.md §9: a
     first-order low-pass delays a sinusoid of angular frequency w by atan(w tau) / w <= tau,
     2 s at the 120 s period, less for the variation's faster components; on the lawnmower
     most of the error is the turns' transients, not the delay)."""

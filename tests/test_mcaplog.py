@@ -339,7 +339,7 @@ def test_written_messages_match_their_schemas(tmp_path: Path) -> None:
         ((_, message),) = run.topic(topic)
         validate(message, schema, topic)
     validate({"waypoints_ned_m": [[1, 2]]}, PREDEFINED_TOPICS[MISSION_PATH_TOPIC][1])
-    # the current supervisor's optional /guidance/state fields (docs/currents.md)
+    # the current supervisor's optional /guidance/state fields (docs/MODEL.md §9)
     validate(GUIDANCE_STATE_WITH_CURRENT, PREDEFINED_TOPICS[GUIDANCE_STATE_TOPIC][1])
     assert set(GUIDANCE_STATE_WITH_CURRENT) - set(GUIDANCE_STATE) == set(CURRENT_STATE_FIELDS)
     with pytest.raises(AssertionError):  # the validator does check the pairs

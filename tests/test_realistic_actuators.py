@@ -1,4 +1,4 @@
-"""SELOS with a realistic yaw authority (docs/realistic-actuators.md): the crab angle from
+"""SELOS with a realistic yaw authority (docs/MODEL.md §8): the crab angle from
 the current triangle, R_min and R_k from the yaw time, the torque-reversal metric and the
 INS/DVL noise model shared by the offline loop and the bridge."""
 
@@ -292,7 +292,7 @@ def test_completes_in_every_direction(mission: str, tau_n: float) -> None:
 
 
 def test_the_failing_run_of_the_analysis_before_and_after() -> None:
-    """docs/realistic-actuators.md's failing run (paper mission, 100 N m, current towards
+    """docs/MODEL.md §8's failing run (paper mission, 100 N m, current towards
     180 deg): the paper's crab feedback limit-cycles on the leg into the current, the
     default law completes it with no full-scale reversal."""
     from sim_bridge.figures import realistic_yaw_runs

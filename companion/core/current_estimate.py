@@ -21,7 +21,7 @@ passes through zero, and the estimate starts exact with the vehicle at rest in t
 `tau_s` (exact first-order hold, any sample rate; a running mean until it holds `tau_s` of
 samples). A sample without a water speed keeps the water-track estimate for up to
 `MAX_GAP_S`; after that the sway fit answers. Observable on one straight leg; it lags a
-slowly varying current by at most `tau_s` (about 3 s measured with 5 s, docs/currents.md).
+slowly varying current by at most `tau_s` (0.4 s measured with the default 2 s, docs/MODEL.md §9).
 Error: the neglected sway through the water (in turns).
 
 `sway_rls` (no water speed). With v_r ~ 0 the ground velocity's body-y component is the

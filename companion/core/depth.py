@@ -1,7 +1,7 @@
 """Depth following: the depth profile along the path and the vertical-velocity law. Pure.
 
 The horizontal guidance (`companion.core.guidance`) steers in the plane; the depth is a
-separate, decoupled loop, as ArduSub's own AUTO treats it (docs/depth.md):
+separate, decoupled loop, as ArduSub's own AUTO treats it (docs/MODEL.md §10):
 
 - **Profile.** Each waypoint of the path has a depth (m, down, >= 0); on leg k, from p_k to
   p_{k+1}, the commanded depth is interpolated linearly in the along-track distance s:

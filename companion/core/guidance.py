@@ -24,7 +24,7 @@ Inputs (`NavSample`):
 | water_speed_m_s | m/s | - | through the water (VFR_HUD airspeed), or None: the estimator's |
 
 Outputs (`GuidanceOutput`): course command chi_d, heading command psi_cmd = chi_d - beta
-(beta from the estimated current the caller passes, docs/realistic-actuators.md (C2), or
+(beta from the estimated current the caller passes, docs/MODEL.md §8 (C2), or
 measured, (32)),
 surge command u_d (ground surge, paper (18)), and the setpoint ground velocity in NED
 (`VelocitySetpoint`: by default the one whose body-x component at psi_cmd is u_d).
@@ -83,7 +83,7 @@ class FirstLeg(enum.Enum):
 
 
 class CrabSource(enum.Enum):
-    """Where the heading command's crab angle comes from (docs/realistic-actuators.md).
+    """Where the heading command's crab angle comes from (docs/MODEL.md §8).
 
     `current` (default): from the estimated current and the desired course, the current
     triangle (C2)-(C4): it does not depend on the vehicle's instantaneous heading, so it

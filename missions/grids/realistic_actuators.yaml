@@ -1,4 +1,4 @@
-# SELOS with a realistic yaw authority (docs/realistic-actuators.md): the default law, the
+# SELOS with a realistic yaw authority (docs/MODEL.md §8): the default law, the
 # paper's crab feedback (33) with the paper's R_min and R_k (what the default was), LLOS and
 # ILOS, on three missions, 8 current directions, 350 / 100 / 70 N m, without and with the
 # bridge's INS/DVL sensor noise (seed 1).

@@ -1,5 +1,5 @@
 # Girona 500 AUV: the 3-DOF horizontal model (MODEL.md §2, §5) and a decoupled heave
-# (docs/depth.md).
+# (docs/MODEL.md §10).
 #
 # ESTIMATES: no identified parameter set of the Girona 500 is public (the paper's source,
 # Karras et al. 2013, gives no reachable table). These values are consistent with public
@@ -19,7 +19,7 @@ n_r: 20.0       # N m s
 n_rr: 100.0     # N m s^2
 tau_x_max_n: 350.0   # N    the paper's limit (2 x ~150 N surge thrusters in reality)
 tau_n_max_nm: 350.0  # N m  the paper's limit (realistic: about 70-125 N m)
-# Heave (docs/depth.md), decoupled from the horizontal motion. ESTIMATES from the vehicle's
+# Heave (docs/MODEL.md §10), decoupled from the horizontal motion. ESTIMATES from the vehicle's
 # published geometry and thruster layout (Ribas et al. 2012, "Girona 500 AUV: from survey to
 # intervention", IEEE/ASME Trans. Mechatronics 17(1): 1.5 x 1.0 x 1.0 m, 140 kg, two
 # vertical thrusters in the basic configuration): its plan view (1.5 m x 1.0 m, seen from
