@@ -34,6 +34,7 @@ from companion.core.guidance import (
     GuidanceParams,
     NavSample,
     Path,
+    VelocitySetpoint,
     build_path,
 )
 from companion.errors import MissionError
@@ -159,11 +160,14 @@ def plan_route(
 
 @dataclass(frozen=True, slots=True)
 class Setpoint:
-    """Velocity over ground in NED and the heading to hold (MAVLINK.md "Setpoints")."""
+    """Velocity over ground in NED and the heading to hold (MAVLINK.md "Setpoints"), and
+    with `velocity_setpoint: path` a position in local NED too (None: velocity only)."""
 
     vel_north_m_s: float
     vel_east_m_s: float
     yaw_rad: float
+    north_m: float | None = None
+    east_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -326,10 +330,23 @@ class Follower:
         setpoint = None
         if self.phase is Phase.ENGAGED or self.end_action is EndAction.HOLD:
             setpoint = Setpoint(out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad)
+            has_position = self.params.velocity_setpoint is VelocitySetpoint.PATH
+            if has_position:
+                setpoint = Setpoint(
+                    setpoint.vel_north_m_s,
+                    setpoint.vel_east_m_s,
+                    setpoint.yaw_rad,
+                    out.target_north_m,
+                    out.target_east_m,
+                )
             if not (
                 math.isfinite(setpoint.vel_north_m_s)
                 and math.isfinite(setpoint.vel_east_m_s)
                 and math.isfinite(setpoint.yaw_rad)
+                and (
+                    not has_position
+                    or math.isfinite(out.target_north_m + out.target_east_m)
+                )
             ):
                 events.append(Event(Level.ERROR, "non-finite setpoint from the guidance: not sent"))
                 setpoint = None

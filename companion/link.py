@@ -21,7 +21,11 @@ Decoded telemetry:
 
 Setpoint sent (MAVLINK.md "Setpoints", measured on ArduSub SITL): SET_POSITION_TARGET_LOCAL_NED,
 frame LOCAL_NED (1), type_mask 2503 = position, acceleration and yaw_rate ignored: velocity
-(vx, vy over ground, NED, vz = 0) plus yaw (absolute heading, rad).
+(vx, vy over ground, NED, vz = 0) plus yaw (absolute heading, rad). With a position
+(`velocity_setpoint: path`): type_mask 2496 = acceleration and yaw_rate ignored: position
+(x, y, z local NED) + velocity + yaw, which ArduSub GUIDED takes as a position target moving
+with the velocity (`guided_set_destination_posvel`; any other combination with the
+acceleration used is dropped by ArduSub).
 
 pymavlink 2.4.50 predates the `mission_id` / `opaque_id` extension fields (MISSION_CURRENT,
 MISSION_COUNT, MISSION_ACK); they are read from the frame's payload bytes here
@@ -92,6 +96,8 @@ MSG_ID_HOME_POSITION: Final = 242
 #: Position (bits 0-2), acceleration (6-8) and yaw_rate (11) ignored: velocity + yaw
 #: (= 2503, MAVLINK.md, measured on ArduSub SITL).
 VELOCITY_YAW_TYPE_MASK: Final = 0b1001_1100_0111
+#: Acceleration (6-8) and yaw_rate (11) ignored: position + velocity + yaw (= 2496).
+POSITION_VELOCITY_YAW_TYPE_MASK: Final = 0b1001_1100_0000
 
 #: STATUSTEXT text field length (bytes).
 STATUSTEXT_MAX_BYTES: Final = 50
@@ -355,26 +361,30 @@ def setpoint_message(
     vel_north_m_s: float,
     vel_east_m_s: float,
     yaw_rad: float,
+    position_ned_m: tuple[float, float, float] | None = None,
 ) -> Any:
-    """Velocity + yaw in LOCAL_NED, type_mask 2503 (module docstring).
+    """Velocity + yaw in LOCAL_NED, type_mask 2503; with `position_ned_m` (north, east,
+    down from the EKF origin) position + velocity + yaw, type_mask 2496 (module docstring).
 
     Raises ValueError for a non-finite value: a NaN setpoint is never sent.
     """
-    if not (
-        math.isfinite(vel_north_m_s) and math.isfinite(vel_east_m_s) and math.isfinite(yaw_rad)
-    ):
+    position = position_ned_m or (0.0, 0.0, 0.0)
+    if not all(math.isfinite(v) for v in (vel_north_m_s, vel_east_m_s, yaw_rad, *position)):
         raise ValueError(
-            f"refusing a non-finite setpoint ({vel_north_m_s!r}, {vel_east_m_s!r}, {yaw_rad!r})"
+            f"refusing a non-finite setpoint ({vel_north_m_s!r}, {vel_east_m_s!r}, {yaw_rad!r}"
+            f"{', ' + repr(position_ned_m) if position_ned_m is not None else ''})"
         )
     return mavlink.MAVLink_set_position_target_local_ned_message(
         time_boot_ms=time_boot_ms & 0xFFFFFFFF,
         target_system=target_system,
         target_component=target_component,
         coordinate_frame=MAV_FRAME_LOCAL_NED,
-        type_mask=VELOCITY_YAW_TYPE_MASK,
-        x=0.0,
-        y=0.0,
-        z=0.0,
+        type_mask=(
+            VELOCITY_YAW_TYPE_MASK if position_ned_m is None else POSITION_VELOCITY_YAW_TYPE_MASK
+        ),
+        x=position[0],
+        y=position[1],
+        z=position[2],
         vx=vel_north_m_s,
         vy=vel_east_m_s,
         vz=0.0,

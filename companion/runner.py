@@ -301,6 +301,7 @@ class Runner:
         self._last_said: dict[str, float] = {}
         self._statustext_id = 0  # id of the last chunked STATUSTEXT (MAVLink 2)
         self._last_output: GuidanceOutput | None = None
+        self._hold_down_m: float | None = None  # depth at engagement (position setpoints)
         self._id_at_download = 0
         self._raw: list[tuple[int, bytes, str]] = []
         self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
@@ -616,9 +617,15 @@ class Runner:
         ap = self.autopilot
         assert ap is not None
         step = self.follower.on_sample(sample, guided_and_armed=ap.guided_and_armed)
+        if step.route is not None or self._hold_down_m is None:
+            # A position setpoint holds the depth of the engagement (as vz = 0 does).
+            self._hold_down_m = pos.down_m
         latency_ms = None
         if step.setpoint is not None:
             sp = step.setpoint
+            position = None
+            if sp.north_m is not None and sp.east_m is not None:
+                position = (sp.north_m, sp.east_m, self._hold_down_m)
             self.link.send(
                 setpoint_message(
                     target_system=ap.system_id,
@@ -627,6 +634,7 @@ class Runner:
                     vel_north_m_s=sp.vel_north_m_s,
                     vel_east_m_s=sp.vel_east_m_s,
                     yaw_rad=sp.yaw_rad,
+                    position_ned_m=position,
                 )
             )
             latency_s = time.perf_counter() - t_rx

@@ -12,6 +12,7 @@ GUIDED, SET_POSITION_TARGET_LOCAL_NED (ArduSub `handle_set_position_target_local
 | position | position: P-control towards it at up to WPNAV_SPEED, 0 inside WPNAV_RADIUS | (none) |
 | position + velocity | position moving with the velocity, plus the velocity | position hold |
 | neither | dropped | |
+| acceleration not ignored | dropped (ArduSub's three branches each need `acc_ignore`) | |
 
 Any bit of a group set ignores the whole group (x/y/z are one group, likewise vx/vy/vz);
 accelerations are never used. Frames: LOCAL_NED (absolute from the EKF origin),
@@ -76,6 +77,7 @@ SETPOINT_FRAMES: Final = frozenset(
 #: POSITION_TARGET_TYPEMASK bits (common.xml).
 MASK_POSITION: Final = 0b000_000_111
 MASK_VELOCITY: Final = 0b000_111_000
+MASK_ACCELERATION: Final = 0b111_000_000
 MASK_YAW_IGNORE: Final = 1 << 10
 MASK_YAW_RATE_IGNORE: Final = 1 << 11
 #: ATTITUDE_TARGET_TYPEMASK bits.
@@ -98,6 +100,7 @@ class DropReason(enum.Enum):
     NOT_GUIDED = "not in GUIDED"
     BAD_FRAME = "bad frame"
     BAD_MASK = "no pos/vel in mask"
+    ACCELERATION = "accel not ignored"
     BAD_ATTITUDE_MASK = "att/thrust ignored"
     NON_FINITE = "non-finite"
     BAD_QUATERNION = "zero quaternion"
@@ -158,6 +161,8 @@ def resolve_position_target(pt: PositionTarget, nav: NavSample) -> GuidedTarget 
     use_vel = not (pt.type_mask & MASK_VELOCITY)
     if not (use_pos or use_vel):
         return DropReason.BAD_MASK
+    if not pt.type_mask & MASK_ACCELERATION:
+        return DropReason.ACCELERATION
     use_yaw = not (pt.type_mask & MASK_YAW_IGNORE)
     use_rate = not (pt.type_mask & MASK_YAW_RATE_IGNORE)
     used = []

@@ -373,11 +373,60 @@ def test_any_bit_of_a_group_ignores_the_whole_group() -> None:
     assert tgt.kind is TargetKind.POSITION
 
 
+def test_the_companions_path_setpoint_is_a_position_velocity_target() -> None:
+    # `velocity_setpoint: path` sends position + velocity + yaw, type_mask 2496, through the
+    # companion's own encoder; the bridge decodes it as ArduSub's posvel branch does
+    from companion.link import setpoint_message
+    from sim_bridge.mav_codec import to_event
+
+    msg = setpoint_message(
+        target_system=1,
+        target_component=1,
+        time_boot_ms=1000,
+        vel_north_m_s=0.0,
+        vel_east_m_s=0.8,
+        yaw_rad=math.radians(90.0),
+        position_ned_m=(3.0, 4.0, 2.5),
+    )
+    assert msg.type_mask == 2496
+    pt = to_event(msg)
+    assert isinstance(pt, PositionTarget)
+    tgt = resolve_position_target(pt, _nav(0.0))
+    assert not isinstance(tgt, DropReason)
+    assert tgt.kind is TargetKind.POSITION_VELOCITY and tgt.yaw_mode is YawMode.ABSOLUTE
+    assert (tgt.north_m, tgt.east_m) == pytest.approx((3.0, 4.0))
+    assert (tgt.vel_north_m_s, tgt.vel_east_m_s) == pytest.approx((0.0, 0.8))
+    assert tgt.yaw_rad == pytest.approx(math.radians(90.0))
+
+
+def test_a_moving_position_velocity_target_is_followed(scenario: Scenario) -> None:
+    # GIVEN a point moving east at 0.5 m/s along the line north = n0 + 2, streamed at 10 Hz
+    # (vehicle time) as the companion's path setpoint does, in still water
+    v = guided_armed(scenario)
+    n0, e0 = scenario.initial.north_m + 2.0, scenario.initial.east_m
+    for i in range(600):
+        t = 0.1 * i
+        sp = target(pos=(n0, e0 + 0.5 * t), vel=(0.0, 0.5), yaw=math.radians(90.0))
+        assert v.handle(sp, COMPANION, 0.0) == []
+        run(v, 0.1)
+    # THEN after a minute the vehicle is on the line, near the point, moving with it
+    nav = v.nav()
+    assert abs(nav.north_m - n0) < 0.3
+    assert abs(nav.east_m - (e0 + 0.5 * 59.9)) < 1.5
+    assert nav.vel_east_m_s == pytest.approx(0.5, abs=0.1)
+    assert v.drops == {}
+
+
 @pytest.mark.parametrize(
     ("setpoint", "reason"),
     [
         (target(vel=(0.5, 0.0), frame=6), DropReason.BAD_FRAME),  # GLOBAL_RELATIVE_ALT_INT
         (PositionTarget(1, 0b1111_1111_1111, 0, 0, 0, 0, 0, 0, 0, 0), DropReason.BAD_MASK),
+        # ArduSub takes a target only with the acceleration ignored (2503 without bits 6-8)
+        (
+            PositionTarget(1, 2503 & ~0b111_000_000, 0, 0, 0, 0.5, 0, 0, 0, 0),
+            DropReason.ACCELERATION,
+        ),
         (target(vel=(math.nan, 0.0), yaw=0.0), DropReason.NON_FINITE),
         (AttitudeTarget(1 << 7, (1.0, 0.0, 0.0, 0.0), 0.5), DropReason.BAD_ATTITUDE_MASK),
         (AttitudeTarget(1 << 6, (1.0, 0.0, 0.0, 0.0), 0.5), DropReason.BAD_ATTITUDE_MASK),

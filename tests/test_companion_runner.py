@@ -14,6 +14,7 @@ import struct
 from collections import deque
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from pymavlink.generator import mavcrc
@@ -70,6 +71,7 @@ class FakeAutopilot:
         self.armed = False
         self.intervals: dict[int, int] = {}
         self.north, self.east, self.yaw = 4.0, 5.0, 0.0
+        self.down = 0.0
         self.target = None
         self.target_ms = -10_000
 
@@ -148,7 +150,7 @@ class FakeAutopilot:
                     self.send(mavlink.MAVLink_attitude_message(t, 0, 0, self.yaw, 0, 0, 0))
                 else:
                     self.send(mavlink.MAVLink_local_position_ned_message(
-                        t, self.north, self.east, 0.0, vn, ve, 0.0))  # fmt: skip
+                        t, self.north, self.east, self.down, vn, ve, 0.0))  # fmt: skip
 
 
 class FakeLink:
@@ -244,6 +246,34 @@ def test_finds_asks_downloads_engages_and_streams_one_setpoint_per_sample() -> N
     w.run(1.0)
     _, last = w.ap.setpoints[-1]
     assert (last.vx, last.vy) == (0.0, 0.0) and len(w.sent("SET_POSITION_TARGET_LOCAL_NED")) > 0
+
+
+def test_path_mode_streams_position_velocity_targets_at_the_engagement_depth() -> None:
+    from companion.core.guidance import GuidanceParams, VelocitySetpoint
+    from companion.metrics import distances_to_polyline
+
+    params = GuidanceParams(velocity_setpoint=VelocitySetpoint.PATH)
+    w = World(config=CompanionConfig(guidance=params))
+    w.ap.down = 2.5  # engaged 2.5 m down
+    w.run(2.0)
+    assert w.phase is Phase.ENGAGED
+    w.run(120.0, until=lambda: w.phase is Phase.COMPLETE)
+    assert w.phase is Phase.COMPLETE
+    w.run(1.0)
+    sent = [m for _, m in w.ap.setpoints]
+    # position + velocity + yaw (2496), LOCAL_NED, the depth held at engagement
+    assert {(m.type_mask, m.coordinate_frame) for m in sent} == {(2496, 1)}
+    assert {m.z for m in sent} == {2.5}
+    # every position target is on the path: engagement point (4, 5), then the waypoints
+    # (to the mission's 1e-7 degree resolution, about 1 cm)
+    xs = np.array([m.x for m in sent])
+    ys = np.array([m.y for m in sent])
+    off = distances_to_polyline(xs, ys, [(4.0, 5.0), *PAPER_NE])
+    assert float(off.max()) < 0.01
+    # at the end it holds the final waypoint's position, not only zero velocity
+    last = sent[-1]
+    assert (last.x, last.y) == pytest.approx(PAPER_NE[-1], abs=0.01)
+    assert (last.vx, last.vy) == (0.0, 0.0)
 
 
 def test_without_engage_it_waits_for_the_pilot() -> None:

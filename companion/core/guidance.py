@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 from companion.core.angles import ssa
 from companion.core.geometry import MIN_LEG_LENGTH_M, Leg
+from companion.core.pathtarget import path_target
 from companion.core.radius import (
     course_offset_rad,
     lookahead_from_radius,
@@ -85,10 +86,15 @@ class VelocitySetpoint(enum.Enum):
     maps the velocity's body-x component to surge) tracks; its direction is close to chi_d.
     `course`: U_d along chi_d, MAVLINK.md's recommendation for a fully actuated ArduSub
     vehicle, whose own velocity loop then holds the ground track.
+    `path`: for a fully actuated vehicle, a position on the path (the foot of the
+    perpendicular on the active leg) with the velocity that moves it along the leg and the
+    leg's direction as heading (`companion.core.pathtarget`); the autopilot's position loop
+    holds the track. No circle of acceptance: a leg ends at its end.
     """
 
     SURGE = "surge"
     COURSE = "course"
+    PATH = "path"
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,7 +117,9 @@ class GuidanceParams:
     | sideslip_tau_s | s | low-pass time constant of beta (MODEL.md §3) |
     | sideslip_min_speed_m_s | m/s | below this ground speed beta is 0; full from twice it |
     | steerage_speed_m_s | m/s | floor of the surge command (MODEL.md §3) |
-    | velocity_setpoint | - | `surge` or `course` (`VelocitySetpoint`) |
+    | velocity_setpoint | - | `surge`, `course` or `path` (`VelocitySetpoint`) |
+    | path_accel_m_s2 | m/s^2 | `path`: acceleration of the speed profile into / out of corners |
+    | path_corner_speed_m_s | m/s | `path`: speed at a right-angle corner, path start and end |
     """
 
     law: Law = Law.SELOS_CONTINUOUS
@@ -131,6 +139,8 @@ class GuidanceParams:
     steerage_speed_m_s: float = 0.2
     first_leg_from: FirstLeg = FirstLeg.VEHICLE
     velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
+    path_accel_m_s2: float = 0.5
+    path_corner_speed_m_s: float = 0.2
 
     def __post_init__(self) -> None:
         problems = admissibility_problems(self)
@@ -154,6 +164,8 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
         "lookahead_m": p.lookahead_m,
         "acceptance_radius_m": p.acceptance_radius_m,
         "sideslip_tau_s": p.sideslip_tau_s,
+        "path_accel_m_s2": p.path_accel_m_s2,
+        "path_corner_speed_m_s": p.path_corner_speed_m_s,
     }
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0.0):
@@ -311,6 +323,9 @@ class GuidanceOutput:
     surge_cmd_m_s: float
     vel_north_cmd_m_s: float
     vel_east_cmd_m_s: float
+    #: Position target in local NED (`velocity_setpoint: path`); NaN: velocity only.
+    target_north_m: float = math.nan
+    target_east_m: float = math.nan
 
 
 def _radius(p: GuidanceParams, abs_y_m: float) -> float:
@@ -344,6 +359,8 @@ def _advance_leg(
             continue
         radius = radii[leg + 1]
         r_k = p.acceptance_radius_m if radius is None else radius
+        if p.velocity_setpoint is VelocitySetpoint.PATH:
+            r_k = 0.0  # the target passes through the waypoint (pathtarget)
         dn = north_m - current.end_north_m
         de = east_m - current.end_east_m
         along, cross = current.track_errors(north_m, east_m)
@@ -468,7 +485,21 @@ def guidance_step(
         surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
         sway_cmd = sway_f
     surge = max(surge, min(p.steerage_speed_m_s, speed_cmd))
-    if p.velocity_setpoint is VelocitySetpoint.COURSE:
+    target_north = target_east = math.nan
+    if p.velocity_setpoint is VelocitySetpoint.PATH:
+        target = path_target(
+            legs,
+            leg_index,
+            along,
+            speed_m_s=speed_cmd,
+            accel_m_s2=p.path_accel_m_s2,
+            corner_speed_m_s=p.path_corner_speed_m_s,
+        )
+        target_north, target_east = target.north_m, target.east_m
+        vel_north, vel_east = target.vel_north_m_s, target.vel_east_m_s
+        heading = target.yaw_rad
+        surge = target.speed_m_s
+    elif p.velocity_setpoint is VelocitySetpoint.COURSE:
         vel_north = speed_cmd * math.cos(course)
         vel_east = speed_cmd * math.sin(course)
     else:
@@ -500,6 +531,8 @@ def guidance_step(
         surge_cmd_m_s=surge,
         vel_north_cmd_m_s=vel_north,
         vel_east_cmd_m_s=vel_east,
+        target_north_m=target_north,
+        target_east_m=target_east,
     )
 
 
@@ -513,13 +546,17 @@ def _finished(
     sway_f: float,
     first: bool,
 ) -> tuple[GuidanceState, GuidanceOutput]:
-    """End of mission: stop and hold the heading the vehicle had on arrival."""
+    """End of mission: stop and hold the heading the vehicle had on arrival (`path`: and
+    hold the final waypoint's position, which a velocity of zero does not in a current)."""
     just_finished = first or state.leg < leg_index
     hold = ssa(sample.yaw_rad) if just_finished else state.hold_yaw_rad
     if path.legs:
         along, cross = path.legs[-1].track_errors(sample.north_m, sample.east_m)
     else:
         along, cross = 0.0, 0.0
+    hold_ne = (math.nan, math.nan)
+    if p.velocity_setpoint is VelocitySetpoint.PATH:
+        hold_ne = path.waypoints_ne_m[-1]
     new_state = GuidanceState(
         leg=leg_index,
         t_prev_s=sample.t_s,
@@ -543,6 +580,8 @@ def _finished(
         surge_cmd_m_s=0.0,
         vel_north_cmd_m_s=0.0,
         vel_east_cmd_m_s=0.0,
+        target_north_m=hold_ne[0],
+        target_east_m=hold_ne[1],
     )
 
 
