@@ -81,7 +81,7 @@ SETTLE_POS_M: Final = 0.15
 SETTLE_SPEED_M_S: Final = 0.05
 SETTLE_S: Final = 3.0
 
-_T_LINE = re.compile(r"^\[\s*(-?[0-9.]+) s\] (\w+): (.*)$")
+_T_LINE = re.compile(r"\[\s*(-?[0-9.]+) s\] (\w+): (.*)$")
 
 
 # --- missions and metrics (pure) --------------------------------------------------------------
@@ -257,7 +257,7 @@ class GroundStation:
         self.reached: list[tuple[float, int]] = []
         self.origin: tuple[float, float] | None = None
         self.params: dict[str, float] = {}
-        self.acks: list[tuple[int, int]] = []
+        self.acks: list[tuple[float, int, int]] = []  # (t_s, command, result)
         self._next_beat = 0.0
 
     @property
@@ -294,7 +294,7 @@ class GroundStation:
         elif kind == "PARAM_VALUE":
             self.params[msg.param_id] = msg.param_value
         elif kind == "COMMAND_ACK":
-            self.acks.append((msg.command, msg.result))
+            self.acks.append((self.t_s, msg.command, msg.result))
 
     def wait(self, what: str, condition: Any, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -316,13 +316,24 @@ class GroundStation:
                 return
         raise SitlError(f"parameter {name} not set to {value}")
 
-    def set_mode(self, mode: int, timeout_s: float) -> None:
+    def set_mode(self, mode: int, timeout_s: float) -> float:
+        """Ask for `mode` until the autopilot is in it; the vehicle time of the accepting
+        COMMAND_ACK (the heartbeat that confirms it comes up to a second later)."""
         deadline = time.monotonic() + timeout_s
+        accepted: float | None = None
         while self.mode != mode:
             if time.monotonic() > deadline:
                 raise SitlError(f"mode {mode} refused (last texts: {self.texts[-3:]})")
+            seen = len(self.acks)
             self.command(176, 1, mode)  # DO_SET_MODE, custom mode enabled
-            self.pump(1.0)
+            for _ in range(10):
+                self.pump(0.1)
+                ok = [t for t, cmd, res in self.acks[seen:] if cmd == 176 and res == 0]
+                if ok:
+                    accepted = ok[0] if accepted is None else accepted
+                    break
+            self.pump(0.2)
+        return accepted if accepted is not None else self.t_s
 
     def arm(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -406,7 +417,7 @@ class _LineReader(threading.Thread):
                 line = raw.rstrip("\n")
                 out.write(line + "\n")
                 out.flush()
-                m = _T_LINE.match(line)
+                m = _T_LINE.search(line)
                 self.lines.append((float(m.group(1)) if m else None, line))
 
     def find(self, text: str) -> float | None:
@@ -484,8 +495,7 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
         gcs.upload(mission_items(mission, gcs.origin))
         budget_s = 3.0 * _nominal_time_s(mission) / spec.speedup + 60.0
         if spec.mode == "auto":
-            gcs.set_mode(MODE_AUTO, 10.0)
-            t_start = gcs.t_s
+            t_start = gcs.set_mode(MODE_AUTO, 10.0)
             last = len(mission.waypoints_ne_m)
             deadline = time.monotonic() + budget_s
             while not any(seq == last for _, seq in gcs.reached):
