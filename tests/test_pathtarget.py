@@ -78,6 +78,18 @@ def test_the_target_is_the_foot_point_moving_along_the_leg_at_the_profile_speed(
     assert (past.north_m, past.east_m, past.speed_m_s) == pytest.approx((0.0, 10.0, 0.2))
 
 
+def test_the_cross_gain_adds_a_velocity_towards_the_track() -> None:
+    # 0.5 m to starboard (east) of the northward lane, gain 0.4 1/s: 0.2 m/s westwards
+    legs = LANES.legs
+    kw = {"speed_m_s": 1.0, "accel_m_s2": 0.5, "corner_speed_m_s": 0.2}
+    t = path_target(legs, 0, 20.0, cross_m=0.5, cross_gain_1_s=0.4, **kw)
+    assert (t.vel_north_m_s, t.vel_east_m_s) == pytest.approx((1.0, -0.2))
+    assert (t.north_m, t.east_m) == pytest.approx((20.0, 0.0))  # the position is unchanged
+    # on the lane back (southwards) starboard is west: 0.5 m west -> 0.2 m/s eastwards
+    back = path_target(legs, 2, 20.0, cross_m=0.5, cross_gain_1_s=0.4, **kw)
+    assert (back.vel_north_m_s, back.vel_east_m_s) == pytest.approx((-1.0, 0.2))
+
+
 def test_zero_length_legs_are_not_corners() -> None:
     # a repeated waypoint between two collinear legs: the corner is straight on
     legs = Path(((0.0, 0.0), (10.0, 0.0), (10.0, 0.0), (20.0, 0.0))).legs
@@ -94,6 +106,12 @@ def test_guidance_in_path_mode_targets_the_foot_point_and_keeps_the_bow_on_the_l
     assert (out.vel_north_cmd_m_s, out.vel_east_cmd_m_s) == pytest.approx((1.0, 0.0))
     assert out.heading_cmd_rad == pytest.approx(0.0)
     assert out.cross_track_m == pytest.approx(0.7)
+    # with a cross gain the velocity points back to the lane (west), through the real leg
+    gain = GuidanceParams(velocity_setpoint=VelocitySetpoint.PATH, path_cross_gain_1_s=0.4)
+    for n, e, lane in ((20.0, 0.7, 0), (20.0, 10.7, 2)):
+        state = GuidanceState(leg=lane)
+        _, out = guidance_step(gain, LANES, state, nav(0.0, n, e))
+        assert out.leg == lane and out.vel_east_cmd_m_s == pytest.approx(-0.28)
     # the velocity-only modes carry no position
     _, plain = guidance_step(GuidanceParams(), LANES, GuidanceState(), nav(0.0, 20.0, 0.7))
     assert math.isnan(plain.target_north_m) and math.isnan(plain.target_east_m)

@@ -120,6 +120,7 @@ class GuidanceParams:
     | velocity_setpoint | - | `surge`, `course` or `path` (`VelocitySetpoint`) |
     | path_accel_m_s2 | m/s^2 | `path`: acceleration of the speed profile into / out of corners |
     | path_corner_speed_m_s | m/s | `path`: speed at a right-angle corner, path start and end |
+    | path_cross_gain_1_s | 1/s | `path`: extra velocity towards the track per m off it |
     """
 
     law: Law = Law.SELOS_CONTINUOUS
@@ -141,6 +142,7 @@ class GuidanceParams:
     velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
     path_accel_m_s2: float = 0.5
     path_corner_speed_m_s: float = 0.2
+    path_cross_gain_1_s: float = 0.0
 
     def __post_init__(self) -> None:
         problems = admissibility_problems(self)
@@ -173,6 +175,7 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
     for name, value in {
         "sideslip_min_speed_m_s": p.sideslip_min_speed_m_s,
         "steerage_speed_m_s": p.steerage_speed_m_s,
+        "path_cross_gain_1_s": p.path_cross_gain_1_s,
     }.items():
         if not (math.isfinite(value) and value >= 0.0):
             problems.append(f"{name} must be a finite number >= 0, got {value!r}")
@@ -494,6 +497,8 @@ def guidance_step(
             speed_m_s=speed_cmd,
             accel_m_s2=p.path_accel_m_s2,
             corner_speed_m_s=p.path_corner_speed_m_s,
+            cross_m=cross,
+            cross_gain_1_s=p.path_cross_gain_1_s,
         )
         target_north, target_east = target.north_m, target.east_m
         vel_north, vel_east = target.vel_north_m_s, target.vel_east_m_s

@@ -12,6 +12,10 @@ to steer, the companion gives it, at every sample, a moving point on the path:
   the point);
 - heading: the leg's direction (bow along the path, as a survey wants).
 
+Optionally (`path_cross_gain_1_s` = k > 0) the velocity also carries -k y_e across the track
+(y_e the cross-track error, positive to starboard of the leg), on top of the autopilot's own
+position gain (PSC_POSXY_P), for an autopilot whose position loop is too soft.
+
 The speed profile slows the point into a corner and speeds it up out of one, with a
 constant acceleration `a` (`path_accel_m_s2`):
 
@@ -92,6 +96,8 @@ def path_target(
     speed_m_s: float,
     accel_m_s2: float,
     corner_speed_m_s: float,
+    cross_m: float = 0.0,
+    cross_gain_1_s: float = 0.0,
 ) -> PathTarget:
     """The target on leg `index` for a vehicle at along-track position `along_m` on it
     (module docstring). The leg must have non-zero length (the leg manager skips the others).
@@ -116,11 +122,12 @@ def path_target(
         math.sqrt(v_in * v_in + 2.0 * accel_m_s2 * s),
         math.sqrt(v_out * v_out + 2.0 * accel_m_s2 * (leg.length_m - s)),
     )
+    across = -cross_gain_1_s * cross_m  # towards the track, along the starboard normal
     return PathTarget(
         north_m=leg.start_north_m + s * leg.cos_alpha,
         east_m=leg.start_east_m + s * leg.sin_alpha,
-        vel_north_m_s=speed * leg.cos_alpha,
-        vel_east_m_s=speed * leg.sin_alpha,
+        vel_north_m_s=speed * leg.cos_alpha - across * leg.sin_alpha,
+        vel_east_m_s=speed * leg.sin_alpha + across * leg.cos_alpha,
         yaw_rad=leg.alpha_rad,
         speed_m_s=speed,
     )
