@@ -362,8 +362,8 @@ class GroundStation:
             if msg is None:
                 continue
             if msg.get_type() == "MISSION_ACK":
-                if msg.result != 0:
-                    raise SitlError(f"mission upload refused: MISSION_ACK {msg.result}")
+                if msg.type != 0:  # MAV_MISSION_ACCEPTED
+                    raise SitlError(f"mission upload refused: MISSION_ACK type {msg.type}")
                 return
             conn.mav.send(mav.mission_item_int_message(1, 1, items[msg.seq]))
         raise SitlError("mission upload timed out")
@@ -427,6 +427,10 @@ class _LineReader(threading.Thread):
         return None
 
 
+def _progress(out_dir: Path, text: str) -> None:
+    print(f"sitl_ardusub: {out_dir.name}: {text}", file=sys.stderr, flush=True)
+
+
 def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
     """One run in the current network namespace (module docstring)."""
     mission = MISSIONS[spec.mission]()
@@ -454,6 +458,7 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
     gcs: GroundStation | None = None
     try:
         gcs = GroundStation()
+        _progress(out_dir, "connected")
         gcs.pump(1.0)
         for name, value in (
             ("SIM_WIND_T", 1.0),
@@ -463,18 +468,24 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
             ("WPNAV_SPEED", 100.0),
         ):
             gcs.set_param(name, value)
+        _progress(out_dir, "parameters set")
         gcs.command(511, 32, 1e6 / SAMPLE_RATE_HZ)  # SET_MESSAGE_INTERVAL LOCAL_POSITION_NED
         gcs.wait("LOCAL_POSITION_NED", lambda: bool(gcs and gcs.samples), 120.0)
+        _progress(out_dir, "position telemetry")
         gcs.set_mode(MODE_GUIDED, 180.0)  # refused until the EKF has a position
+        _progress(out_dir, f"GUIDED at {gcs.t_s:.1f} s")
         gcs.arm(60.0)
+        _progress(out_dir, "armed")
         while gcs.origin is None:
             gcs.command(512, 49)  # REQUEST_MESSAGE GPS_GLOBAL_ORIGIN
             gcs.pump(0.5)
-        # hold the start point at the first depth until still there
+        # hold the start point at the first depth until still there (sent once: each
+        # position target restarts ArduSub's trajectory from rest)
+        _progress(out_dir, f"EKF origin {gcs.origin}")
         still_since: float | None = None
-        deadline = time.monotonic() + 120.0 / spec.speedup
+        deadline = time.monotonic() + 180.0 / spec.speedup
+        gcs.position_target(*START_NE_M, mission.start_depth_m)
         while True:
-            gcs.position_target(*START_NE_M, mission.start_depth_m)
             gcs.pump(0.2)
             t, n, e, d = gcs.samples[-1]
             if len(gcs.samples) >= 2:
@@ -492,7 +503,9 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
                 break
             if time.monotonic() > deadline:
                 raise SitlError("the vehicle did not settle at the start point")
+        _progress(out_dir, f"still at the start at {gcs.t_s:.1f} s")
         gcs.upload(mission_items(mission, gcs.origin))
+        _progress(out_dir, "mission uploaded")
         budget_s = 3.0 * _nominal_time_s(mission) / spec.speedup + 60.0
         if spec.mode == "auto":
             t_start = gcs.set_mode(MODE_AUTO, 10.0)
@@ -531,6 +544,7 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
             t_start = engaged
             completed = finished is not None
             t_end = finished if finished is not None else gcs.t_s
+        _progress(out_dir, f"{'completed' if completed else 'NOT completed'} at {t_end:.1f} s")
         gcs.pump(1.0)
         metrics = track_metrics(gcs.samples, mission, t_start_s=t_start, t_end_s=t_end)
         if not completed:

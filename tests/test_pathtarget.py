@@ -90,6 +90,17 @@ def test_the_cross_gain_adds_a_velocity_towards_the_track() -> None:
     assert (back.vel_north_m_s, back.vel_east_m_s) == pytest.approx((-1.0, 0.2))
 
 
+def test_the_corner_lead_ends_the_braking_before_the_corner() -> None:
+    legs = LANES.legs
+    kw = {"speed_m_s": 1.0, "accel_m_s2": 0.5, "corner_speed_m_s": 0.2, "corner_lead_m": 0.6}
+    # 1 m before the corner: as if 0.4 m before it, sqrt(0.04 + 2 * 0.5 * 0.4) = 0.6633
+    assert path_target(legs, 0, 39.0, **kw).speed_m_s == pytest.approx(math.sqrt(0.44))
+    # inside the lead: the corner speed already
+    assert path_target(legs, 0, 39.5, **kw).speed_m_s == pytest.approx(0.2)
+    # the climb out of a corner is not shifted
+    assert path_target(legs, 1, 0.5, **kw).speed_m_s == pytest.approx(math.sqrt(0.54))
+
+
 def test_zero_length_legs_are_not_corners() -> None:
     # a repeated waypoint between two collinear legs: the corner is straight on
     legs = Path(((0.0, 0.0), (10.0, 0.0), (10.0, 0.0), (20.0, 0.0))).legs

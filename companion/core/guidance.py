@@ -121,6 +121,7 @@ class GuidanceParams:
     | path_accel_m_s2 | m/s^2 | `path`: acceleration of the speed profile into / out of corners |
     | path_corner_speed_m_s | m/s | `path`: speed at a right-angle corner, path start and end |
     | path_cross_gain_1_s | 1/s | `path`: extra velocity towards the track per m off it |
+    | path_corner_lead_m | m | `path`: the braking for a corner ends this far before it |
     """
 
     law: Law = Law.SELOS_CONTINUOUS
@@ -143,6 +144,7 @@ class GuidanceParams:
     path_accel_m_s2: float = 0.5
     path_corner_speed_m_s: float = 0.2
     path_cross_gain_1_s: float = 0.0
+    path_corner_lead_m: float = 0.0
 
     def __post_init__(self) -> None:
         problems = admissibility_problems(self)
@@ -176,6 +178,7 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
         "sideslip_min_speed_m_s": p.sideslip_min_speed_m_s,
         "steerage_speed_m_s": p.steerage_speed_m_s,
         "path_cross_gain_1_s": p.path_cross_gain_1_s,
+        "path_corner_lead_m": p.path_corner_lead_m,
     }.items():
         if not (math.isfinite(value) and value >= 0.0):
             problems.append(f"{name} must be a finite number >= 0, got {value!r}")
@@ -499,6 +502,7 @@ def guidance_step(
             corner_speed_m_s=p.path_corner_speed_m_s,
             cross_m=cross,
             cross_gain_1_s=p.path_cross_gain_1_s,
+            corner_lead_m=p.path_corner_lead_m,
         )
         target_north, target_east = target.north_m, target.east_m
         vel_north, vel_east = target.vel_north_m_s, target.vel_east_m_s

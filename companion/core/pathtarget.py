@@ -19,10 +19,14 @@ position gain (PSC_POSXY_P), for an autopilot whose position loop is too soft.
 The speed profile slows the point into a corner and speeds it up out of one, with a
 constant acceleration `a` (`path_accel_m_s2`):
 
-    v(s) = min(U_d, sqrt(v_in^2 + 2 a s), sqrt(v_out^2 + 2 a (L - s)))
+    v(s) = min(U_d, sqrt(v_in^2 + 2 a s), sqrt(v_out^2 + 2 a max(L - l - s, 0)))
 
 on a leg of length L at along-track position s, with v_in the corner speed of the waypoint
-the leg starts at and v_out that of the waypoint it ends at. The corner speed depends on
+the leg starts at and v_out that of the waypoint it ends at. The braking ends a lead l
+(`path_corner_lead_m`) before the corner: the autopilot's velocity loop lags its target
+(on ArduSub SITL by about 0.5 s, measured: a BlueROV2 told to brake at the corner arrives
+at 0.76 m/s instead of 0.2 and overshoots it by 0.4 m), so the command must get there
+first. The corner speed depends on
 the turn angle theta between the two legs (`path_corner_speed_m_s` = v_c):
 
     v_corner(theta) = v_c + (U_d - v_c) max(cos theta, 0)
@@ -98,6 +102,7 @@ def path_target(
     corner_speed_m_s: float,
     cross_m: float = 0.0,
     cross_gain_1_s: float = 0.0,
+    corner_lead_m: float = 0.0,
 ) -> PathTarget:
     """The target on leg `index` for a vehicle at along-track position `along_m` on it
     (module docstring). The leg must have non-zero length (the leg manager skips the others).
@@ -120,7 +125,7 @@ def path_target(
     speed = min(
         speed_m_s,
         math.sqrt(v_in * v_in + 2.0 * accel_m_s2 * s),
-        math.sqrt(v_out * v_out + 2.0 * accel_m_s2 * (leg.length_m - s)),
+        math.sqrt(v_out * v_out + 2.0 * accel_m_s2 * max(leg.length_m - corner_lead_m - s, 0.0)),
     )
     across = -cross_gain_1_s * cross_m  # towards the track, along the starboard normal
     return PathTarget(
