@@ -13,8 +13,13 @@ guidance:
   first_leg_from: vehicle      # vehicle: the position at engagement is waypoint 0 (paper)
   velocity_setpoint: surge     # surge: body-x of the velocity = (18)'s surge, for vehicles
                                # whose autopilot maps it to surge (underactuated, the SITL
-                               # Girona 500); course: U_d along chi_d, for a fully actuated
-                               # ArduSub (BlueROV2), best with sideslip: false
+                               # Girona 500); path: position + velocity on the path, for a
+                               # fully actuated ArduSub (BlueROV2; docs/fully-actuated.md);
+                               # course: U_d along chi_d
+  path_accel_m_s2: 0.5         # path: speed profile's acceleration into / out of corners
+  path_corner_speed_m_s: 0.2   # path: speed at a right-angle corner, the start and the end
+  path_corner_lead_m: 0.8      # path: braking for a corner ends this far before it
+  path_cross_gain_1_s: 1.5     # path: extra velocity towards the track per m off it
 link:
   system_id: null              # null: the first autopilot heard
   telemetry_rate_hz: 20        # LOCAL_POSITION_NED and ATTITUDE; one setpoint per sample

@@ -27,6 +27,8 @@ PATH = GuidanceParams(
     speed_m_s=1.0,
     path_accel_m_s2=0.5,
     path_corner_speed_m_s=0.2,
+    path_corner_lead_m=0.0,
+    path_cross_gain_1_s=0.0,
 )
 #: 40 m north, 10 m east, 40 m south: two right-angle corners.
 LANES = Path(((0.0, 0.0), (40.0, 0.0), (40.0, 10.0), (0.0, 10.0)))
@@ -118,7 +120,9 @@ def test_guidance_in_path_mode_targets_the_foot_point_and_keeps_the_bow_on_the_l
     assert out.heading_cmd_rad == pytest.approx(0.0)
     assert out.cross_track_m == pytest.approx(0.7)
     # with a cross gain the velocity points back to the lane (west), through the real leg
-    gain = GuidanceParams(velocity_setpoint=VelocitySetpoint.PATH, path_cross_gain_1_s=0.4)
+    gain = GuidanceParams(
+        velocity_setpoint=VelocitySetpoint.PATH, path_cross_gain_1_s=0.4, path_corner_lead_m=0.0
+    )
     for n, e, lane in ((20.0, 0.7, 0), (20.0, 10.7, 2)):
         state = GuidanceState(leg=lane)
         _, out = guidance_step(gain, LANES, state, nav(0.0, n, e))

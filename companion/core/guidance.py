@@ -143,8 +143,8 @@ class GuidanceParams:
     velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
     path_accel_m_s2: float = 0.5
     path_corner_speed_m_s: float = 0.2
-    path_cross_gain_1_s: float = 0.0
-    path_corner_lead_m: float = 0.0
+    path_cross_gain_1_s: float = 1.5
+    path_corner_lead_m: float = 0.8
 
     def __post_init__(self) -> None:
         problems = admissibility_problems(self)
