@@ -22,6 +22,7 @@ from sim_bridge.sitl_ardusub import (
     depth_mission,
     depth_reference,
     lawnmower,
+    main,
     markdown_table,
     run_many,
     track_metrics,
@@ -93,6 +94,16 @@ def test_markdown_table_lists_every_run() -> None:
     )
     assert "| 0.5 | auto | yes | 0.123 | 0.500 | 0.050 | 170.0 |" in text
     assert "| 1 | companion path | no run |" in text
+
+
+def test_without_a_sitl_binary_the_harness_says_so_and_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = str(tmp_path / "ardusub")
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--mode", "auto", "--out", str(tmp_path), "--sitl", missing])
+    assert exc.value.code == 2
+    assert f"must name the ardusub binary, got {missing!r}" in capsys.readouterr().err
 
 
 # --- the real autopilot (opt-in) --------------------------------------------------------------
