@@ -40,6 +40,7 @@ from companion.core.guidance import (
     GuidanceParams,
     NavSample,
     Path,
+    VelocitySetpoint,
     build_path,
 )
 from companion.errors import MissionError
@@ -173,13 +174,16 @@ def plan_route(
 
 @dataclass(frozen=True, slots=True)
 class Setpoint:
-    """Velocity over ground in NED and the heading to hold (MAVLINK.md "Setpoints"); the
-    vertical velocity (down positive) of the depth law."""
+    """Velocity over ground in NED and the heading to hold (MAVLINK.md "Setpoints"), the
+    vertical velocity (down positive) of the depth law, and with `velocity_setpoint: path` a
+    position in local NED too (None: velocity only)."""
 
     vel_north_m_s: float
     vel_east_m_s: float
     yaw_rad: float
     vel_down_m_s: float = 0.0
+    north_m: float | None = None
+    east_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -355,17 +359,24 @@ class Follower:
         depth = self._depth(sample, out, depth_m)
         setpoint = None
         if self.phase is Phase.ENGAGED or self.end_action is EndAction.HOLD:
+            has_position = self.params.velocity_setpoint is VelocitySetpoint.PATH
             setpoint = Setpoint(
                 out.vel_north_cmd_m_s,
                 out.vel_east_cmd_m_s,
                 out.heading_cmd_rad,
-                0.0 if depth is None else depth.vel_down_cmd_m_s,
+                vel_down_m_s=0.0 if depth is None else depth.vel_down_cmd_m_s,
+                north_m=out.target_north_m if has_position else None,
+                east_m=out.target_east_m if has_position else None,
             )
             if not (
                 math.isfinite(setpoint.vel_north_m_s)
                 and math.isfinite(setpoint.vel_east_m_s)
                 and math.isfinite(setpoint.yaw_rad)
                 and math.isfinite(setpoint.vel_down_m_s)
+                and (
+                    not has_position
+                    or math.isfinite(out.target_north_m + out.target_east_m)
+                )
             ):
                 events.append(Event(Level.ERROR, "non-finite setpoint from the guidance: not sent"))
                 setpoint = None

@@ -61,7 +61,6 @@ from companion.engage import (
     MissionPlan,
     Phase,
     Route,
-    Setpoint,
     Step,
 )
 from companion.errors import LinkError, MissionError
@@ -355,6 +354,7 @@ class Runner:
         self._last_said: dict[str, float] = {}
         self._statustext_id = 0  # id of the last chunked STATUSTEXT (MAVLink 2)
         self._last_output: GuidanceOutput | None = None
+        self._hold_down_m: float | None = None  # depth at engagement (position setpoints)
         self._id_at_download = 0
         self._download_srtt_s: float | None = None
         self._raw: list[tuple[int, bytes, str]] = []
@@ -717,9 +717,20 @@ class Runner:
             depth_m=pos.down_m,
         )
         step, supervision = self._supervise(sample, step)
+        if step.route is not None or self._hold_down_m is None:
+            # A position setpoint (`path`) holds the depth of the engagement, as vz = 0
+            # does, unless the mission has depths: then it is the profile's depth here.
+            self._hold_down_m = pos.down_m
         latency_ms = None
         if step.setpoint is not None:
             sp = step.setpoint
+            position = None
+            if sp.north_m is not None and sp.east_m is not None:
+                depth = step.depth
+                down = self._hold_down_m
+                if depth is not None and math.isfinite(depth.depth_cmd_m):
+                    down = depth.depth_cmd_m
+                position = (sp.north_m, sp.east_m, down)
             self.link.send(
                 setpoint_message(
                     target_system=ap.system_id,
@@ -729,6 +740,7 @@ class Runner:
                     vel_east_m_s=sp.vel_east_m_s,
                     yaw_rad=sp.yaw_rad,
                     vel_down_m_s=sp.vel_down_m_s,
+                    position_ned_m=position,
                 )
             )
             latency_s = time.perf_counter() - t_rx
@@ -802,8 +814,13 @@ class Runner:
             step = replace(
                 step,
                 output=held,
-                setpoint=Setpoint(
-                    held.vel_north_cmd_m_s, held.vel_east_cmd_m_s, held.heading_cmd_rad
+                setpoint=replace(  # the depth law's vz stays; a `path` position does not
+                    step.setpoint,
+                    vel_north_m_s=held.vel_north_cmd_m_s,
+                    vel_east_m_s=held.vel_east_cmd_m_s,
+                    yaw_rad=held.heading_cmd_rad,
+                    north_m=None,
+                    east_m=None,
                 ),
             )
         event = sup.event

@@ -3,7 +3,7 @@
 A real `selos-bridge serve` (the paper scenario, real time) and the companion's mission
 client (`companion.mission_client`, what `selos-companion upload` / `download` run) talk
 through `udp_proxy.UdpProxy`, which drops 30 %, duplicates 5 % and holds back 5 % of the
-datagrams by 20-80 ms, both ways (issue 10's link). A 24-waypoint mission (25 items with
+datagrams by 20-80 ms, both ways (a bad radio). A 24-waypoint mission (25 items with
 home) is uploaded and downloaded `rounds` times; each round trip is timed on the wall clock
 (the transfer protocol's timeouts are wall-clock ones) and checked: the download must give
 back exactly the uploaded waypoints.
@@ -147,7 +147,7 @@ FIXED_TIMEOUTS: Final = TransferConfig(min_timeout_s=1.5)
 
 
 def transfer_figures(rounds: int = 10, baseline_rounds: int = 5) -> list[dict[str, object]]:
-    """The `make bench` row: median round trip over issue 10's radio, against fixed
+    """The `make bench` row: median round trip over the bad radio, against fixed
     timeouts measured in the same run."""
     ours, _ = measure(rounds)
     fixed, _ = measure(baseline_rounds, config=FIXED_TIMEOUTS)

@@ -1,5 +1,5 @@
 """Every bad input to either command line: exit 2, exactly one line on stderr naming the file
-and the key (or the option), no traceback (issue 10, item 3).
+and the key (or the option), no traceback.
 
 The table runs each case through the CLI's `main` in this process (the same code path as
 the installed scripts, which call `sys.exit(main())`); a few cases run again as real

@@ -1,5 +1,5 @@
 """Every file shipped in missions/ loads and validates; the scenario keys and the commands
-no other test reaches do what the README says (issue 10, item 5).
+no other test reaches do what the README says.
 
 The shipped-file test globs `missions/**/*.yaml`, so files added later are checked too: a
 file with `scenarios` is a sweep grid, with `origin` a scenario, with `m11` a vehicle,

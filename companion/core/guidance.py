@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, replace
 
 from companion.core.angles import ssa
 from companion.core.geometry import MIN_LEG_LENGTH_M, Leg
+from companion.core.pathtarget import path_target
 from companion.core.radius import (
     course_offset_rad,
     lookahead_from_radius,
@@ -107,10 +108,15 @@ class VelocitySetpoint(enum.Enum):
     maps the velocity's body-x component to surge) tracks; its direction is close to chi_d.
     `course`: U_d along chi_d, MAVLINK.md's recommendation for a fully actuated ArduSub
     vehicle, whose own velocity loop then holds the ground track.
+    `path`: for a fully actuated vehicle, a position on the path (the foot of the
+    perpendicular on the active leg) with the velocity that moves it along the leg and the
+    leg's direction as heading (`companion.core.pathtarget`); the autopilot's position loop
+    holds the track. No circle of acceptance: a leg ends at its end.
     """
 
     SURGE = "surge"
     COURSE = "course"
+    PATH = "path"
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,7 +139,11 @@ class GuidanceParams:
     | sideslip_tau_s | s | low-pass time constant of beta (MODEL.md §3) |
     | sideslip_min_speed_m_s | m/s | below this ground speed beta is 0; full from twice it |
     | steerage_speed_m_s | m/s | floor of the surge command (MODEL.md §3) |
-    | velocity_setpoint | - | `surge` or `course` (`VelocitySetpoint`) |
+    | velocity_setpoint | - | `surge`, `course` or `path` (`VelocitySetpoint`) |
+    | path_accel_m_s2 | m/s^2 | `path`: acceleration of the speed profile into / out of corners |
+    | path_corner_speed_m_s | m/s | `path`: speed at a right-angle corner, path start and end |
+    | path_cross_gain_1_s | 1/s | `path`: extra velocity towards the track per m off it |
+    | path_corner_lead_m | m | `path`: the braking for a corner ends this far before it |
     | crab_source | - | `current` or `measured` (`CrabSource`) |
     | water_speed_max_m_s | m/s | the vehicle's top speed through the water (None: unbounded) |
     | yaw_time_s | s | the vehicle's yaw time sqrt(m33 / tau_N_max) (None: no scaling) |
@@ -166,6 +176,10 @@ class GuidanceParams:
     water_speed_max_m_s: float | None = 1.4308
     yaw_time_s: float | None = 0.43095
     radius_yaw_gain: float = 1.856
+    path_accel_m_s2: float = 0.5
+    path_corner_speed_m_s: float = 0.2
+    path_cross_gain_1_s: float = 1.5
+    path_corner_lead_m: float = 0.8
 
     def __post_init__(self) -> None:
         problems = admissibility_problems(self)
@@ -195,6 +209,8 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
         "lookahead_m": p.lookahead_m,
         "acceptance_radius_m": p.acceptance_radius_m,
         "sideslip_tau_s": p.sideslip_tau_s,
+        "path_accel_m_s2": p.path_accel_m_s2,
+        "path_corner_speed_m_s": p.path_corner_speed_m_s,
     }
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0.0):
@@ -205,6 +221,8 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
         "sideslip_min_speed_m_s": p.sideslip_min_speed_m_s,
         "steerage_speed_m_s": p.steerage_speed_m_s,
         "radius_yaw_gain": p.radius_yaw_gain,
+        "path_cross_gain_1_s": p.path_cross_gain_1_s,
+        "path_corner_lead_m": p.path_corner_lead_m,
     }.items():
         if not (math.isfinite(value) and value >= 0.0):
             problems.append(f"{name} must be a finite number >= 0, got {value!r}")
@@ -362,6 +380,9 @@ class GuidanceOutput:
     surge_cmd_m_s: float
     vel_north_cmd_m_s: float
     vel_east_cmd_m_s: float
+    #: Position target in local NED (`velocity_setpoint: path`); NaN: velocity only.
+    target_north_m: float = math.nan
+    target_east_m: float = math.nan
 
 
 def skip_leg(state: GuidanceState) -> GuidanceState:
@@ -440,8 +461,11 @@ def _advance_leg(
             continue
         radius = radii[leg + 1]
         r_k = p.acceptance_radius_m if radius is None else radius
-        speed = path.speeds_m_s[leg + 1]
-        r_k = max(r_k, p.actuator_radius_m(p.speed_m_s if speed is None else speed))  # (A1)
+        if p.velocity_setpoint is VelocitySetpoint.PATH:
+            r_k = 0.0  # the target passes through the waypoint (pathtarget)
+        else:
+            speed = path.speeds_m_s[leg + 1]
+            r_k = max(r_k, p.actuator_radius_m(p.speed_m_s if speed is None else speed))  # (A1)
         dn = north_m - current.end_north_m
         de = east_m - current.end_east_m
         along, cross = current.track_errors(north_m, east_m)
@@ -589,7 +613,24 @@ def guidance_step(
             surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
             sway_cmd = sway_f
     surge = max(surge, min(p.steerage_speed_m_s, speed_cmd))
-    if p.velocity_setpoint is VelocitySetpoint.COURSE:
+    target_north = target_east = math.nan
+    if p.velocity_setpoint is VelocitySetpoint.PATH:
+        target = path_target(
+            legs,
+            leg_index,
+            along,
+            speed_m_s=speed_cmd,
+            accel_m_s2=p.path_accel_m_s2,
+            corner_speed_m_s=p.path_corner_speed_m_s,
+            cross_m=cross,
+            cross_gain_1_s=p.path_cross_gain_1_s,
+            corner_lead_m=p.path_corner_lead_m,
+        )
+        target_north, target_east = target.north_m, target.east_m
+        vel_north, vel_east = target.vel_north_m_s, target.vel_east_m_s
+        heading = target.yaw_rad
+        surge = target.speed_m_s
+    elif p.velocity_setpoint is VelocitySetpoint.COURSE:
         vel_north = speed_cmd * math.cos(course)
         vel_east = speed_cmd * math.sin(course)
     else:
@@ -621,6 +662,8 @@ def guidance_step(
         surge_cmd_m_s=surge,
         vel_north_cmd_m_s=vel_north,
         vel_east_cmd_m_s=vel_east,
+        target_north_m=target_north,
+        target_east_m=target_east,
     )
 
 
@@ -634,13 +677,17 @@ def _finished(
     sway_f: float,
     first: bool,
 ) -> tuple[GuidanceState, GuidanceOutput]:
-    """End of mission: stop and hold the heading the vehicle had on arrival."""
+    """End of mission: stop and hold the heading the vehicle had on arrival (`path`: and
+    hold the final waypoint's position, which a velocity of zero does not in a current)."""
     just_finished = first or state.leg < leg_index
     hold = ssa(sample.yaw_rad) if just_finished else state.hold_yaw_rad
     if path.legs:
         along, cross = path.legs[-1].track_errors(sample.north_m, sample.east_m)
     else:
         along, cross = 0.0, 0.0
+    hold_ne = (math.nan, math.nan)
+    if p.velocity_setpoint is VelocitySetpoint.PATH:
+        hold_ne = path.waypoints_ne_m[-1]
     new_state = GuidanceState(
         leg=leg_index,
         t_prev_s=sample.t_s,
@@ -664,6 +711,8 @@ def _finished(
         surge_cmd_m_s=0.0,
         vel_north_cmd_m_s=0.0,
         vel_east_cmd_m_s=0.0,
+        target_north_m=hold_ne[0],
+        target_east_m=hold_ne[1],
     )
 
 
