@@ -35,6 +35,11 @@ R = TypeVar("R")
 #: Tasks in flight per worker thread: enough to hide the scheduler's round trip, few
 #: enough that a grid of 10^5 runs does not sit in the scheduler's memory at once.
 IN_FLIGHT_PER_THREAD = 4
+#: At most this many runs in one task (a killed worker loses at most one chunk's work, rerun).
+MAX_CHUNK = 16
+#: Chunks per in-flight window over the sweep: the chunk size falls for short sweeps, so
+#: every thread gets work.
+CHUNKS_PER_WINDOW = 4
 #: Seconds to wait for a cluster to answer or for local workers to start.
 CONNECT_TIMEOUT_S = 60.0
 
@@ -120,24 +125,45 @@ class DaskExecutor:
         if self.client is None:
             raise RuntimeError("DaskExecutor.map_unordered outside its `with` block")
         distributed = _distributed()
-        window = IN_FLIGHT_PER_THREAD * self.threads()
+        threads = self.threads()
+        window = IN_FLIGHT_PER_THREAD * threads
+        # Runs go in chunks: a paper mission takes about 0.07 s, so one task per run spends
+        # a measurable share of two cores on the scheduler. Enough chunks stay in flight to
+        # keep every thread busy, and a chunk's rows are written as soon as it returns.
+        size = max(1, min(MAX_CHUNK, len(items) // (window * CHUNKS_PER_WINDOW)))
         it = iter(items)
         # pure=False: a run's key must not depend on a hash of its spec alone, or a resumed
         # sweep on a long-lived cluster could be answered from an earlier code's result.
-        first = [self.client.submit(fn, item, pure=False) for item in _take(it, window)]
+        first = [
+            self.client.submit(_run_chunk, fn, chunk, pure=False)
+            for chunk in _chunks(it, size, window)
+        ]
         done = distributed.as_completed(first, loop=self.client.loop)
         for future in done:
             try:
-                result = future.result()
+                results = future.result()
             except distributed.KilledWorker as exc:
                 raise ClusterError(
                     f"{self.description}: a run killed every worker it met: {exc}"
                 ) from None
             finally:
                 future.release()
-            for item in _take(it, 1):
-                done.add(self.client.submit(fn, item, pure=False))
-            yield result
+            for chunk in _chunks(it, size, 1):
+                done.add(self.client.submit(_run_chunk, fn, chunk, pure=False))
+            yield from results
+
+
+def _run_chunk(fn: Callable[[S], R], chunk: list[S]) -> list[R]:
+    """What a worker runs: one chunk of runs, in order."""
+    return [fn(item) for item in chunk]
+
+
+def _chunks(it: Iterator[S], size: int, count: int) -> Iterator[list[S]]:
+    for _ in range(count):
+        chunk = _take(it, size)
+        if not chunk:
+            return
+        yield chunk
 
 
 def _take(it: Iterator[S], n: int) -> list[S]:
