@@ -31,7 +31,7 @@ REPO_PATH = re.compile(
     r"(?<![\w./-])((?:companion|sim_bridge|missions|tests|docs|deploy|\.ci)/[\w./-]*\w)"
 )
 MD_LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
-#: Paths relative to the file that holds them (`../paper.yaml` in a grid, `../shared/...`).
+#: Paths relative to the file that holds them (`../paper.yaml` in a grid, `../elsewhere/...`).
 RELATIVE = re.compile(r"(?<![\w.])((?:\.\./)+[\w.-][\w./-]*)")
 #: Absolute paths of the machine the project was written on are never a reference.
 ABSOLUTE = re.compile(r"(?<![\w.])/(?:work|home|root|tmp)/[\w./-]+")
@@ -104,10 +104,10 @@ def test_references_resolve(path: Path) -> None:
 
 def test_the_checker_catches_a_dead_reference() -> None:
     """The patterns match the forms the project writes (so the test above can fail)."""
-    text = "see MODEL.md §3, sim_bridge/plant.py, [fig](docs/figures/x.png), ../shared/design"
+    text = "see MODEL.md §3, sim_bridge/plant.py, [fig](docs/figures/x.png), ../elsewhere/design"
     assert DOC_NAME.findall(text) == ["MODEL.md"]
     assert "sim_bridge/plant.py" in REPO_PATH.findall(text)
     assert MD_LINK.findall(text) == ["docs/figures/x.png"]
-    assert RELATIVE.findall(text) == ["../shared/design"]
-    assert not (ROOT / "../shared/design").resolve().is_relative_to(ROOT)
+    assert RELATIVE.findall(text) == ["../elsewhere/design"]
+    assert not (ROOT / "../elsewhere/design").resolve().is_relative_to(ROOT)
     assert ABSOLUTE.findall("built in /work/main/.venv") == ["/work/main/.venv"]
