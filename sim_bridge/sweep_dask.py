@@ -24,8 +24,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import re
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any, TypeVar
+from typing import Any, Final, TypeVar
 
 from companion.errors import ConfigError, SelosError
 
@@ -35,6 +36,8 @@ R = TypeVar("R")
 #: Tasks in flight per worker thread: enough to hide the scheduler's round trip, few
 #: enough that a grid of 10^5 runs does not sit in the scheduler's memory at once.
 IN_FLIGHT_PER_THREAD = 4
+#: A scheduler address: PROTOCOL://HOST:PORT (tcp, tls, ...), the host a name, IPv4 or [IPv6].
+SCHEDULER_ADDRESS: Final = re.compile(r"[a-z][a-z0-9+]*://(\[[0-9a-fA-F:.]+\]|[\w.-]+):\d{1,5}")
 #: At most this many runs in one task (a killed worker loses at most one chunk's work, rerun).
 MAX_CHUNK = 16
 #: Chunks per in-flight window over the sweep: the chunk size falls for short sweeps, so
@@ -76,6 +79,12 @@ class DaskExecutor:
             raise ValueError("give exactly one of scheduler and local_workers")
         if local_workers is not None and local_workers < 1:
             raise ConfigError(f"--dask-local: expected an integer >= 1, got {local_workers}")
+        if scheduler is not None and not SCHEDULER_ADDRESS.fullmatch(scheduler):
+            # checked here: a Client made with a malformed address leaves its event-loop
+            # thread running, and the process would never exit
+            raise ConfigError(
+                f"--scheduler: expected an address like tcp://HOST:PORT, got {scheduler!r}"
+            )
         self.scheduler = scheduler
         self.local_workers = local_workers
         self.connect_timeout_s = connect_timeout_s

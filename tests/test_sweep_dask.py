@@ -110,3 +110,16 @@ def test_the_cli_runs_on_a_local_cluster_and_refuses_mixed_options(tmp_path: Pat
     assert bad.returncode == 2
     expected = "selos-bridge: error: --workers: not with --scheduler or --dask-local"
     assert bad.stderr.strip() == expected
+
+
+@pytest.mark.parametrize("address", ["foo", "127.0.0.1", "tcp://head", "tcp://:8786"])
+def test_a_malformed_scheduler_address_is_one_line_and_exit_2(tmp_path: Path, address: str) -> None:
+    # a process, not main(): a Client made with such an address would keep it from exiting
+    cmd = [sys.executable, "-m", "sim_bridge.cli", "sweep", str(grid_file(tmp_path)),
+           "--out", str(tmp_path / "o"), "--scheduler", address]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.strip() == (
+        f"selos-bridge: error: --scheduler: expected an address like tcp://HOST:PORT, "
+        f"got {address!r}"
+    )
