@@ -34,9 +34,7 @@ from dataclasses import dataclass
 from typing import Final
 
 from sim_bridge.mav_types import MavResult, SubMode, SystemStatus
-from sim_bridge.navnoise import NavError, NoiseModel, wrap_rad
-
-__all__ = ["NoiseModel"]  # re-exported: the bridge's options name it
+from sim_bridge.navnoise import NavError, wrap_rad
 
 
 class Msg(enum.IntEnum):

@@ -86,7 +86,6 @@ from sim_bridge.mav_params import ParamTable, bridge_param_specs
 from sim_bridge.mav_telemetry import (
     Msg,
     NavEstimate,
-    NoiseModel,
     Telemetry,
     TelemetryScheduler,
     noisy,
@@ -128,7 +127,7 @@ from sim_bridge.mav_types import (
     TimesyncRequest,
     UnsupportedTarget,
 )
-from sim_bridge.navnoise import NavError, NavNoise
+from sim_bridge.navnoise import NavError, NavNoise, NoiseModel
 from sim_bridge.plant import NO_THRUST, Setpoint, plant_step
 from sim_bridge.vehicle import VehicleState
 

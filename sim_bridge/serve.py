@@ -68,9 +68,10 @@ from sim_bridge.mav_codec import (
     to_event,
 )
 from sim_bridge.mav_link import LinkKind, LinkSpec, Router, UdpLink, parse_link_url
-from sim_bridge.mav_telemetry import Msg, NoiseModel, Telemetry
+from sim_bridge.mav_telemetry import Msg, Telemetry
 from sim_bridge.mav_types import VEHICLE_COMPID, VEHICLE_SYSID, Peer, Reply, SendMessage
 from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
+from sim_bridge.navnoise import NoiseModel
 from sim_bridge.scenario import Scenario, load_scenario
 
 PROG: Final = "selos-bridge serve"

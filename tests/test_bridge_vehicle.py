@@ -22,7 +22,7 @@ from sim_bridge.mav_control import (
     resolve_position_target,
     yaw_from_quaternion,
 )
-from sim_bridge.mav_telemetry import Msg, NoiseModel, Stream, TelemetryScheduler
+from sim_bridge.mav_telemetry import Msg, Stream, TelemetryScheduler
 from sim_bridge.mav_types import (
     AttitudeTarget,
     CommandAck,
@@ -55,6 +55,7 @@ from sim_bridge.mav_types import (
     UnsupportedTarget,
 )
 from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
+from sim_bridge.navnoise import NoiseModel
 from sim_bridge.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent

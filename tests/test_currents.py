@@ -39,9 +39,9 @@ from companion.core.guidance import FirstLeg, Guidance, GuidanceParams, NavSampl
 from companion.errors import ConfigError
 from sim_bridge.cli import main as bridge_main
 from sim_bridge.closedloop import run_closed_loop
-from sim_bridge.mav_telemetry import NoiseModel
 from sim_bridge.mav_types import Peer, PositionTarget, SubMode
 from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
+from sim_bridge.navnoise import NoiseModel
 from sim_bridge.offline import simulate
 from sim_bridge.scenario import load_scenario
 
