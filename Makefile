@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m sim_bridge.demo --out $(RUN_DIR)
+	$(BIN)/python -m sim_bridge.lab.demo --out $(RUN_DIR)
 
 test: $(STAMP)
 	$(BIN)/ruff check companion sim_bridge tests
@@ -29,7 +29,7 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 bench: $(STAMP)
-	$(BIN)/python -m sim_bridge.bench --out runs/bench
+	$(BIN)/python -m sim_bridge.lab.bench --out runs/bench
 
 figures: $(STAMP)
 	$(BIN)/selos-bridge figures --out runs/figures

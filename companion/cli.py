@@ -78,10 +78,10 @@ def timestamped_log_path(folder: Path, now_s: float | None = None) -> Path:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from companion.companion_config import load_companion_config
     from companion.link import COMPANION_COMPONENT_ID, Link
     from companion.mcaplog import LogWriter
     from companion.runner import Runner
+    from companion.settings import load_companion_config
 
     config = load_companion_config(args.config)
     if args.connect_timeout is not None:
@@ -154,7 +154,7 @@ def _progress_printer(verb: str) -> Any:
 
 
 def _signing_key(args: argparse.Namespace) -> bytes | None:
-    from companion.config import signing_key_from_text
+    from companion.typed_yaml import signing_key_from_text
 
     return None if args.signing_key is None else signing_key_from_text(args.signing_key)
 

@@ -49,7 +49,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Final
 
-from companion.companion_config import CompanionConfig, EndMode
 from companion.core.depth import DepthOutput
 from companion.core.feasibility import CurrentSupervisor, Supervision
 from companion.core.guidance import GuidanceOutput, NavSample
@@ -115,6 +114,7 @@ from companion.mcaplog import (
 )
 from companion.mission import Mission
 from companion.mission_client import MissionDownload
+from companion.settings import CompanionConfig, EndMode
 
 #: Latencies kept for the statistics: the last 100,000 setpoints (83 min at 20 Hz).
 LATENCY_WINDOW = 100_000

@@ -23,8 +23,8 @@ PROG = "selos-bridge"
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from sim_bridge.offline import simulate, write_log
-    from sim_bridge.scenario import load_scenario
+    from sim_bridge.sim.offline import simulate, write_log
+    from sim_bridge.sim.scenario import load_scenario
 
     overrides = {} if args.noise_seed is None else {"sim.noise_seed": args.noise_seed}
     scenario = load_scenario(args.scenario, overrides)
@@ -71,7 +71,7 @@ def _summary(name: str, m: dict[str, Any], log: str | None) -> str:
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
-    from sim_bridge.figures import write_figures
+    from sim_bridge.lab.figures import write_figures
 
     for path in write_figures(Path(args.out)):
         print(path)
@@ -100,10 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/figures", metavar="DIR", help="output folder")
     p.set_defaults(func=_cmd_figures)
 
-    for name in ("serve", "sweep"):
-        spec = importlib.util.find_spec(f"sim_bridge.{name}")
+    for name in ("sim_bridge.mavlink.serve", "sim_bridge.lab.sweep"):
+        spec = importlib.util.find_spec(name)
         if spec is not None:
-            importlib.import_module(f"sim_bridge.{name}").add_parser(sub)
+            importlib.import_module(name).add_parser(sub)
     return parser
 
 

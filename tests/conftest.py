@@ -26,6 +26,6 @@ def paper_yaml() -> Path:
 
 @pytest.fixture(scope="session")
 def girona():
-    from sim_bridge.scenario import load_scenario
+    from sim_bridge.sim.scenario import load_scenario
 
     return load_scenario(MISSIONS / "paper.yaml").vehicle

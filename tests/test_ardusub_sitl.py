@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_bridge.sitl_ardusub import (
+from sim_bridge.lab.sitl_ardusub import (
     ENV_SITL,
     RunResult,
     depth_mission,

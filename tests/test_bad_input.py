@@ -36,7 +36,7 @@ PLAN_OK = """{"fileType": "Plan", "version": 1, "groundStation": "t", "mission":
  "items": []}, "geoFence": {"version": 2, "polygons": [], "circles": []},
  "rallyPoints": {"version": 2, "points": []}}"""
 GRID = "name: g\nscenarios: [s.yaml]\n"
-VEHICLE = (ROOT / "sim_bridge" / "vehicles" / "girona500.yaml").read_text()
+VEHICLE = (ROOT / "sim_bridge" / "sim" / "vehicles" / "girona500.yaml").read_text()
 URL = "udpin:127.0.0.1:9"  # never opened: every case fails before the link
 
 
@@ -339,7 +339,7 @@ def _run(args: list[str], **kwargs) -> subprocess.CompletedProcess[str]:
          {"s.yaml": SCENARIO.replace("[[10, 5], [14, 22]]", "[[10, 5]]")
           + "guidance: {first_leg_from: first_waypoint}\n"},
          "selos-bridge: error: {d}/s.yaml: waypoints_ned_m: first_leg_from"),
-        (["-m", "sim_bridge.serve", str(PAPER_YAML), "--speedup", "x"], {},
+        (["-m", "sim_bridge.mavlink.serve", str(PAPER_YAML), "--speedup", "x"], {},
          "selos-bridge serve: error: argument --speedup: invalid float value: 'x'"),
         (["-m", "companion.cli", "upload", "{d}/m.plan", "--connect", URL], {"m.plan": "{]"},
          "selos-companion: error: {d}/m.plan:1: not valid JSON"),

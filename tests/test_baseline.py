@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from companion.core.guidance import GuidanceParams, GuidanceState, NavSample, Path, guidance_step
-from sim_bridge.autopilot import AutopilotGains
-from sim_bridge.baseline import guidance_step_numpy, plant_step_numpy
-from sim_bridge.plant import Setpoint, plant_step
-from sim_bridge.vehicle import VehicleState
+from sim_bridge.lab.baseline import guidance_step_numpy, plant_step_numpy
+from sim_bridge.sim.autopilot import AutopilotGains
+from sim_bridge.sim.plant import Setpoint, plant_step
+from sim_bridge.sim.vehicle import VehicleState
 
 
 @pytest.mark.parametrize("cross", [0.0, 0.3, -0.7, 2.5, -30.0])

@@ -15,7 +15,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.errors import ConfigError
 from companion.missionfile import read_mission
-from sim_bridge.mav_codec import (
+from sim_bridge.mavlink.ardusub import VehicleCore
+from sim_bridge.mavlink.codec import (
     FrameDecoder,
     Outgoing,
     SignatureChecker,
@@ -26,9 +27,9 @@ from sim_bridge.mav_codec import (
     targets,
     to_event,
 )
-from sim_bridge.mav_link import LinkKind, LinkSpec, Router, parse_link_url
-from sim_bridge.mav_telemetry import Msg
-from sim_bridge.mav_types import (
+from sim_bridge.mavlink.link import LinkKind, LinkSpec, Router, parse_link_url
+from sim_bridge.mavlink.telemetry import Msg
+from sim_bridge.mavlink.types import (
     CommandAck,
     CommandRequest,
     MavResult,
@@ -43,8 +44,7 @@ from sim_bridge.mav_types import (
     Reply,
     SubMode,
 )
-from sim_bridge.mav_vehicle import VehicleCore
-from sim_bridge.scenario import load_scenario
+from sim_bridge.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = read_mission(ROOT / "missions" / "paper.waypoints")
@@ -359,8 +359,8 @@ def test_bad_link_urls(url: str, match: str) -> None:
 
 def test_a_global_int_setpoint_becomes_an_unsupported_target() -> None:
     # counted and reported as dropped by the vehicle, not ignored in silence
-    from sim_bridge.mav_codec import to_event
-    from sim_bridge.mav_types import UnsupportedTarget
+    from sim_bridge.mavlink.codec import to_event
+    from sim_bridge.mavlink.types import UnsupportedTarget
 
     gcs = new_mavlink(255, 190)
     frame = gcs.set_position_target_global_int_encode(

@@ -32,7 +32,7 @@ from pymavlink import mavutil
 from companion.mcaplog import read_log
 from companion.mission import Mission, MissionItem
 from companion.missionfile import read_mission
-from sim_bridge.mav_codec import mission_current_ids
+from sim_bridge.mavlink.codec import mission_current_ids
 
 pytestmark = pytest.mark.integration
 

@@ -15,8 +15,9 @@ from hypothesis import strategies as st
 
 from companion.mission import Mission, MissionItem
 from companion.missionfile import read_mission
-from sim_bridge.mav_mission import MissionServer, mission_checksum
-from sim_bridge.mav_types import (
+from sim_bridge.mavlink.ardusub import home_item
+from sim_bridge.mavlink.mission import MissionServer, mission_checksum
+from sim_bridge.mavlink.types import (
     MissionAckIn,
     MissionAckOut,
     MissionClearAll,
@@ -32,7 +33,6 @@ from sim_bridge.mav_types import (
     Peer,
     Reply,
 )
-from sim_bridge.mav_vehicle import home_item
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "missions" / "paper.waypoints"

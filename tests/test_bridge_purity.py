@@ -1,6 +1,6 @@
 """The bridge's MAVLink cores are pure (STYLE.md practice 1): neither they nor anything they
-import from the project touches sockets, clocks, files or pymavlink. Only `mav_codec`,
-`mav_link` and `serve` (the shell) may."""
+import from the project touches sockets, clocks, files or pymavlink. Only `mavlink.codec`,
+`mavlink.link` and `mavlink.serve` (the shell) may."""
 
 from __future__ import annotations
 
@@ -10,7 +10,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PURE = ["mav_types", "mav_mission", "mav_params", "mav_telemetry", "mav_control", "mav_vehicle"]
+PURE = [
+    f"mavlink.{name}" for name in ("types", "mission", "params", "telemetry", "control", "ardusub")
+]
 FORBIDDEN = {
     "socket", "time", "datetime", "logging", "pymavlink", "os", "sys", "subprocess",
     "threading", "asyncio", "mcap", "pathlib", "io", "select", "signal", "selectors", "yaml",
@@ -54,4 +56,4 @@ def _closure(module: str) -> set[str]:
 def test_bridge_cores_reach_no_io(module: str) -> None:
     reached = _closure(f"sim_bridge.{module}")
     assert not {name.split(".")[0] for name in reached} & FORBIDDEN, sorted(reached)
-    assert "sim_bridge.mav_codec" not in reached and "sim_bridge.mav_link" not in reached
+    assert "sim_bridge.mavlink.codec" not in reached and "sim_bridge.mavlink.link" not in reached

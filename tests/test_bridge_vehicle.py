@@ -14,16 +14,16 @@ from companion.core.angles import ssa
 from companion.core.guidance import Law, NavSample
 from companion.geodesy import geodetic_from_ned
 from companion.missionfile import read_mission
-from sim_bridge.closedloop import run_closed_loop
-from sim_bridge.mav_control import (
+from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.mavlink.control import (
     DropReason,
     TargetKind,
     YawMode,
     resolve_position_target,
     yaw_from_quaternion,
 )
-from sim_bridge.mav_telemetry import Msg, Stream, TelemetryScheduler
-from sim_bridge.mav_types import (
+from sim_bridge.mavlink.telemetry import Msg, Stream, TelemetryScheduler
+from sim_bridge.mavlink.types import (
     AttitudeTarget,
     CommandAck,
     CommandRequest,
@@ -54,9 +54,9 @@ from sim_bridge.mav_types import (
     TimesyncRequest,
     UnsupportedTarget,
 )
-from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
-from sim_bridge.navnoise import NoiseModel
-from sim_bridge.scenario import Scenario, load_scenario
+from sim_bridge.sim.closedloop import run_closed_loop
+from sim_bridge.sim.navnoise import NoiseModel
+from sim_bridge.sim.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_YAML = ROOT / "missions" / "paper.yaml"
@@ -378,7 +378,7 @@ def test_the_companions_path_setpoint_is_a_position_velocity_target() -> None:
     # `velocity_setpoint: path` sends position + velocity + yaw, type_mask 2496, through the
     # companion's own encoder; the bridge decodes it as ArduSub's posvel branch does
     from companion.link import setpoint_message
-    from sim_bridge.mav_codec import to_event
+    from sim_bridge.mavlink.codec import to_event
 
     msg = setpoint_message(
         target_system=1,

@@ -12,11 +12,11 @@ from hypothesis import strategies as st
 
 from companion.core.angles import ssa
 from companion.core.guidance import Law
-from sim_bridge.autopilot import YawMode
-from sim_bridge.current import CurrentModel
-from sim_bridge.offline import OfflineRun, simulate
-from sim_bridge.scenario import Scenario, load_scenario
-from sim_bridge.vehicle import VehicleState
+from sim_bridge.sim.autopilot import YawMode
+from sim_bridge.sim.current import CurrentModel
+from sim_bridge.sim.offline import OfflineRun, simulate
+from sim_bridge.sim.scenario import Scenario, load_scenario
+from sim_bridge.sim.vehicle import VehicleState
 
 
 @pytest.fixture(scope="module")

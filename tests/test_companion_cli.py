@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main
-from sim_bridge.demo import free_udp_ports
+from sim_bridge.lab.demo import free_udp_ports
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,4 +1,4 @@
-"""companion.companion_config: the companion's YAML, validated like scenarios."""
+"""companion.settings: the companion's YAML, validated like scenarios."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from companion.companion_config import CompanionConfig, EndMode, load_companion_config
 from companion.core.guidance import GuidanceParams, Law
 from companion.engage import EndAction
 from companion.errors import ConfigError
+from companion.settings import CompanionConfig, EndMode, load_companion_config
 
 ROOT = Path(__file__).resolve().parent.parent
 

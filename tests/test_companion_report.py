@@ -10,8 +10,8 @@ import pytest
 from companion.cli import main
 from companion.mcaplog import LogWriter, path_message, pose_message, read_log
 from companion.report import compute, load_runs, make_report
-from sim_bridge.offline import simulate, write_log
-from sim_bridge.scenario import load_scenario
+from sim_bridge.sim.offline import simulate, write_log
+from sim_bridge.sim.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

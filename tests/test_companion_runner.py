@@ -1,8 +1,8 @@
 """companion.runner against the bridge's simulated ArduSub in-process: deterministic, no sockets.
 
-The vehicle is `sim_bridge.mav_vehicle.VehicleCore`, the one `selos-bridge serve` runs (modes,
+The vehicle is `sim_bridge.mavlink.ardusub.VehicleCore`, the one `selos-bridge serve` runs (modes,
 arming, GUIDED with its timeouts, the mission protocol, telemetry rates, the Girona 500's
-dynamics in the paper's current), behind `sim_bridge.loopback.LoopbackLink`: real MAVLink 2
+dynamics in the paper's current), behind `sim_bridge.mavlink.loopback.LoopbackLink`: real MAVLink 2
 frames both ways, on a clock the test advances. Each step runs 50 ms of vehicle time and
 moves the companion's wall clock by as much; then the tests break things on purpose:
 pilot takeover, autopilot restart, telemetry pause, new mission, cleared mission, unusable
@@ -25,16 +25,16 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion import link as mav
-from companion.companion_config import CompanionConfig
 from companion.engage import Phase
 from companion.errors import LinkError
 from companion.geodesy import geodetic_from_ned
 from companion.mission import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
 from companion.runner import Runner
-from sim_bridge.loopback import LoopbackLink
-from sim_bridge.mav_types import SubMode
-from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
-from sim_bridge.scenario import Scenario, load_scenario
+from companion.settings import CompanionConfig
+from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.mavlink.loopback import LoopbackLink
+from sim_bridge.mavlink.types import SubMode
+from sim_bridge.sim.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 LAT0, LON0 = 41.9794, 2.8214

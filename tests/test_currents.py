@@ -19,7 +19,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.cli import main as companion_main
-from companion.companion_config import load_companion_config
 from companion.core.current_estimate import (
     CurrentEstimate,
     CurrentEstimateParams,
@@ -37,13 +36,14 @@ from companion.core.feasibility import (
 )
 from companion.core.guidance import FirstLeg, Guidance, GuidanceParams, NavSample, build_path
 from companion.errors import ConfigError
+from companion.settings import load_companion_config
 from sim_bridge.cli import main as bridge_main
-from sim_bridge.closedloop import run_closed_loop
-from sim_bridge.mav_types import Peer, PositionTarget, SubMode
-from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
-from sim_bridge.navnoise import NoiseModel
-from sim_bridge.offline import simulate
-from sim_bridge.scenario import load_scenario
+from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.mavlink.types import Peer, PositionTarget, SubMode
+from sim_bridge.sim.closedloop import run_closed_loop
+from sim_bridge.sim.navnoise import NoiseModel
+from sim_bridge.sim.offline import simulate
+from sim_bridge.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"

@@ -23,8 +23,8 @@ from companion import link as mav
 from companion.mcaplog import read_log
 from companion.mission_client import MissionUpload, run_transfer
 from companion.missionfile import read_mission, waypoints_ned_from_mission
-from sim_bridge.demo import Proc, bridge_command, companion_command, free_udp_ports
-from sim_bridge.scenario import load_scenario
+from sim_bridge.lab.demo import Proc, bridge_command, companion_command, free_udp_ports
+from sim_bridge.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.integration
 

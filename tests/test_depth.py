@@ -1,7 +1,7 @@
 """Depth: the heave physics, the autopilot's depth behaviour, depth telemetry, the depth law.
 
 Every number below is derived by hand from the Girona 500 estimates
-(sim_bridge/vehicles/girona500.yaml): m_z = 290 kg, z_w = 40 N s/m, z_ww = 400 kg/m,
+(sim_bridge/sim/vehicles/girona500.yaml): m_z = 290 kg, z_w = 40 N s/m, z_ww = 400 kg/m,
 tau_z_max = 150 N, buoyancy B = 10 N (up). Heave: m_z w' = tau_z - B - (z_w + z_ww |w|) w.
 """
 
@@ -26,9 +26,10 @@ from companion.mission import (
     item_depth_m,
 )
 from companion.missionfile import mission_from_waypoints_ned, read_mission, waypoint_depths
-from sim_bridge.mav_codec import encode_telemetry
-from sim_bridge.mav_telemetry import Msg
-from sim_bridge.mav_types import (
+from sim_bridge.mavlink.ardusub import VehicleCore
+from sim_bridge.mavlink.codec import encode_telemetry
+from sim_bridge.mavlink.telemetry import Msg
+from sim_bridge.mavlink.types import (
     AttitudeTarget,
     CommandRequest,
     MissionCount,
@@ -39,10 +40,9 @@ from sim_bridge.mav_types import (
     PositionTarget,
     SubMode,
 )
-from sim_bridge.mav_vehicle import VehicleCore
-from sim_bridge.plant import Setpoint, plant_step
-from sim_bridge.scenario import Scenario, load_scenario
-from sim_bridge.vehicle import VehicleParams, VehicleState, heave_rk4_step
+from sim_bridge.sim.plant import Setpoint, plant_step
+from sim_bridge.sim.scenario import Scenario, load_scenario
+from sim_bridge.sim.vehicle import VehicleParams, VehicleState, heave_rk4_step
 
 ROOT = Path(__file__).resolve().parent.parent
 GCS = Peer(0, 255, 190)
@@ -410,7 +410,7 @@ def test_the_follower_streams_vz_for_a_mission_with_depths() -> None:
 
 
 def test_the_depth_target_moves_with_vz_within_its_leash_and_never_above_the_surface() -> None:
-    from sim_bridge.heave import LEASH_M, DepthTarget
+    from sim_bridge.sim.heave import LEASH_M, DepthTarget
 
     target = DepthTarget(2.0, 0.0)
     target.set_velocity(0.5, 0.0, 2.0)
@@ -425,7 +425,7 @@ def test_the_depth_target_moves_with_vz_within_its_leash_and_never_above_the_sur
 def test_the_depth_target_is_never_above_the_surface(
     steps: list[tuple[float, float, float]],
 ) -> None:
-    from sim_bridge.heave import LEASH_M, DepthTarget
+    from sim_bridge.sim.heave import LEASH_M, DepthTarget
 
     target = DepthTarget(1.0, 0.0)
     t = 0.0

@@ -27,8 +27,9 @@ from companion.mcaplog import read_log
 from companion.metrics import distances_to_polyline
 from companion.missionfile import read_mission
 from companion.report import load_runs
-from sim_bridge.demo import run_demo
-from sim_bridge.mav_types import (
+from sim_bridge.lab.demo import run_demo
+from sim_bridge.mavlink.ardusub import VehicleCore
+from sim_bridge.mavlink.types import (
     CommandRequest,
     MissionCount,
     MissionItemIn,
@@ -37,10 +38,9 @@ from sim_bridge.mav_types import (
     Peer,
     PositionTarget,
 )
-from sim_bridge.mav_vehicle import VehicleCore
-from sim_bridge.offline import simulate
-from sim_bridge.scenario import load_scenario
-from sim_bridge.vehicle import VehicleState
+from sim_bridge.sim.offline import simulate
+from sim_bridge.sim.scenario import load_scenario
+from sim_bridge.sim.vehicle import VehicleState
 
 ROOT = Path(__file__).resolve().parent.parent
 DEPTHS_YAML = ROOT / "missions" / "paper_depths.yaml"

@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from sim_bridge.demo import Proc, bridge_command, free_udp_ports
+from sim_bridge.lab.demo import Proc, bridge_command, free_udp_ports
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_YAML = ROOT / "missions" / "paper.yaml"

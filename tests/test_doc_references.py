@@ -5,7 +5,7 @@ the README that points outside it (or at a file that was moved) is a dead end. T
 the tracked text files for the three kinds of reference the project uses and checks each:
 
 - a design document by name (`MODEL.md §3`, `MAVLINK.md`): it must exist under `docs/`;
-- a repository path (`sim_bridge/plant.py`, `missions/paper.yaml`, `docs/figures/x.png`);
+- a repository path (`sim_bridge/sim/plant.py`, `missions/paper.yaml`, `docs/figures/x.png`);
 - a Markdown link or image `[text](target)` in a Markdown file, relative to that file.
 
 and that nothing refers to a folder above the repository (`../`-paths out of it).
@@ -21,9 +21,9 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 #: Folders that hold outputs, environments or tool caches, not the project's files.
 SKIP_DIRS = {".git", ".venv", "runs", "build", ".mypy_cache", ".pytest_cache", ".ruff_cache",
-             ".hypothesis", "__pycache__"}
+             ".hypothesis", "__pycache__"}  # fmt: skip
 TEXT_SUFFIXES = {".py", ".md", ".yaml", ".yml", ".toml", ".plan", ".waypoints", ".cfg", ".txt",
-                 ".service", ""}
+                 ".service", ""}  # fmt: skip
 #: The design documents the code cites by bare name; they live in docs/.
 DOC_NAME = re.compile(r"(?<![\w/.-])([A-Z][A-Z_]+\.md)\b")
 #: Paths into the repository's own top-level folders.
@@ -104,9 +104,11 @@ def test_references_resolve(path: Path) -> None:
 
 def test_the_checker_catches_a_dead_reference() -> None:
     """The patterns match the forms the project writes (so the test above can fail)."""
-    text = "see MODEL.md §3, sim_bridge/plant.py, [fig](docs/figures/x.png), ../elsewhere/design"
+    text = (
+        "see MODEL.md §3, sim_bridge/sim/plant.py, [fig](docs/figures/x.png), ../elsewhere/design"
+    )
     assert DOC_NAME.findall(text) == ["MODEL.md"]
-    assert "sim_bridge/plant.py" in REPO_PATH.findall(text)
+    assert "sim_bridge/sim/plant.py" in REPO_PATH.findall(text)
     assert MD_LINK.findall(text) == ["docs/figures/x.png"]
     assert RELATIVE.findall(text) == ["../elsewhere/design"]
     assert not (ROOT / "../elsewhere/design").resolve().is_relative_to(ROOT)

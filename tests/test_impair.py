@@ -1,4 +1,4 @@
-"""sim_bridge.impair and the bridge's `--link URL?loss=...`: a bad radio, seeded and bounded."""
+"""`sim_bridge.mavlink.impair` and `--link URL?loss=...`: a seeded, bounded bad radio."""
 
 from __future__ import annotations
 
@@ -9,8 +9,14 @@ import pytest
 
 from companion.errors import ConfigError
 from sim_bridge.cli import main as bridge_main
-from sim_bridge.impair import HOLD_MAX_S, HOLD_MIN_S, Impairment, ImpairSpec, parse_impairment
-from sim_bridge.mav_link import LinkKind, UdpLink, parse_link_url
+from sim_bridge.mavlink.impair import (
+    HOLD_MAX_S,
+    HOLD_MIN_S,
+    Impairment,
+    ImpairSpec,
+    parse_impairment,
+)
+from sim_bridge.mavlink.link import LinkKind, UdpLink, parse_link_url
 
 ROOT_SCENARIO = "missions/paper.yaml"
 

@@ -3,7 +3,7 @@
 Issue 10's radio: 30 % of the datagrams lost, 5 % duplicated, 5 % held back 20-80 ms, both
 ways. One round trip each here (about 5-15 s of wall time each, on the wall clock because
 the transfer protocol's timeouts are wall-clock ones); the 10-round-trip figure is measured
-by `make bench` (`sim_bridge.bench_transfer`).
+by `make bench` (`sim_bridge.lab.bench_transfer`).
 """
 
 from __future__ import annotations
@@ -14,15 +14,15 @@ import sys
 import pytest
 
 from companion.missionfile import read_mission, write_mission
-from sim_bridge.bench_transfer import (
+from sim_bridge.lab.bench_transfer import (
     BAD_RADIO,
     round_trips,
     start_bridge,
     stop_bridge,
     waypoint_mission,
 )
-from sim_bridge.demo import child_env
-from sim_bridge.udp_proxy import UdpProxy
+from sim_bridge.lab.demo import child_env
+from sim_bridge.mavlink.udp_proxy import UdpProxy
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 RADIO = "loss=0.3&dup=0.05&reorder=0.05"

@@ -27,10 +27,10 @@ import pytest
 
 from companion.mcaplog import read_log
 from companion.report import load_runs
-from sim_bridge.demo import run_demo
-from sim_bridge.offline import simulate
-from sim_bridge.scenario import load_scenario
-from sim_bridge.vehicle import VehicleState
+from sim_bridge.lab.demo import run_demo
+from sim_bridge.sim.offline import simulate
+from sim_bridge.sim.scenario import load_scenario
+from sim_bridge.sim.vehicle import VehicleState
 
 RADIO = "loss=0.2&delay_ms=50&seed=4"
 

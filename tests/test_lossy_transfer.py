@@ -1,7 +1,7 @@
 """Mission transfer over a bad radio: the client's and the bridge's state machines.
 
 1. Details of the client (`companion.mission_client`) and of the bridge's server
-   (`sim_bridge.mav_mission`), messages built and parsed as on the wire, time moved by hand.
+   (`sim_bridge.mavlink.mission`), messages built and parsed as on the wire, time moved by hand.
 2. A property: the real client and the real server, joined by the real codecs and two
    seeded `Impairment`s (loss up to 50 %, duplicates, reordering) on a virtual clock, always
    transfer the mission exactly, both ways, before the deadline.
@@ -25,10 +25,10 @@ from companion.mission_client import (
     MissionUpload,
     TransferConfig,
 )
-from sim_bridge.impair import Impairment, ImpairSpec
-from sim_bridge.mav_codec import FrameDecoder, encode_reply, new_mavlink, to_event
-from sim_bridge.mav_mission import REREQUEST_INTERVAL_S, MissionServer
-from sim_bridge.mav_types import (
+from sim_bridge.mavlink.codec import FrameDecoder, encode_reply, new_mavlink, to_event
+from sim_bridge.mavlink.impair import Impairment, ImpairSpec
+from sim_bridge.mavlink.mission import REREQUEST_INTERVAL_S, MissionServer
+from sim_bridge.mavlink.types import (
     MissionAckIn,
     MissionCount,
     MissionItemIn,
@@ -198,7 +198,7 @@ def test_the_cli_deadline_default_is_the_protocol_default_and_bad_values_are_one
 
 
 def server() -> MissionServer:
-    from sim_bridge.mav_vehicle import home_item
+    from sim_bridge.mavlink.ardusub import home_item
 
     return MissionServer(home_item(41.9794, 2.8214))
 

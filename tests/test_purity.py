@@ -10,12 +10,12 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PURE = [
     *sorted((ROOT / "companion" / "core").glob("*.py")),
-    ROOT / "sim_bridge" / "vehicle.py",
-    ROOT / "sim_bridge" / "autopilot.py",
-    ROOT / "sim_bridge" / "plant.py",
-    ROOT / "sim_bridge" / "heave.py",
-    ROOT / "sim_bridge" / "current.py",
-    ROOT / "sim_bridge" / "closedloop.py",
+    ROOT / "sim_bridge" / "sim" / "vehicle.py",
+    ROOT / "sim_bridge" / "sim" / "autopilot.py",
+    ROOT / "sim_bridge" / "sim" / "plant.py",
+    ROOT / "sim_bridge" / "sim" / "heave.py",
+    ROOT / "sim_bridge" / "sim" / "current.py",
+    ROOT / "sim_bridge" / "sim" / "closedloop.py",
 ]
 FORBIDDEN = {
     "socket", "time", "datetime", "logging", "pymavlink", "os", "sys", "subprocess",

@@ -28,10 +28,10 @@ from companion.core.guidance import (
 from companion.core.guidance import Path as GuidancePath
 from companion.core.radius import radius_selos_continuous
 from companion.metrics import torque_reversals
-from sim_bridge.mav_vehicle import VehicleCore, VehicleOptions
-from sim_bridge.navnoise import NavNoise, NoiseModel
-from sim_bridge.offline import simulate
-from sim_bridge.scenario import load_scenario
+from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.sim.navnoise import NavNoise, NoiseModel
+from sim_bridge.sim.offline import simulate
+from sim_bridge.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"
@@ -295,7 +295,7 @@ def test_the_failing_run_of_the_analysis_before_and_after() -> None:
     """docs/MODEL.md §8's failing run (paper mission, 100 N m, current towards
     180 deg): the paper's crab feedback limit-cycles on the leg into the current, the
     default law completes it with no full-scale reversal."""
-    from sim_bridge.figures import realistic_yaw_runs
+    from sim_bridge.lab.figures import realistic_yaw_runs
 
     before, after = realistic_yaw_runs()
     mb, ma = before.metrics(), after.metrics()

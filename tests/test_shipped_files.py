@@ -16,15 +16,15 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main as companion_main
-from companion.companion_config import CompanionConfig, load_companion_config
-from companion.config import build, load_yaml
 from companion.mcaplog import read_log
 from companion.missionfile import read_mission, waypoints_ned_from_mission
-from sim_bridge.autopilot import YawMode
+from companion.settings import CompanionConfig, load_companion_config
+from companion.typed_yaml import build, load_yaml
 from sim_bridge.cli import main as bridge_main
-from sim_bridge.offline import simulate
-from sim_bridge.scenario import VEHICLES_DIR, VehicleFile, load_scenario
-from sim_bridge.sweep import load_grid
+from sim_bridge.lab.sweep import load_grid
+from sim_bridge.sim.autopilot import YawMode
+from sim_bridge.sim.offline import simulate
+from sim_bridge.sim.scenario import VEHICLES_DIR, VehicleFile, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"

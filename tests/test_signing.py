@@ -14,13 +14,13 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.config import signing_key_from_text
 from companion.link import Link
 from companion.mavenums import MAV_CMD_DO_SET_MODE, MAV_CMD_REQUEST_MESSAGE, SubMode
 from companion.mcaplog import read_log
 from companion.runner import RunStats
-from sim_bridge.demo import ROOT, child_env, free_udp_ports
-from sim_bridge.serve import SIGNING_EPOCH_S, SIGNING_UNITS_PER_S
+from companion.typed_yaml import signing_key_from_text
+from sim_bridge.lab.demo import ROOT, child_env, free_udp_ports
+from sim_bridge.mavlink.serve import SIGNING_EPOCH_S, SIGNING_UNITS_PER_S
 
 KEY_TEXT = "a test passphrase"
 KEY = signing_key_from_text(KEY_TEXT)

@@ -1,6 +1,6 @@
 """The full loop, bridge and companion as two processes over UDP, against offline `simulate`.
 
-`sim_bridge.demo.run_demo` (what `make demo` runs) at --speedup 5: upload, engagement,
+`sim_bridge.lab.demo.run_demo` (what `make demo` runs) at --speedup 5: upload, engagement,
 the paper mission to completion, report. Three checks.
 
 1. Replay. The companion's log holds every navigation sample it used and every setpoint it
@@ -50,10 +50,10 @@ from companion.engage import MissionPlan, plan_route
 from companion.mcaplog import guidance_message, read_log
 from companion.missionfile import read_mission
 from companion.report import load_runs
-from sim_bridge.demo import run_demo
-from sim_bridge.offline import simulate
-from sim_bridge.scenario import load_scenario
-from sim_bridge.vehicle import VehicleState
+from sim_bridge.lab.demo import run_demo
+from sim_bridge.sim.offline import simulate
+from sim_bridge.sim.scenario import load_scenario
+from sim_bridge.sim.vehicle import VehicleState
 
 ROOT = Path(__file__).resolve().parent.parent
 SAME_ENGAGEMENT = {

@@ -28,7 +28,7 @@ from companion.mission import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
 from companion.mission_client import MissionUpload, run_transfer
 from companion.missionfile import read_mission
 from companion.report import compute, load_runs
-from sim_bridge.demo import Proc, bridge_command, companion_command, free_udp_ports
+from sim_bridge.lab.demo import Proc, bridge_command, companion_command, free_udp_ports
 
 pytestmark = pytest.mark.integration
 

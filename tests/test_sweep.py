@@ -9,7 +9,7 @@ import pytest
 
 from companion.errors import ConfigError
 from sim_bridge.cli import main
-from sim_bridge.sweep import (
+from sim_bridge.lab.sweep import (
     COLUMNS,
     ProcessExecutor,
     SerialExecutor,

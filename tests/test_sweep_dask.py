@@ -12,8 +12,15 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.sweep import COLUMNS, ProcessExecutor, load_grid, read_results, run_spec, run_sweep
-from sim_bridge.sweep_dask import ClusterError, DaskExecutor
+from sim_bridge.lab.sweep import (
+    COLUMNS,
+    ProcessExecutor,
+    load_grid,
+    read_results,
+    run_spec,
+    run_sweep,
+)
+from sim_bridge.lab.sweep_dask import ClusterError, DaskExecutor
 
 distributed = pytest.importorskip("distributed")
 

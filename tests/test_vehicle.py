@@ -7,14 +7,14 @@ import math
 
 import pytest
 
-from sim_bridge.autopilot import (
+from sim_bridge.sim.autopilot import (
     AutopilotCommand,
     AutopilotGains,
     YawMode,
     autopilot_tau,
     sqrt_controller,
 )
-from sim_bridge.vehicle import VehicleParams, VehicleState, derivatives, rk4_step
+from sim_bridge.sim.vehicle import VehicleParams, VehicleState, derivatives, rk4_step
 
 
 def run_open_loop(vp, s, tau_x, tau_n, cn, ce, seconds, h=0.01):

@@ -1,0 +1,173 @@
+"""The companion's configuration file (YAML), as typed and validated dataclasses.
+
+Every section and key is optional; the defaults are the paper's gains (§6, MODEL.md §4)
+and MAVLINK.md's rates and timeouts. Unknown keys and out-of-range values are errors with
+the file, the key and what was expected (`companion.typed_yaml.build`).
+
+| key | default | meaning |
+|---|---|---|
+| `guidance` | paper §6 | `GuidanceParams` fields (law, speed_m_s, r_min_m, a, c, ...) |
+| `link.system_id` | null | the vehicle's sysid; null: the first autopilot heard |
+| `link.autopilot_component_id` | 1 | the autopilot's compid |
+| `link.telemetry_rate_hz` | 20 | LOCAL_POSITION_NED and ATTITUDE rate (>= 10: a setpoint each) |
+| `link.stale_after_s` | 0.5 | vehicle s without a sample: stale (< the 3 s setpoint timeout) |
+| `link.autopilot_timeout_s` | 3.0 | wall s without an autopilot heartbeat: lost |
+| `link.connect_timeout_s` | 30 | wall s to find the autopilot at start (then exit 1) |
+| `link.command_timeout_s` | 0.5 | COMMAND_LONG resent after this without COMMAND_ACK |
+| `link.command_retries` | 4 | ... this many times |
+| `mission.timeout_s` | 1.5 | mission protocol: resend after this without an answer (mavlink.io) |
+| `mission.item_timeout_s` | 0.25 | ... re-request a mission item after this (download) |
+| `mission.deadline_s` | 60 | a download gives up after this much time in all (then retried) |
+| `mission.min_timeout_s` | 0.1 | shortest resend timeout once the round trip is measured |
+| `mission.origin_wait_s` | 2.0 | wait for GPS_GLOBAL_ORIGIN before using HOME_POSITION |
+| `engage.retry_s` | 1.0 | interval of `--engage`'s GUIDED / arm requests |
+| `end.action` | hold | final waypoint: `hold` (stop, hold heading), `release` (stop sending) |
+| `end.mode` | null | a mode to ask for at the final waypoint (`poshold`, `alt_hold`, ...) |
+| `end.disarm` | false | disarm at the final waypoint |
+| `log.raw_mavlink` | true | log every MAVLink frame on `/mavlink/raw` |
+| `currents.policy` | hold | a leg the current forbids: `hold`, `skip`, `warn` (docs/MODEL.md §9) |
+| `currents.min_speed_made_good_m_s` | 0.1 | infeasible below this speed made good along the leg |
+| `currents.resume_speed_made_good_m_s` | 0.25 | feasible again above this achievable one |
+| `currents.confirm_s` / `clear_s` | 2 / 5 | how long each condition must hold (vehicle s) |
+| `currents.estimate.tau_s` | 5 | low-pass (and lag) of the water-track current estimate |
+| `currents.estimate.rls_forget_s` | 60 | forgetting time of the estimate without a water speed |
+| `currents.estimate.rls_min_info` | 0.1 | heading spread needed for that estimate to be valid |
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from companion.core.feasibility import CurrentsParams
+from companion.core.guidance import GuidanceParams
+from companion.engage import EndAction
+from companion.errors import ConfigError
+from companion.mission_client import DEFAULT_DEADLINE_S, DEFAULT_MIN_TIMEOUT_S, TransferConfig
+from companion.typed_yaml import build, load_yaml
+
+#: ArduSub's velocity setpoint timeout (MAVLINK.md "Setpoints").
+AUTOPILOT_SETPOINT_TIMEOUT_S = 3.0
+#: Slowest telemetry that still streams setpoints at MAVLINK.md's 10 Hz.
+MIN_TELEMETRY_RATE_HZ = 10.0
+MAX_TELEMETRY_RATE_HZ = 50.0
+
+
+class EndMode(enum.Enum):
+    """Modes the companion may hand over to at the end (ArduSub mode names)."""
+
+    POSHOLD = "poshold"
+    ALT_HOLD = "alt_hold"
+    STABILIZE = "stabilize"
+    MANUAL = "manual"
+    SURFACE = "surface"
+
+
+def _positive(name: str, value: float, upper: float | None = None) -> None:
+    if not value > 0.0 or (upper is not None and value > upper):
+        bound = f"(0, {upper:g}]" if upper is not None else "> 0"
+        raise ValueError(f"{name} must be {bound}, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class LinkConfig:
+    system_id: int | None = None
+    autopilot_component_id: int = 1
+    telemetry_rate_hz: float = 20.0
+    stale_after_s: float = 0.5
+    autopilot_timeout_s: float = 3.0
+    connect_timeout_s: float = 30.0
+    command_timeout_s: float = 0.5
+    command_retries: int = 4
+
+    def __post_init__(self) -> None:
+        if self.system_id is not None and not 1 <= self.system_id <= 255:
+            raise ValueError(f"system_id must be in 1..255, got {self.system_id!r}")
+        if not 0 <= self.autopilot_component_id <= 255:
+            raise ValueError(
+                f"autopilot_component_id must be in 0..255, got {self.autopilot_component_id!r}"
+            )
+        if not MIN_TELEMETRY_RATE_HZ <= self.telemetry_rate_hz <= MAX_TELEMETRY_RATE_HZ:
+            raise ValueError(
+                f"telemetry_rate_hz must be in [{MIN_TELEMETRY_RATE_HZ:g}, "
+                f"{MAX_TELEMETRY_RATE_HZ:g}] (one setpoint per sample, >= 10 Hz), "
+                f"got {self.telemetry_rate_hz!r}"
+            )
+        if not 2.0 / self.telemetry_rate_hz <= self.stale_after_s < AUTOPILOT_SETPOINT_TIMEOUT_S:
+            raise ValueError(
+                f"stale_after_s must be in [{2.0 / self.telemetry_rate_hz:g}, "
+                f"{AUTOPILOT_SETPOINT_TIMEOUT_S:g}) s (two samples, below the autopilot's "
+                f"setpoint timeout), got {self.stale_after_s!r}"
+            )
+        _positive("autopilot_timeout_s", self.autopilot_timeout_s, 60.0)
+        _positive("connect_timeout_s", self.connect_timeout_s, 3600.0)
+        _positive("command_timeout_s", self.command_timeout_s, 10.0)
+        if not 0 <= self.command_retries <= 20:
+            raise ValueError(f"command_retries must be in 0..20, got {self.command_retries!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class MissionConfig:
+    timeout_s: float = 1.5
+    item_timeout_s: float = 0.25
+    deadline_s: float = DEFAULT_DEADLINE_S
+    min_timeout_s: float = DEFAULT_MIN_TIMEOUT_S
+    origin_wait_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        self.transfer()  # range checks live with the protocol
+        _positive("origin_wait_s", self.origin_wait_s, 60.0)
+
+    def transfer(self) -> TransferConfig:
+        return TransferConfig(
+            timeout_s=self.timeout_s,
+            item_timeout_s=self.item_timeout_s,
+            deadline_s=self.deadline_s,
+            min_timeout_s=self.min_timeout_s,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class EngageConfig:
+    retry_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        _positive("retry_s", self.retry_s, 60.0)
+
+
+@dataclass(frozen=True, slots=True)
+class EndConfig:
+    action: EndAction = EndAction.HOLD
+    mode: EndMode | None = None
+    disarm: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class LogConfig:
+    raw_mavlink: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class CompanionConfig:
+    guidance: GuidanceParams = field(default_factory=GuidanceParams)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    mission: MissionConfig = field(default_factory=MissionConfig)
+    engage: EngageConfig = field(default_factory=EngageConfig)
+    end: EndConfig = field(default_factory=EndConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+    currents: CurrentsParams = field(default_factory=CurrentsParams)
+
+
+def load_companion_config(path: str | Path | None) -> CompanionConfig:
+    """The configuration in `path` (None: all defaults). Raises ConfigError (one line)."""
+    if path is None:
+        return CompanionConfig()
+    p = Path(path)
+    data = load_yaml(p)
+    config = build(CompanionConfig, data, where="", source=str(p))
+    if config.end.action is EndAction.HOLD and (config.end.mode is not None or config.end.disarm):
+        raise ConfigError(
+            f"{p}: end.action: 'hold' keeps steering; with end.mode or end.disarm use 'release'"
+        )
+    return config

@@ -1,0 +1,457 @@
+"""`make bench`: the path-following comparison across laws and currents, and compute speed.
+
+Writes into `--out` (default runs/bench): REPORT.md (tables), PNG charts, and CSV files.
+
+1. Comparison suite: `missions/grids/laws.yaml` (every law x current directions in 45
+   degree steps x the comparison scenarios) through `selos-bridge sweep`'s machinery.
+2. Sweep throughput: `missions/grids/paper_1000.yaml` (1,000 paper-mission runs).
+3. Compute: guidance step and plant step (medians over many calls) against numpy
+   baselines (`sim_bridge.lab.baseline`) measured in the same run; the offline paper mission's
+   real-time factor.
+4. Over UDP, when the companion is installed: telemetry-in to setpoint-out latency and CPU
+   at 20 Hz in real time (`sim_bridge.lab.bench_udp`).
+
+Timings are medians of repeated measurements; ratios are against the stated baseline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import importlib
+import importlib.util
+import json
+import math
+import os
+import statistics
+import sys
+import time
+import timeit
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+
+LAW_NOTES = {
+    "selos": "SELOS (29): R_min 0.8 m, a 1.001; crab angle from the estimated current",
+    "selos_continuous": "SELOS (30): R_min 0.8 m, a 1.001, c 0.001 m; crab from the current",
+    "elos": "constant R = 0.8 m; crab angle from the estimated current",
+    "elos_linear": "R = R_min + |y_e|, R_min 0.8 m; crab-angle feedback",
+    "elos_exponential": "corrected exponential R, R_min 0.8 m, d 0.05 1/m; crab-angle feedback",
+    "llos": "constant lookahead 2 m; crab angle from the estimated current",
+    "llos_no_sf": "constant lookahead 2 m, no crab-angle feedback: the bridge's AUTO baseline",
+    "ilos": "ILOS, lookahead 2 m, kappa = U/4 (MODEL.md §3); position only",
+    "alos": "ALOS, lookahead 2 m, gamma = U/(4 Delta^2), |beta_hat| <= 60 deg; position only",
+}
+
+
+def _median_call_s(fn: Callable[[], object], number: int, repeat: int = 7) -> float:
+    return statistics.median(t / number for t in timeit.repeat(fn, number=number, repeat=repeat))
+
+
+def compute_figures() -> list[dict[str, Any]]:
+    """Step timings of the product against the numpy baselines."""
+    from companion.core.guidance import (
+        FirstLeg,
+        GuidanceState,
+        NavSample,
+        build_path,
+        guidance_step,
+    )
+    from sim_bridge.lab.baseline import guidance_step_numpy, plant_step_numpy
+    from sim_bridge.sim.closedloop import run_closed_loop
+    from sim_bridge.sim.plant import Setpoint, plant_step
+    from sim_bridge.sim.scenario import load_scenario
+    from sim_bridge.sim.vehicle import VehicleState
+
+    sc = load_scenario(MISSIONS / "paper.yaml")
+    p = sc.guidance
+    path = build_path(
+        sc.waypoints.points_ne_m, first_leg_from=FirstLeg.VEHICLE, vehicle_ne_m=(4.0, 5.0)
+    )
+    state, _ = guidance_step(p, path, GuidanceState(), NavSample(1.0, 6.0, 5.3, 0.1, 0.9, 0.4))
+    sample = NavSample(1.05, 6.0, 5.3, 0.1, 0.9, 0.4)
+    t_guid = _median_call_s(lambda: guidance_step(p, path, state, sample), 5000)
+    a, b = np.array([4.0, 5.0]), np.array([10.0, 5.0])
+    pos, vel = np.array([6.0, 5.3]), np.array([0.9, 0.4])
+    t_guid_np = _median_call_s(
+        lambda: guidance_step_numpy(
+            p, a, b, state.beta_f_rad, state.sway_f_m_s, 0.05, pos, 0.1, vel
+        ),
+        1000,
+    )
+    vs = VehicleState(5.0, 5.0, 0.1, 0.8, 0.1, 0.05)
+    sp = Setpoint(0.9, 0.3, 0.2)
+    t_plant = _median_call_s(lambda: plant_step(sc.vehicle, sc.gains, vs, sp, 0.7, 0.7, 0.01), 3000)
+    x = np.array([5.0, 5.0, 0.1, 0.8, 0.1, 0.05])
+    vc, cur = np.array([0.9, 0.3]), np.array([0.7, 0.7])
+    t_plant_np = _median_call_s(
+        lambda: plant_step_numpy(sc.vehicle, sc.gains, x, vc, 0.2, cur, 0.01), 300
+    )
+    cfg = sc.closed_loop_config()
+    walls = []
+    sim_s = 0.0
+    for _ in range(7):
+        t0 = time.perf_counter()
+        res = run_closed_loop(cfg)
+        walls.append(time.perf_counter() - t0)
+        sim_s = res.t_complete_s or cfg.duration_s
+    wall = statistics.median(walls)
+    steps = round(sim_s / cfg.step_s)
+    numpy_wall = steps * t_plant_np + (steps / cfg.steps_per_guidance) * t_guid_np
+    return [
+        {
+            "figure": "guidance step",
+            "value": t_guid * 1e6,
+            "unit": "µs (median)",
+            "target": "<= 10 µs",
+            "baseline": t_guid_np * 1e6,
+            "ratio": t_guid_np / t_guid,
+        },
+        {
+            "figure": "plant step (RK4 + inner loops)",
+            "value": t_plant * 1e6,
+            "unit": "µs (median)",
+            "target": "",
+            "baseline": t_plant_np * 1e6,
+            "ratio": t_plant_np / t_plant,
+        },
+        {
+            "figure": "offline paper mission, real-time factor",
+            "value": sim_s / wall,
+            "unit": f"x real time ({sim_s:.1f} s in {wall * 1e3:.0f} ms, median of 7)",
+            "target": ">= 500x",
+            "baseline": sim_s / numpy_wall,
+            "ratio": numpy_wall / wall,
+        },
+    ]
+
+
+def _num(row: dict[str, str], key: str) -> float | None:
+    v = row.get(key, "")
+    return float(v) if v not in ("", None) else None
+
+
+def _fmt(v: float | None, digits: int = 2) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def comparison_tables(rows: list[dict[str, str]], out: Path) -> str:
+    """Ranking table and charts per scenario from the comparison sweep's rows."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by_scenario: dict[str, dict[str, list[dict[str, str]]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        by_scenario[r["scenario"]][r["variant"]].append(r)
+    parts = []
+    for scenario, variants in by_scenario.items():
+        table = []
+        for variant, runs in variants.items():
+            done = [r for r in runs if r["completed"] == "True"]
+            rms = [v for r in runs if (v := _num(r, "xte_rms_m")) is not None]
+            mx = [v for r in runs if (v := _num(r, "xte_max_m")) is not None]
+            conv = [v for r in runs if (v := _num(r, "convergence_time_s")) is not None]
+            mt = [v for r in done if (v := _num(r, "mission_time_s")) is not None]
+            en = [v for r in runs if (v := _num(r, "energy_kj")) is not None]
+            sat = [v for r in runs if (v := _num(r, "saturation_fraction")) is not None]
+            table.append(
+                (
+                    statistics.mean(rms) if rms else math.inf,
+                    variant,
+                    [
+                        variant,
+                        f"{len(done)}/{len(runs)}",
+                        _fmt(statistics.mean(rms) if rms else None, 3),
+                        _fmt(max(rms) if rms else None, 3),
+                        _fmt(max(mx) if mx else None, 2),
+                        _fmt(statistics.median(conv) if conv else None, 1),
+                        _fmt(statistics.mean(mt) if mt else None, 1),
+                        _fmt(statistics.mean(en) if en else None, 1),
+                        _fmt(100 * statistics.mean(sat) if sat else None, 0),
+                    ],
+                )
+            )
+        table.sort(
+            key=lambda t: (-sum(1 for r in variants[t[1]] if r["completed"] == "True"), t[0])
+        )
+        header = [
+            "rank. law", "completed", "xte_rms mean [m]", "xte_rms worst [m]", "xte_max [m]",
+            "convergence [s]", "mission time [s]", "energy [kJ]", "saturation [%]",
+        ]  # fmt: skip
+        ranked = [[f"{i + 1}. {t[2][0]}", *t[2][1:]] for i, t in enumerate(table)]
+        n_dirs = len({r["current_direction_deg"] for r in rows if r["scenario"] == scenario})
+        parts.append(
+            f"### {scenario}\n\n"
+            f"{n_dirs} current direction(s); means over directions, worst = largest.\n\n"
+            + _md_table(header, ranked)
+            + f"\n\n![{scenario}]({scenario}.png)\n"
+        )
+        # chart: xte_rms against current direction, one line per law
+        fig, ax = plt.subplots(figsize=(8, 4.2))
+        for _, variant, _ in table:
+            pts = sorted(
+                (float(r["current_direction_deg"] or 0.0), _num(r, "xte_rms_m") or math.nan)
+                for r in variants[variant]
+            )
+            xs, ys = zip(*pts)
+            ax.plot(xs, ys, "o-" if len(xs) > 1 else "o", ms=3, label=variant)
+        ax.set(
+            xlabel="current direction [deg, towards]",
+            ylabel="distance-to-path RMS [m]",
+            title=f"{scenario}: every law",
+            yscale="log",
+        )
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(fontsize=7, ncol=2)
+        fig.savefig(out / f"{scenario}.png", dpi=100, bbox_inches="tight")
+        plt.close(fig)
+    return "\n".join(parts)
+
+
+def tuning_table(rows: list[dict[str, str]]) -> str:
+    """One line per R_min: completions and distance-to-path over the current directions."""
+    by_rmin: dict[float, list[dict[str, str]]] = defaultdict(list)
+    for r in rows:
+        by_rmin[float(json.loads(r["overrides"])["guidance.r_min_m"])].append(r)
+    lines = []
+    for r_min in sorted(by_rmin):
+        runs = by_rmin[r_min]
+        done = [r for r in runs if r["completed"] == "True"]
+        rms = [v for r in done if (v := _num(r, "xte_rms_m")) is not None]
+        lines.append(
+            [
+                f"{r_min:g}",
+                f"{len(done)}/{len(runs)}",
+                _fmt(statistics.mean(rms) if rms else None, 3),
+                _fmt(max(rms) if rms else None, 3),
+            ]
+        )
+    return _md_table(
+        ["R_min [m]", "completed", "xte_rms mean of completed [m]", "worst completed [m]"], lines
+    )
+
+
+def realistic_table(rows: list[dict[str, str]]) -> str:
+    """The realistic-actuator table: per mission, yaw limit, noise and law, completions,
+    mean / worst distance-to-path RMS over the current directions, torque reversals, and
+    how many runs the law is worse than ILOS on the same run by more than 10 %."""
+    groups: dict[tuple[str, float, bool, str], list[dict[str, str]]] = defaultdict(list)
+    ilos: dict[tuple[str, float, bool, str], float] = {}
+    for r in rows:
+        o = json.loads(r["overrides"])
+        key = (r["scenario"], float(o["limits.tau_n_nm"]), o["sim.noise_seed"] is not None)
+        groups[(*key, r["variant"])].append(r)
+        if r["variant"] == "ilos" and (v := _num(r, "xte_rms_m")) is not None:
+            ilos[(*key, r["current_direction_deg"])] = v
+    lines = []
+    for scenario, tau, noise, variant in sorted(groups, key=lambda k: (k[0], -k[1], k[2])):
+        runs = groups[(scenario, tau, noise, variant)]
+        done = sum(r["completed"] == "True" for r in runs)
+        rms = [v for r in runs if (v := _num(r, "xte_rms_m")) is not None]
+        rev = [int(v) for r in runs if (v := _num(r, "torque_reversals")) is not None]
+        worse = sum(
+            1
+            for r in runs
+            if (v := _num(r, "xte_rms_m")) is not None
+            and (ref := ilos.get((scenario, tau, noise, r["current_direction_deg"]))) is not None
+            and v > 1.1 * ref
+        )
+        lines.append(
+            [
+                scenario,
+                f"{tau:g}",
+                "on" if noise else "off",
+                variant,
+                f"{done}/{len(runs)}",
+                _fmt(statistics.mean(rms) if rms else None, 3) if done == len(runs) else "-",
+                _fmt(max(rms) if rms else None, 2),
+                f"{max(rev)}" if rev else "-",
+                _fmt(statistics.mean(rev) if rev else None, 1),
+                "-" if variant == "ilos" else str(worse),
+            ]
+        )
+    header = [
+        "mission", "tau_N max [N m]", "noise", "law", "completed", "xte_rms mean [m]",
+        "xte_rms worst [m]", "reversals max", "reversals mean", "runs > 1.1 x ILOS",
+    ]  # fmt: skip
+    return _md_table(header, lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from sim_bridge.lab.sweep import ProcessExecutor, load_grid, read_results, run_sweep
+
+    parser = argparse.ArgumentParser(prog="python -m sim_bridge.lab.bench", description=__doc__)
+    parser.add_argument("--out", default="runs/bench")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--skip-udp", action="store_true", help="leave out the UDP figures")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    executor = ProcessExecutor(args.workers)
+    report = [
+        "# selos benchmark report",
+        "",
+        f"Machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}; "
+        f"{args.workers} worker processes. Reproduce with `make bench`.",
+        "",
+    ]
+
+    print("compute figures ...", flush=True)
+    figures = compute_figures()
+
+    print("sweep throughput: 1,000 paper-mission runs ...", flush=True)
+    sweep_dir = out / "paper_1000"
+    # A report must describe the code as it is: start every sweep afresh (a sweep's resume
+    # would keep rows computed by an older version under the same run ids).
+    for name in ("paper_1000", "laws", "rmin_realistic_yaw", "realistic_actuators"):
+        (out / name / "results.csv").unlink(missing_ok=True)
+    grid = load_grid(MISSIONS / "grids" / "paper_1000.yaml")
+    t0 = time.perf_counter()
+    ran, _ = run_sweep(grid, sweep_dir, executor)
+    sweep_wall = time.perf_counter() - t0
+    walls = [float(r["wall_s"]) for r in read_results(sweep_dir / "results.csv")]
+    serial_estimate = sum(walls)
+    figures.append(
+        {
+            "figure": f"sweep of {ran} paper missions",
+            "value": sweep_wall,
+            "unit": f"s wall with {args.workers} workers",
+            "target": "< 180 s on 2 cores",
+            "baseline": serial_estimate,
+            "ratio": serial_estimate / sweep_wall,
+        }
+    )
+
+    if importlib.util.find_spec("distributed") is not None:
+        from sim_bridge.lab.sweep_dask import DaskExecutor
+
+        print("the same 1,000 runs on a local Dask cluster ...", flush=True)
+        dask_dir = out / "paper_1000_dask"
+        (dask_dir / "results.csv").unlink(missing_ok=True)
+        # the cluster's start-up (about 3 s) is part of what a user waits for
+        t0 = time.perf_counter()
+        with DaskExecutor(local_workers=args.workers) as dask:
+            run_sweep(grid, dask_dir, dask)
+        dask_wall = time.perf_counter() - t0
+        figures.append(
+            {
+                "figure": f"the same sweep on a Dask LocalCluster ({args.workers} processes)",
+                "value": dask_wall,
+                "unit": "s wall, cluster start included",
+                "target": "<= 1.10 x the process pool",
+                "baseline": sweep_wall,
+                "ratio": sweep_wall / dask_wall,
+            }
+        )
+
+    udp_rows: list[dict[str, Any]] = []
+    if not args.skip_udp and importlib.util.find_spec("sim_bridge.lab.bench_udp") is not None:
+        print("UDP loop: companion latency and CPU at 20 Hz, real time ...", flush=True)
+        udp = importlib.import_module("sim_bridge.lab.bench_udp")
+        udp_rows = udp.udp_figures(out / "udp")
+        figures.extend(udp_rows)
+    if not args.skip_udp and importlib.util.find_spec("sim_bridge.lab.bench_transfer") is not None:
+        print("mission transfer over a bad radio: 10 + 5 round trips ...", flush=True)
+        transfer = importlib.import_module("sim_bridge.lab.bench_transfer")
+        figures.extend(transfer.transfer_figures())
+
+    report += [
+        "## Compute",
+        "",
+        "Each figure against its baseline, measured in the same run: numpy versions of the",
+        "same steps (`sim_bridge/lab/baseline.py`, checked equal by `tests/test_baseline.py`);",
+        "for the sweep, the sum of its runs' own wall times (one process, no parallelism);",
+        "for the mission round trip over a bad radio (`sim_bridge/lab/bench_transfer.py`), the",
+        "same client with mavlink.io's fixed timeouts (no measured round-trip time).",
+        "",
+        _md_table(
+            ["figure", "value", "unit", "target", "baseline", "baseline / value"],
+            [
+                [
+                    f["figure"],
+                    f"{f['value']:.3g}",
+                    f["unit"],
+                    f["target"],
+                    f"{f['baseline']:.3g}",
+                    _fmt(f["ratio"], 2) + "x",
+                ]
+                for f in figures
+            ],
+        ),
+        "",
+    ]
+    with (out / "compute.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(
+            fh, fieldnames=["figure", "value", "unit", "target", "baseline", "ratio"]
+        )
+        w.writeheader()
+        w.writerows(figures)
+
+    print("comparison suite: every law x current direction x scenario ...", flush=True)
+    laws_dir = out / "laws"
+    run_sweep(load_grid(MISSIONS / "grids" / "laws.yaml"), laws_dir, executor)
+    rows = read_results(laws_dir / "results.csv")
+    report += [
+        "## Path following: every law, current directions in 45 degree steps",
+        "",
+        "Ranked by runs completed, then mean distance-to-path RMS. Convergence: time until",
+        "the cross-track error of the first leg enters 0.25 m for good. Laws and what they",
+        "measure:",
+        "",
+        _md_table(["law", "tuning and feedback"], [[k, v] for k, v in LAW_NOTES.items()]),
+        "",
+        comparison_tables(rows, out),
+    ]
+    print("realistic actuators: laws x directions x yaw limits x noise ...", flush=True)
+    realistic_dir = out / "realistic_actuators"
+    t0 = time.perf_counter()
+    run_sweep(load_grid(MISSIONS / "grids" / "realistic_actuators.yaml"), realistic_dir, executor)
+    realistic_wall = time.perf_counter() - t0
+    report += [
+        "## Realistic actuators: yaw authority 350 / 100 / 70 N m, with and without noise",
+        "",
+        "`missions/grids/realistic_actuators.yaml` (docs/MODEL.md §8): the paper,",
+        "lawnmower and zigzag missions, current in 8 directions, guidance at 20 Hz. selos_paper33",
+        "is the paper's law (crab angle measured at the heading, (32)-(33), R_min = R_k = 0.8 m),",
+        "the default before this table; selos_continuous, llos: crab angle from the estimated",
+        "current, R_min and R_k from the yaw time (A1). Noise: the bridge's INS/DVL model,",
+        "seed 1. Mean RMS only when every direction completed; reversals: full-scale yaw-torque",
+        f"reversals per run (`torque_reversals`). {realistic_wall:.0f} s of wall time.",
+        "",
+        realistic_table(read_results(realistic_dir / "results.csv")),
+        "",
+    ]
+    print("tuning: R_min at realistic yaw authority ...", flush=True)
+    tuning_dir = out / "rmin_realistic_yaw"
+    run_sweep(load_grid(MISSIONS / "grids" / "rmin_realistic_yaw.yaml"), tuning_dir, executor)
+    report += [
+        "## Tuning R_min for a realistic yaw authority (100 N m)",
+        "",
+        "The paper's law (SELOS (30), crab angle measured, no (A1)) on the paper mission with",
+        "tau_N limited to 100 N m, every current direction. The paper's §4.1: the smallest",
+        "usable R_min depends on the actuators.",
+        "",
+        tuning_table(read_results(tuning_dir / "results.csv")),
+        "",
+    ]
+    (out / "REPORT.md").write_text("\n".join(report) + "\n")
+    (out / "compute.json").write_text(json.dumps(figures, indent=2) + "\n")
+    print(f"report: {out / 'REPORT.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,497 @@
+"""`selos-bridge sweep GRID.yaml --out DIR`: many offline runs in parallel, resumable.
+
+A grid names scenario files, guidance variants, current directions, parameter values and
+seeds; their cartesian product is the set of runs. Each run is described by a `RunSpec`
+(plain data, picklable, with a stable id), executed by `run_spec` (a pure function of the
+spec), and written as one CSV row the moment it finishes. Rerunning the same command skips
+every run id already in the CSV, so an interrupted sweep resumes where it stopped. Run ids
+name the run, not the code that ran it: after changing the code, use a new `--out`.
+
+Grid file:
+
+| key | type | meaning |
+|---|---|---|
+| name | string | sweep name |
+| scenarios | [file, ...] | scenario YAML files, relative to the grid file |
+| variants | [{law, sideslip?, label?, guidance?}, ...] | laws (default: each scenario's own) |
+| current_directions_deg | [deg, ...] | overrides of `current.direction_deg` (optional) |
+| parameters | {dotted.key: [values]} | overrides, e.g. `guidance.r_min_m: [0.5, 0.8]` |
+| seeds | [int, ...] | `current.variation.seed` values (only for scenarios with a variation) |
+| repeats | int | copies of every run (for timing sweeps), default 1 |
+
+A variant's `guidance` mapping overrides guidance fields for that variant only (for example
+`{crab_source: measured, yaw_time_s: null}`: the paper's law); `sim.noise_seed: [null, 1]`
+in `parameters` runs every case without and with the bridge's sensor noise.
+
+Executors. `run_sweep` takes any object with `map_unordered(fn, specs) -> iterator of
+results` (the `Executor` protocol). `ProcessExecutor` (local worker processes, the default)
+and `SerialExecutor` ship here, `DaskExecutor` (`sim_bridge/lab/sweep_dask.py`: `--scheduler
+tcp://HOST:PORT` for an existing Dask cluster, `--dask-local N` for a local one) beside it.
+Grids, specs, rows and the resume logic are the same for all of them.
+
+Progress: on a terminal, a tqdm bar on stderr with the rate and the time left; otherwise a
+plain line at every tenth of the runs and at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, TextIO, TypeVar
+
+from companion.errors import ConfigError, SelosError
+from companion.typed_yaml import load_yaml
+
+S = TypeVar("S")
+R = TypeVar("R")
+
+METRIC_COLUMNS = (
+    "completed",
+    "mission_time_s",
+    "xte_rms_m",
+    "xte_max_m",
+    "convergence_time_s",
+    "energy_kj",
+    "saturation_fraction",
+    "torque_reversals",
+)
+SPEC_COLUMNS = (
+    "run_id",
+    "scenario",
+    "variant",
+    "law",
+    "sideslip",
+    "current_direction_deg",
+    "seed",
+    "repeat",
+    "overrides",
+)
+COLUMNS = (*SPEC_COLUMNS, *METRIC_COLUMNS, "wall_s", "error")
+
+
+@dataclass(frozen=True, slots=True)
+class Variant:
+    law: str
+    sideslip: bool | None = None
+    label: str | None = None
+    guidance: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def name(self) -> str:
+        if self.label:
+            return self.label
+        return self.law + ("" if self.sideslip is not False else "_no_sf")
+
+
+@dataclass(frozen=True, slots=True)
+class RunSpec:
+    """One run: a scenario file and the overrides applied to it."""
+
+    scenario_path: str
+    scenario: str
+    variant: str
+    law: str | None
+    sideslip: bool | None
+    current_direction_deg: float | None
+    seed: int | None
+    repeat: int
+    overrides: tuple[tuple[str, Any], ...] = field(default=())
+
+    @property
+    def run_id(self) -> str:
+        payload = asdict(self)
+        payload.pop("scenario_path")  # the id survives moving the folder
+        text = json.dumps(payload, sort_keys=True, default=str)
+        return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+    def all_overrides(self) -> dict[str, Any]:
+        out: dict[str, Any] = dict(self.overrides)
+        if self.law is not None:
+            out["guidance.law"] = self.law
+        if self.sideslip is not None:
+            out["guidance.sideslip"] = self.sideslip
+        if self.current_direction_deg is not None:
+            out["current.direction_deg"] = self.current_direction_deg
+        if self.seed is not None:
+            out["current.variation.seed"] = self.seed
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class Grid:
+    name: str
+    specs: tuple[RunSpec, ...]
+
+
+def _list(data: Mapping[str, Any], key: str, source: str, default: list[Any]) -> list[Any]:
+    value = data.get(key, default)
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"{source}: {key}: expected a non-empty list")
+    return value
+
+
+def load_grid(path: str | Path) -> Grid:
+    """Read a grid file and expand it into run specs (validated; ConfigError on bad input)."""
+    from sim_bridge.sim.scenario import load_scenario
+
+    p = Path(path)
+    source = str(p)
+    data = load_yaml(p)
+    known = {
+        "name",
+        "scenarios",
+        "variants",
+        "current_directions_deg",
+        "parameters",
+        "seeds",
+        "repeats",
+    }
+    for key in data:
+        if key not in known:
+            raise ConfigError(
+                f"{source}: {key}: unknown key (expected one of {', '.join(sorted(known))})"
+            )
+    name = data.get("name", p.stem)
+    scenarios = _list(data, "scenarios", source, [])
+    variants_raw = data.get("variants")
+    variants: list[Variant | None]
+    if variants_raw is None:
+        variants = [None]
+    else:
+        if not isinstance(variants_raw, list) or not variants_raw:
+            raise ConfigError(f"{source}: variants: expected a non-empty list")
+        variants = []
+        for i, v in enumerate(variants_raw):
+            keys = {"law", "sideslip", "label", "guidance"}
+            if not isinstance(v, dict) or "law" not in v or set(v) - keys:
+                raise ConfigError(
+                    f"{source}: variants[{i}]: expected {{law, sideslip?, label?, guidance?}}, "
+                    f"got {v!r}"
+                )
+            sideslip, label = v.get("sideslip"), v.get("label")
+            if not isinstance(v["law"], str) or not isinstance(sideslip, bool | None) or not (
+                label is None or isinstance(label, str)
+            ):
+                raise ConfigError(
+                    f"{source}: variants[{i}]: expected law: a name, sideslip: true or false, "
+                    f"label: a string, got {v!r}"
+                )
+            fields = v.get("guidance") or {}
+            if not isinstance(fields, dict):
+                raise ConfigError(f"{source}: variants[{i}].guidance: expected a mapping")
+            variants.append(
+                Variant(
+                    v["law"],
+                    sideslip,
+                    label,
+                    tuple(sorted((f"guidance.{k}", val) for k, val in fields.items())),
+                )
+            )
+    directions: list[float | None] = [None]
+    if "current_directions_deg" in data:
+        directions = list(_list(data, "current_directions_deg", source, []))
+        for i, d in enumerate(directions):
+            if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d):
+                raise ConfigError(
+                    f"{source}: current_directions_deg[{i}]: expected a number, got {d!r}"
+                )
+    seeds: list[int | None] = [None]
+    if "seeds" in data:
+        seeds = list(_list(data, "seeds", source, []))
+        for i, seed in enumerate(seeds):
+            if isinstance(seed, bool) or not isinstance(seed, int):
+                raise ConfigError(f"{source}: seeds[{i}]: expected an integer, got {seed!r}")
+    repeats = data.get("repeats", 1)
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise ConfigError(f"{source}: repeats: expected an integer >= 1, got {repeats!r}")
+    params = data.get("parameters") or {}
+    if not isinstance(params, dict):
+        raise ConfigError(f"{source}: parameters: expected a mapping of dotted keys to lists")
+    for key, values in params.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{source}: parameters.{key}: expected a non-empty list of values")
+    param_keys = sorted(params)
+    param_combos = list(itertools.product(*(params[k] for k in param_keys))) or [()]
+
+    specs: list[RunSpec] = []
+    for scenario_file in scenarios:
+        if not isinstance(scenario_file, str):
+            raise ConfigError(f"{source}: scenarios: expected file names, got {scenario_file!r}")
+        # absolute, so that workers started elsewhere (a Dask cluster) find the file
+        scenario_path = (p.parent / scenario_file).resolve()
+        base = load_scenario(scenario_path)  # fail early, once per file
+        has_current = base.current.speed_m_s > 0.0
+        has_variation = base.current.varies
+        for variant, direction, seed, combo, rep in itertools.product(
+            variants, directions if has_current else [None], seeds if has_variation else [None],
+            param_combos, range(repeats),
+        ):  # fmt: skip
+            spec = RunSpec(
+                scenario_path=str(scenario_path),
+                scenario=base.name,
+                variant=variant.name if variant else base.guidance.law.value,
+                law=variant.law if variant else None,
+                sideslip=variant.sideslip if variant else None,
+                current_direction_deg=None if direction is None else float(direction),
+                seed=seed,
+                repeat=rep,
+                overrides=(variant.guidance if variant else ()) + tuple(zip(param_keys, combo)),
+            )
+            specs.append(spec)
+    if not specs:
+        raise ConfigError(f"{source}: the grid expands to no runs")
+    # validate every distinct override set once, so a bad value fails before any run
+    checked: set[str] = set()
+    for spec in specs:
+        signature = json.dumps([spec.scenario_path, spec.all_overrides()], sort_keys=True)
+        if signature not in checked:
+            checked.add(signature)
+            try:
+                load_scenario(spec.scenario_path, spec.all_overrides())
+            except ConfigError as exc:
+                # the value is the grid's: say so, and which run set it
+                given = ", ".join(f"{k}={v!r}" for k, v in spec.all_overrides().items())
+                raise ConfigError(f"{source}: the run with {given}: {exc}") from None
+    ids = [s.run_id for s in specs]
+    if len(set(ids)) != len(ids):
+        raise ConfigError(f"{source}: the grid names the same run twice")
+    return Grid(name=str(name), specs=tuple(specs))
+
+
+def run_spec(spec: RunSpec) -> dict[str, Any]:
+    """Run one spec and return its CSV row (errors are recorded, not raised)."""
+    from companion.metrics import convergence_time_s
+    from sim_bridge.sim.offline import simulate
+    from sim_bridge.sim.scenario import load_scenario
+
+    row: dict[str, Any] = {
+        "run_id": spec.run_id,
+        "scenario": spec.scenario,
+        "variant": spec.variant,
+        "law": spec.law,
+        "sideslip": spec.sideslip,
+        "current_direction_deg": spec.current_direction_deg,
+        "seed": spec.seed,
+        "repeat": spec.repeat,
+        "overrides": json.dumps(dict(spec.overrides), sort_keys=True),
+    }
+    t0 = time.perf_counter()
+    try:
+        scenario = load_scenario(spec.scenario_path, spec.all_overrides())
+        run = simulate(scenario)
+        metrics = run.metrics()
+        metrics["convergence_time_s"] = convergence_time_s(run.guidance)
+        row["law"] = metrics["law"]
+        row["sideslip"] = metrics["sideslip"]
+        row.update({k: metrics[k] for k in METRIC_COLUMNS})
+        row["error"] = ""
+    except SelosError as exc:
+        row.update({k: None for k in METRIC_COLUMNS})
+        row["error"] = str(exc)
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+class Executor(Protocol):
+    """Runs `fn` over `items`, yielding results as they finish (any order)."""
+
+    def map_unordered(self, fn: Callable[[S], R], items: Sequence[S]) -> Iterator[R]: ...
+
+
+class SerialExecutor:
+    def map_unordered(self, fn: Callable[[S], R], items: Sequence[S]) -> Iterator[R]:
+        for item in items:
+            yield fn(item)
+
+
+class ProcessExecutor:
+    """Local worker processes; keeps at most 2 x workers tasks in flight."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = max(1, workers)
+
+    def map_unordered(self, fn: Callable[[S], R], items: Sequence[S]) -> Iterator[R]:
+        pending: set[Future[R]] = set()
+        it = iter(items)
+        with ProcessPoolExecutor(max_workers=self.workers) as pool:
+            for item in itertools.islice(it, 2 * self.workers):
+                pending.add(pool.submit(fn, item))
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    nxt = next(it, None)
+                    if nxt is not None:
+                        pending.add(pool.submit(fn, nxt))
+                    yield fut.result()
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ""
+    return str(value)
+
+
+def done_run_ids(csv_path: Path) -> set[str]:
+    """Run ids already in a results file (empty if there is none)."""
+    if not csv_path.exists():
+        return set()
+    with csv_path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None:
+            return set()
+        if tuple(header) != COLUMNS:
+            raise ConfigError(
+                f"{csv_path}: not a results file of this sweep format (header differs)"
+            )
+        return {row[0] for row in reader if row}
+
+
+class Progress:
+    """Sweep progress on stderr: a tqdm bar on a terminal, plain lines otherwise."""
+
+    def __init__(self, total: int, stream: TextIO = sys.stderr) -> None:
+        self.total = total
+        self.done = 0
+        self.failed = 0
+        self.stream = stream
+        self.t0 = time.monotonic()
+        self.tty = stream.isatty()
+        self._bar: Any = None
+        if self.tty:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, unit="run", file=stream, dynamic_ncols=True)
+
+    def update(self, ok: bool) -> None:
+        self.done += 1
+        self.failed += 0 if ok else 1
+        if self._bar is not None:
+            if not ok:
+                self._bar.set_postfix(failed=self.failed, refresh=False)
+            self._bar.update(1)
+            if self.done == self.total:
+                self._bar.close()
+            return
+        if self.done not in (self.total, *range(0, self.total, max(1, self.total // 10))):
+            return
+        elapsed = time.monotonic() - self.t0
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else 0.0
+        line = (
+            f"{self.done}/{self.total} runs  {rate:.1f}/s  {eta:.0f} s left"
+            + (f"  {self.failed} failed" if self.failed else "")
+        )
+        self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def run_sweep(
+    grid: Grid,
+    out_dir: Path,
+    executor: Executor,
+    *,
+    progress: bool = True,
+) -> tuple[int, int]:
+    """Run every spec of the grid not yet in `out_dir/results.csv`; return (ran, skipped)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / "results.csv"
+    done = done_run_ids(csv_path)
+    todo = [s for s in grid.specs if s.run_id not in done]
+    new_file = not csv_path.exists() or csv_path.stat().st_size == 0
+    bar = Progress(len(todo)) if progress and todo else None
+    with csv_path.open("a", newline="") as fh:
+        writer = csv.writer(fh)
+        if new_file:
+            writer.writerow(COLUMNS)
+            fh.flush()
+        try:
+            for row in executor.map_unordered(run_spec, todo):
+                writer.writerow([_cell(row.get(c)) for c in COLUMNS])
+                fh.flush()
+                if bar is not None:
+                    bar.update(not row["error"])
+        finally:
+            if bar is not None:
+                bar.close()
+    return len(todo), len(grid.specs) - len(todo)
+
+
+def read_results(csv_path: Path) -> list[dict[str, str]]:
+    with csv_path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    grid = load_grid(args.grid)
+    out = Path(args.out)
+    if args.scheduler is not None or args.dask_local is not None:
+        if args.workers is not None:
+            raise ConfigError("--workers: not with --scheduler or --dask-local")
+        if args.scheduler is not None and args.dask_local is not None:
+            raise ConfigError("--scheduler and --dask-local: give one of them")
+        from sim_bridge.lab.sweep_dask import DaskExecutor
+
+        with DaskExecutor(scheduler=args.scheduler, local_workers=args.dask_local) as dask:
+            where = f"on {dask.description}"
+            t0 = time.monotonic()
+            ran, skipped = run_sweep(grid, out, dask, progress=not args.quiet)
+    else:
+        workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+        if workers < 1:
+            raise ConfigError(f"--workers: expected an integer >= 1, got {workers}")
+        executor: Executor = SerialExecutor() if workers == 1 else ProcessExecutor(workers)
+        where = f"with {workers} workers"
+        t0 = time.monotonic()
+        ran, skipped = run_sweep(grid, out, executor, progress=not args.quiet)
+    wall = time.monotonic() - t0
+    print(
+        f"{grid.name}: {ran} runs in {wall:.1f} s {where}"
+        + (f" ({skipped} already done)" if skipped else "")
+        + f"; results in {out / 'results.csv'}"
+    )
+    return 0
+
+
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 1 <= value <= 1024:
+        raise argparse.ArgumentTypeError(f"expected an integer in 1..1024, got {value}")
+    return value
+
+
+def add_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser("sweep", help="run a grid of offline scenarios in parallel")
+    p.add_argument("grid", help="grid YAML file")
+    p.add_argument("--out", required=True, metavar="DIR", help="results folder (resumable)")
+    p.add_argument(
+        "--workers", type=_workers, default=None, help="worker processes (default: cores)"
+    )
+    p.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster"
+    )
+    p.add_argument(
+        "--dask-local", type=_workers, metavar="N", help="run on a local Dask cluster of N workers"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_sweep)

@@ -1,0 +1,127 @@
+"""`selos-bridge simulate`: one offline closed-loop run, its log messages and metrics.
+
+The run itself is `closedloop.run_closed_loop` (pure); this shell turns its result into
+the messages of the MCAP contract (ARCHITECTURE.md), writes them when asked, and computes
+the metrics from those same messages with `companion.metrics.compute_metrics`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from companion.core.feasibility import Supervision
+from companion.mcaplog import guidance_event_message, guidance_message
+from companion.metrics import metrics_from_messages
+from sim_bridge.sim.closedloop import ClosedLoopResult, run_closed_loop
+from sim_bridge.sim.scenario import Scenario
+
+#: Foxglove pose and location are logged at the guidance rate: enough for a track.
+NS_PER_S = 1_000_000_000
+
+
+def run_info(scenario: Scenario) -> dict[str, Any]:
+    """A `/run/info` message: what was run, and the limits the metrics need."""
+    g = scenario.guidance
+    return {
+        "scenario": scenario.name,
+        "law": g.law.value,
+        "sideslip": g.sideslip_feedback,
+        "tau_x_max_n": scenario.vehicle.tau_x_max_n,
+        "tau_n_max_nm": scenario.vehicle.tau_n_max_nm,
+        "origin_lat_deg": scenario.origin_lat_deg,
+        "origin_lon_deg": scenario.origin_lon_deg,
+        "duration_s": scenario.duration_s,
+        "step_s": scenario.sim.step_s,
+        "guidance_rate_hz": scenario.sim.guidance_rate_hz,
+        "vehicle": scenario.vehicle_name,
+        "currents_policy": None if scenario.currents is None else scenario.currents.policy.value,
+        "max_speed_m_s": scenario.closed_loop_config().vehicle_max_speed_m_s,
+    }
+
+
+@dataclass(slots=True)
+class OfflineRun:
+    scenario: Scenario
+    result: ClosedLoopResult
+    sim_states: list[dict[str, Any]]
+    guidance: list[dict[str, Any]]
+    info: dict[str, Any]
+    events: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+
+    @property
+    def path_ne_m(self) -> list[list[float]]:
+        return [[n, e] for n, e in self.result.path.waypoints_ne_m]
+
+    def metrics(self) -> dict[str, Any]:
+        return metrics_from_messages(self.info, self.path_ne_m, self.guidance, self.sim_states)
+
+
+def simulate(scenario: Scenario) -> OfflineRun:
+    """Run the scenario offline and collect its messages."""
+    result = run_closed_loop(scenario.closed_loop_config())
+    law = scenario.guidance.law.value
+    trace = result.trace
+    supervision: list[Supervision | None] = list(result.supervision) or [None] * len(
+        result.guidance
+    )
+    # the depth law's (measured, commanded) depth per step; at the surface without depths
+    depths = [(d.depth_m, d.depth_cmd_m) for d in result.depth] or [(0.0, math.nan)] * len(
+        result.guidance
+    )
+    return OfflineRun(
+        scenario=scenario,
+        result=result,
+        sim_states=[trace.row(i) for i in range(len(trace))],
+        guidance=[
+            guidance_message(g, law, sup, depth_m=d[0], depth_cmd_m=d[1])
+            for g, sup, d in zip(result.guidance, supervision, depths, strict=True)
+        ],
+        info=run_info(scenario),
+        events=[guidance_event_message(e) for e in result.events],
+    )
+
+
+def write_log(run: OfflineRun, path: Path) -> None:
+    """Write the run as an MCAP file (ARCHITECTURE.md's topics)."""
+    from companion.geodesy import geodetic_from_ned
+    from companion.mcaplog import LogWriter, location_message, pose_message
+
+    sc = run.scenario
+    with LogWriter(path, metadata={"source": "selos-bridge simulate", "scenario": sc.name}) as log:
+        log.write("/run/info", 0, run.info)
+        log.write(
+            "/mission/path",
+            0,
+            {
+                "waypoints_ned_m": run.path_ne_m,
+                "origin_lat_deg": sc.origin_lat_deg,
+                "origin_lon_deg": sc.origin_lon_deg,
+            },
+        )
+        for msg in run.sim_states:
+            log.write("/sim/state", round(msg["t_s"] * NS_PER_S), msg)
+        states = run.sim_states
+        every = max(1, round(len(states) / max(len(run.guidance), 1)))
+        for msg in states[::every]:
+            t_ns = round(msg["t_s"] * NS_PER_S)
+            log.write(
+                "/vehicle/pose",
+                t_ns,
+                pose_message(
+                    msg["t_s"], msg["north_m"], msg["east_m"], msg["down_m"], msg["yaw_rad"]
+                ),
+            )
+            lat, lon = geodetic_from_ned(
+                msg["north_m"], msg["east_m"], sc.origin_lat_deg, sc.origin_lon_deg
+            )
+            log.write(
+                "/vehicle/location", t_ns, location_message(msg["t_s"], lat, lon, -msg["down_m"])
+            )
+        for msg in run.guidance:
+            log.write("/guidance/state", round(msg["t_s"] * NS_PER_S), msg)
+        for msg in run.events:
+            log.write("/guidance/event", round(msg["t_s"] * NS_PER_S), msg)
