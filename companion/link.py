@@ -72,6 +72,7 @@ from companion.mavenums import mission_result_name as mission_result_name
 from companion.mavenums import mode_name as mode_name
 from companion.mission import MAV_FRAME_LOCAL_NED as MAV_FRAME_LOCAL_NED
 from companion.mission import MissionItem, deg_to_e7, e7_to_deg, xy_is_position
+from companion.signing import install_checker
 
 # --- identities and numbers (MAVLINK.md) ------------------------------------------------------
 
@@ -621,7 +622,8 @@ class Link:
     sees every whole frame, in ("in") and out ("out"). Frames that fail to parse are
     counted in `bad_frames`; with a `signing_key`, frames refused for their signature in
     `unsigned_frames` (no signature) and `bad_signature_frames` (another key, or a replayed
-    timestamp). None of them reaches the caller.
+    timestamp; checked by `companion.signing`, not pymavlink). None of them reaches the
+    caller.
     """
 
     def __init__(
@@ -651,6 +653,9 @@ class Link:
             if len(signing_key) != 32:
                 raise ConfigError("--signing-key: the key must be 32 bytes")
             conn.setup_signing(signing_key, sign_outgoing=True)
+            # verify before recording a stream's timestamp (pymavlink records first, so a
+            # forged frame from the future would lock the autopilot out: companion.signing)
+            install_checker(conn.mav, signing_key)
         self._on_raw = on_raw
         self.signed = signing_key is not None
         self.bad_frames = 0

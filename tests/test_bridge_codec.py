@@ -15,11 +15,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.errors import ConfigError
 from companion.missionfile import read_mission
+from companion.signing import SignatureChecker
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.codec import (
     FrameDecoder,
     Outgoing,
-    SignatureChecker,
     encode_reply,
     encode_telemetry,
     mission_current_ids,

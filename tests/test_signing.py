@@ -137,10 +137,6 @@ def test_the_companion_link_refuses_and_counts_unsigned_and_wrongly_signed_frame
         vehicle_wrong, vehicle_plain = codec(OTHER_KEY, 1, 1), codec(None, 1, 1)
         for mav in (vehicle_plain, vehicle_wrong, vehicle_plain, vehicle_wrong):
             sender.sendto(beat.pack(mav), ("127.0.0.1", port))
-        # (the genuine stream's timestamp is later than the forged ones': pymavlink records a
-        # stream's timestamp before checking the signature, so an earlier one would be
-        # refused as a replay; the bridge's own checker does not have that weakness)
-        time.sleep(0.01)
         sender.sendto(beat.pack(codec(KEY, 1, 1)), ("127.0.0.1", port))
         got = []
         deadline = time.monotonic() + 10.0
@@ -150,6 +146,49 @@ def test_the_companion_link_refuses_and_counts_unsigned_and_wrongly_signed_frame
         assert [m.get_type() for m in got] == ["HEARTBEAT"]
         assert (link.unsigned_frames, link.bad_signature_frames, link.bad_frames) == (2, 2, 0)
         assert link.refused_frames == 4
+    finally:
+        sender.close()
+        link.close()
+
+
+def test_a_forged_frame_from_the_future_does_not_lock_the_autopilot_out() -> None:
+    # GIVEN the companion's link with a signing key, and the genuine autopilot's stream
+    (port,) = free_udp_ports(1)
+    link = Link(f"udpin:127.0.0.1:{port}", source_system=1, source_component=191, signing_key=KEY)
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    genuine = codec(KEY, 1, 1)
+    forger = codec(OTHER_KEY, 1, 1)
+    hour = 3600 * SIGNING_UNITS_PER_S
+    forger.signing.timestamp = genuine.signing.timestamp + hour  # same stream, an hour ahead
+    beat = mavlink.MAVLink_heartbeat_message(12, 3, 0, 19, 3, 3)
+
+    def received(n_frames: int) -> list[str]:
+        """What reaches the companion of the next `n_frames` frames (accepted or refused)."""
+        got: list[str] = []
+        refused_before = link.refused_frames
+        deadline = time.monotonic() + 5.0
+        while link.refused_frames - refused_before + len(got) < n_frames:
+            assert time.monotonic() < deadline, "a frame sent over loopback did not arrive"
+            got += [m.get_type() for m, _ in link.poll(0.05)]
+        return got
+
+    try:
+        # WHEN a frame with the wrong key and a timestamp an hour ahead comes first
+        sender.sendto(beat.pack(forger), ("127.0.0.1", port))
+        first = beat.pack(genuine)
+        sender.sendto(first, ("127.0.0.1", port))
+        # THEN the genuine frame behind it is accepted (pymavlink's own check would have
+        # recorded the forged timestamp and refused it as a replay)
+        assert received(2) == ["HEARTBEAT"]
+        assert link.bad_signature_frames == 1
+        # ... the companion's own signing clock did not jump to the forger's hour
+        assert link._conn.mav.signing.timestamp < forger.signing.timestamp
+        # WHEN the genuine frame is replayed, then the autopilot sends its next one
+        sender.sendto(first, ("127.0.0.1", port))
+        sender.sendto(beat.pack(genuine), ("127.0.0.1", port))
+        # THEN the replay is refused and the next genuine frame is accepted
+        assert received(2) == ["HEARTBEAT"]
+        assert (link.bad_signature_frames, link.unsigned_frames) == (2, 0)
     finally:
         sender.close()
         link.close()

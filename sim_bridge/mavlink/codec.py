@@ -24,8 +24,8 @@ here (wire order: extensions follow the base fields in definition order):
 
 Readers with that older dialect ignore the extra bytes; `mission_current_ids` reads them.
 
-Signing: `SignatureChecker` verifies MAVLink 2 signatures on receive (after the CRC), the
-outgoing side is pymavlink's own signing on each link's codec object.
+Signing: `companion.signing.SignatureChecker` verifies MAVLink 2 signatures on receive
+(after the CRC), the outgoing side is pymavlink's own signing on each link's codec object.
 
 What the telemetry says where the wire leaves a choice:
 
@@ -46,8 +46,6 @@ What the telemetry says where the wire leaves a choice:
 
 from __future__ import annotations
 
-import hashlib
-import hmac
 import math
 import os
 import struct
@@ -79,6 +77,7 @@ from companion.mission import (
     e7_to_deg,
     xy_is_position,
 )
+from companion.signing import SignatureChecker
 from sim_bridge.mavlink.telemetry import (
     WATER_TEMPERATURE_C,
     Msg,
@@ -250,49 +249,6 @@ class Decoded:
     @property
     def msg_id(self) -> int:
         return int(self.msg.get_msgId())
-
-
-#: Accept a new signed stream whose timestamp is at most this far behind ours (1 minute in
-#: 10 us units, the MAVLink signing spec).
-SIGNING_NEW_STREAM_WINDOW: Final = 6_000_000
-
-
-class SignatureChecker:
-    """MAVLink 2 signing on receive: the signature and the replay rule of the spec.
-
-    The timestamp of a stream (link id, sysid, compid) is recorded only once its signature
-    has been verified (pymavlink records it first, so one forged frame with a high timestamp
-    would lock the genuine sender out).
-    """
-
-    def __init__(self, key: bytes, timestamp: int) -> None:
-        if len(key) != 32:
-            raise ValueError("a MAVLink signing key is 32 bytes")
-        self._key = key
-        self.timestamp = timestamp
-        self._streams: dict[tuple[int, int, int], int] = {}
-
-    def accept(self, frame: bytes) -> str | None:
-        """None if `frame` is correctly signed and new, else the reason (a counter name)."""
-        if len(frame) < _V2_HEADER_LEN + _SIGNATURE_LEN or frame[0] != _V2_MAGIC:
-            return "unsigned"
-        if not frame[2] & _IFLAG_SIGNED:
-            return "unsigned"
-        signature = frame[-_SIGNATURE_LEN:]
-        link_id = signature[0]
-        stamp = int.from_bytes(signature[1:7], "little")
-        digest = hashlib.sha256(self._key + frame[:-6]).digest()[:6]
-        if not hmac.compare_digest(digest, signature[7:]):
-            return "bad_signature"
-        stream = (link_id, frame[5], frame[6])
-        last = self._streams.get(stream)
-        if last is not None and stamp <= last:
-            return "replayed"
-        if last is None and stamp + SIGNING_NEW_STREAM_WINDOW < self.timestamp:
-            return "replayed"
-        self._streams[stream] = stamp
-        self.timestamp = max(self.timestamp, stamp)
-        return None
 
 
 class FrameDecoder:

@@ -55,13 +55,13 @@ from companion.mcaplog import (
     path_message,
     pose_message,
 )
+from companion.signing import SignatureChecker
 from companion.typed_yaml import signing_key_from_text
 from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
 from sim_bridge.mavlink.codec import (
     Decoded,
     FrameDecoder,
     Outgoing,
-    SignatureChecker,
     encode_reply,
     encode_telemetry,
     new_mavlink,
@@ -107,7 +107,7 @@ _STEP_COST_GUESS_S: Final = 20e-6
 SIGNING_EPOCH_S: Final = 1420070400
 SIGNING_UNITS_PER_S: Final = 100_000
 MAX_SPEEDUP: Final = 1000.0
-#: Why `codec.SignatureChecker` refuses a frame (its decoder's counter names).
+#: Why `SignatureChecker` refuses a frame (its decoder's counter names).
 SIGNING_REFUSALS: Final = ("unsigned", "bad_signature", "replayed")
 
 
