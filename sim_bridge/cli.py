@@ -8,8 +8,6 @@ with `selos-companion`).
 from __future__ import annotations
 
 import argparse
-import importlib
-import importlib.util
 import json
 import sys
 from collections.abc import Sequence
@@ -100,10 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/figures", metavar="DIR", help="output folder")
     p.set_defaults(func=_cmd_figures)
 
-    for name in ("sim_bridge.mavlink.serve", "sim_bridge.lab.sweep"):
-        spec = importlib.util.find_spec(name)
-        if spec is not None:
-            importlib.import_module(name).add_parser(sub)
+    from sim_bridge.lab import sweep
+    from sim_bridge.mavlink import serve
+
+    serve.add_parser(sub)
+    sweep.add_parser(sub)
     return parser
 
 
