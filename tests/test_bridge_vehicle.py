@@ -16,7 +16,11 @@ from companion.geodesy import geodetic_from_ned
 from companion.missionfile import read_mission
 from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
 from sim_bridge.mavlink.control import (
+    POSITION_GAIN_1_S,
     DropReason,
+    GuidedController,
+    GuidedLimits,
+    GuidedTarget,
     TargetKind,
     YawMode,
     resolve_position_target,
@@ -398,6 +402,28 @@ def test_the_companions_path_setpoint_is_a_position_velocity_target() -> None:
     assert (tgt.north_m, tgt.east_m) == pytest.approx((3.0, 4.0))
     assert (tgt.vel_north_m_s, tgt.vel_east_m_s) == pytest.approx((0.0, 0.8))
     assert tgt.yaw_rad == pytest.approx(math.radians(90.0))
+
+
+@pytest.mark.parametrize(
+    ("kind", "expected_vn_m_s"),
+    [
+        (TargetKind.POSITION, 0.0),  # arrived: inside WPNAV_RADIUS nothing pulls
+        (TargetKind.POSITION_VELOCITY, POSITION_GAIN_1_S * 0.4),  # tracked all the way
+    ],
+)
+def test_only_a_fixed_position_target_has_an_arrival_dead_zone(
+    kind: TargetKind, expected_vn_m_s: float
+) -> None:
+    # GIVEN a target 0.4 m north of the vehicle, well inside a 2 m WPNAV_RADIUS, not moving
+    nav = NavSample(1.0, 10.0, 20.0, 0.0, 0.0, 0.0)
+    ctl = GuidedController()
+    ctl.target = GuidedTarget(kind, 1.0, YawMode.ABSOLUTE, 0.0, north_m=10.4, east_m=20.0)
+    limits = GuidedLimits(velocity_timeout_s=3.0, attitude_timeout_s=1.0, speed_m_s=1.0,
+                          radius_m=2.0)  # fmt: skip
+    # WHEN the controller turns it into a setpoint
+    sp = ctl.setpoint(nav, 0.05, limits)
+    # THEN only the posvel target (the companion's path mode) still corrects the 0.4 m
+    assert (sp.vel_north_m_s, sp.vel_east_m_s) == pytest.approx((expected_vn_m_s, 0.0))
 
 
 def test_a_moving_position_velocity_target_is_followed(scenario: Scenario) -> None:

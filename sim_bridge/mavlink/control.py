@@ -10,7 +10,7 @@ GUIDED, SET_POSITION_TARGET_LOCAL_NED (ArduSub `handle_set_position_target_local
 |---|---|---|
 | velocity | velocity | velocity 0, heading held |
 | position | position: P-control towards it at up to WPNAV_SPEED, 0 inside WPNAV_RADIUS | (none) |
-| position + velocity | position moving with the velocity, plus the velocity | position hold |
+| position + velocity | moving position (no dead zone) plus the velocity | position hold |
 | neither | dropped | |
 | acceleration not ignored | dropped (ArduSub's three branches each need `acc_ignore`) | |
 
@@ -409,8 +409,8 @@ class GuidedController:
                 ff_n, ff_e = tgt.vel_north_m_s, tgt.vel_east_m_s
         dn = north - nav.north_m
         de = east - nav.east_m
-        if math.hypot(dn, de) <= limits.radius_m:
-            dn = de = 0.0
+        if tgt.kind is TargetKind.POSITION and math.hypot(dn, de) <= limits.radius_m:
+            dn = de = 0.0  # arrived (a moving target is tracked all the way, as ArduSub does)
         vn = ff_n + POSITION_GAIN_1_S * dn
         ve = ff_e + POSITION_GAIN_1_S * de
         cap = max(limits.speed_m_s, math.hypot(ff_n, ff_e))
