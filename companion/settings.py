@@ -29,7 +29,7 @@ the file, the key and what was expected (`companion.typed_yaml.build`).
 | `currents.min_speed_made_good_m_s` | 0.1 | infeasible below this speed made good along the leg |
 | `currents.resume_speed_made_good_m_s` | 0.25 | feasible again above this achievable one |
 | `currents.confirm_s` / `clear_s` | 2 / 5 | how long each condition must hold (vehicle s) |
-| `currents.estimate.tau_s` | 5 | low-pass (and lag) of the water-track current estimate |
+| `currents.estimate.tau_s` | 2 | low-pass (and lag) of the water-track current estimate |
 | `currents.estimate.rls_forget_s` | 60 | forgetting time of the estimate without a water speed |
 | `currents.estimate.rls_min_info` | 0.1 | heading spread needed for that estimate to be valid |
 """
