@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import enum
+import re
 from pathlib import Path
 
 import pytest
@@ -76,3 +78,54 @@ def test_missing_and_malformed_files(tmp_path: Path) -> None:
         load_companion_config(tmp_path / "nope.yaml")
     with pytest.raises(ConfigError, match=r"c\.yaml: invalid YAML at line \d"):
         load_companion_config(write(tmp_path, "guidance: {law: [\n"))
+
+
+def _documented_defaults(text: str) -> list[tuple[str, str]]:
+    """(dotted key, default) for each `| `key` | default | ... |` row of a key table; a row
+    naming two keys (`a.b` / `c`, or `a.b`, `a.c`) with two defaults gives both."""
+    rows = []
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) < 3 or not cells[0].startswith("`"):
+            continue
+        keys = re.findall(r"`([a-z_.]+)`", cells[0])
+        values = [v.strip().strip("`") for v in re.split(r"\s*[/,]\s*", cells[1])]
+        if len(keys) != len(values):
+            continue
+        prefix = keys[0].rsplit(".", 1)[0] + "." if "." in keys[0] else ""
+        for key, value in zip(keys, values):
+            rows.append((key if "." in key else prefix + key, value))
+    return rows
+
+
+def _resolve(config: object, dotted: str) -> object:
+    for name in dotted.split("."):
+        config = getattr(config, name)
+    return config
+
+
+def _same(documented: str, actual: object) -> bool:
+    if isinstance(actual, enum.Enum):
+        actual = actual.value
+    if documented == "null":
+        return actual is None
+    if documented in ("true", "false"):
+        return actual is (documented == "true")
+    try:
+        return float(documented) == pytest.approx(float(actual), rel=0.005)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return documented == actual
+
+
+@pytest.mark.parametrize(
+    "doc", [ROOT / "companion" / "settings.py", ROOT / "docs" / "MODEL.md"], ids=lambda p: p.name
+)
+def test_the_documented_defaults_are_the_defaults(doc: Path) -> None:
+    # GIVEN the key tables of the configuration's documentation (dotted keys only)
+    rows = [(k, v) for k, v in _documented_defaults(doc.read_text()) if "." in k]
+    rows = [(k, v) for k, v in rows if k.split(".")[0] in CompanionConfig.__dataclass_fields__]
+    assert len(rows) >= (20 if doc.suffix == ".py" else 8)
+    # THEN each default written there is what the companion uses without a file
+    config = CompanionConfig()
+    wrong = [(k, v, _resolve(config, k)) for k, v in rows if not _same(v, _resolve(config, k))]
+    assert not wrong, wrong
