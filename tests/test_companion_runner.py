@@ -310,7 +310,7 @@ def test_a_telemetry_pause_stops_setpoints_and_they_resume_on_the_same_path(
     route = w.runner.follower.route
     w.link.paused = True  # the link drops everything, both ways
     w.run(2.0)
-    assert w.runner._stale and w.saw("telemetry stale: no setpoints until it returns")
+    assert w.runner.navigation.stale and w.saw("telemetry stale: no setpoints until it returns")
     w.link.paused = False
     n_before = len(w.setpoints())
     w.run(1.0)

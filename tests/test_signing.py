@@ -18,7 +18,7 @@ from companion.config import signing_key_from_text
 from companion.link import Link
 from companion.mavenums import MAV_CMD_DO_SET_MODE, MAV_CMD_REQUEST_MESSAGE, SubMode
 from companion.mcaplog import read_log
-from companion.runner import RunStats
+from companion.runlog import RunStats
 from sim_bridge.demo import ROOT, child_env, free_udp_ports
 from sim_bridge.serve import SIGNING_EPOCH_S, SIGNING_UNITS_PER_S
 

@@ -1,0 +1,232 @@
+"""The autopilot's mission, kept in step: the origin of local NED, the download and the
+download again when the autopilot's mission changes, and the plan handed to the follower.
+
+| event | reaction |
+|---|---|
+| GPS_GLOBAL_ORIGIN, new or moved | the mission re-expressed about it (progress kept) |
+| no GPS_GLOBAL_ORIGIN `origin_wait_s` after finding | HOME_POSITION as origin, else a warning |
+| MISSION_CURRENT.mission_id changes | download, steering on the old one; then follow it |
+| MISSION_CURRENT.total = UINT16_MAX | cleared on the autopilot: download (empty) |
+| a download fails | again after `DOWNLOAD_RETRY_FIRST_S`, doubling to `DOWNLOAD_RETRY_MAX_S` |
+| the id changed again during a download | downloaded again |
+
+The transfer itself is `companion.mission_client.MissionDownload` (MAVLINK.md "Mission
+protocol"); each new download starts from the last one's measured round trip. Wall time
+arrives as `now`; messages go out through `send`, words through `say`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, Final
+
+from companion.companion_config import MissionConfig
+from companion.connection import Connection
+from companion.engage import Event, Follower, Level, MissionPlan
+from companion.errors import MissionError
+from companion.link import (
+    COMPANION_COMPONENT_ID,
+    MSG_ID_GPS_GLOBAL_ORIGIN,
+    MSG_ID_HOME_POSITION,
+    GeoOrigin,
+    MissionCurrent,
+    request_message,
+)
+from companion.mission import Mission
+from companion.mission_client import MissionDownload
+from companion.operator import Say, Send
+
+#: MISSION_CURRENT.total when the autopilot has no mission (MAVLink: UINT16_MAX).
+NO_MISSION_TOTAL = 0xFFFF
+#: Wall time between two requests of the origin / home (s).
+ORIGIN_RETRY_S: Final = 1.0
+#: Wall time before a failed mission download is tried again: first, and at most (s). The
+#: autopilot denies a download while another client uploads, which takes a few round trips.
+DOWNLOAD_RETRY_FIRST_S: Final = 0.05
+DOWNLOAD_RETRY_MAX_S: Final = 2.0
+
+
+class MissionSync:
+    """The mission and its origin (module docstring). `own_system` gives our system id (the
+    autopilot's, once found); `events` takes what the follower says about a new plan."""
+
+    def __init__(
+        self,
+        config: MissionConfig,
+        connection: Connection,
+        follower: Follower,
+        *,
+        own_system: Callable[[], int],
+        send: Send,
+        say: Say,
+        events: Callable[[list[Event]], None],
+    ) -> None:
+        self.config = config
+        self.connection = connection
+        self.follower = follower
+        self.own_system = own_system
+        self.send = send
+        self.say = say
+        self.events = events
+        self.origin: GeoOrigin | None = None
+        self.home: GeoOrigin | None = None
+        self.mission: Mission | None = None
+        self.mission_id: int | None = None  # id of `mission` (None: none downloaded)
+        self.mission_id_seen = 0  # latest MISSION_CURRENT.mission_id
+        self.download: MissionDownload | None = None
+        self._origin_asked_s = -math.inf
+        self._download_after_s: float | None = None
+        self._id_at_download = 0
+        self._download_srtt_s: float | None = None
+        self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
+
+    def _send_all(self, msgs: list[Any]) -> None:
+        for msg in msgs:
+            self.send(msg)
+
+    # --- origin -------------------------------------------------------------------------------
+
+    def request_origin(self, now: float) -> None:
+        self._origin_asked_s = now
+        for msg_id, label in (
+            (MSG_ID_GPS_GLOBAL_ORIGIN, "GPS_GLOBAL_ORIGIN"),
+            (MSG_ID_HOME_POSITION, "HOME_POSITION"),
+        ):
+            self.connection.submit_once(request_message(msg_id, label), now)
+
+    def on_origin(self, origin: GeoOrigin) -> None:
+        if origin.source == "HOME_POSITION":
+            self.home = origin
+            return
+        if self.origin is not None and (self.origin.lat_deg, self.origin.lon_deg) == (
+            origin.lat_deg,
+            origin.lon_deg,
+        ):
+            return
+        replaced = self.origin is not None
+        self.origin = origin
+        self.say(
+            Level.INFO,
+            f"EKF origin {origin.lat_deg:.7f}, {origin.lon_deg:.7f}"
+            + (" (changed)" if replaced else ""),
+            send=False,
+        )
+        self.apply(reframed=replaced)
+
+    # --- download -----------------------------------------------------------------------------
+
+    def on_mission_current(self, current: MissionCurrent, now: float) -> None:
+        """MISSION_CURRENT.mission_id: 0 is "none or not supported" and is not a change by
+        itself; `total` = UINT16_MAX says the autopilot has no mission."""
+        mission_id = current.mission_id
+        self.mission_id_seen = mission_id
+        cleared = current.total == NO_MISSION_TOTAL
+        if cleared and self.download is None and self.mission is not None and self.mission.items:
+            self.say(Level.NOTICE, "mission cleared on the autopilot: downloading")
+            self.start_download(now)
+            return
+        if mission_id == 0 or self.download is not None or self.mission_id is None:
+            return
+        if mission_id == self.mission_id:
+            return
+        self.say(Level.NOTICE, f"mission changed on the autopilot (id {mission_id}): downloading")
+        self.start_download(now)
+
+    def start_download(self, now: float) -> None:
+        ap = self.connection.autopilot
+        assert ap is not None
+        self._download_after_s = None
+        self.download = MissionDownload(
+            own=(self.own_system(), COMPANION_COMPONENT_ID),
+            target=(ap.system_id, ap.component_id),
+            config=self.config.transfer(),
+            srtt_s=self._download_srtt_s,  # the link's round trip, from the last download
+        )
+        self._id_at_download = self.mission_id_seen
+        self._send_all(self.download.start(now))
+
+    def on_transfer_message(self, msg: Any, now: float) -> None:
+        """A MISSION_* message while a download runs."""
+        assert self.download is not None
+        self._send_all(self.download.handle(msg, now))
+        if self.download.done:
+            self._download_finished(now)
+
+    def _download_finished(self, now: float) -> None:
+        download = self.download
+        assert download is not None
+        self.download = None
+        self._download_srtt_s = download.srtt_s or self._download_srtt_s
+        if download.error is not None:
+            self.say(Level.WARNING, f"{download.error}; trying again", key="download")
+            self._download_after_s = now + self._download_backoff_s
+            self._download_backoff_s = min(2.0 * self._download_backoff_s, DOWNLOAD_RETRY_MAX_S)
+            return
+        self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
+        self.mission = download.mission
+        # The id MISSION_CURRENT streams is the one to compare with later (MISSION_COUNT's
+        # opaque_id should be the same on ArduPilot; it is the fallback).
+        self.mission_id = self.mission_id_seen or download.opaque_id
+        got_the_new_one = download.opaque_id != 0 and download.opaque_id == self.mission_id_seen
+        if self.mission_id_seen != self._id_at_download and not got_the_new_one:
+            self.start_download(now)  # changed again while downloading
+            return
+        self.apply()
+
+    def tick(self, now: float) -> None:
+        """The download's timeouts and retries; the origin asked for again, or HOME_POSITION
+        taken in its place once `origin_wait_s` has passed since the autopilot was found."""
+        if self.download is not None:
+            self._send_all(self.download.poll(now))
+            if self.download.done:
+                self._download_finished(now)
+        elif self._download_after_s is not None and now >= self._download_after_s:
+            self.start_download(now)
+        if self.origin is None and now - self._origin_asked_s >= ORIGIN_RETRY_S:
+            self.request_origin(now)
+        waited = now - self.connection.found_wall_s >= self.config.origin_wait_s
+        if self.origin is None and waited:
+            if self.home is not None:
+                self.say(
+                    Level.WARNING,
+                    "no GPS_GLOBAL_ORIGIN: using HOME_POSITION as the origin of local NED",
+                )
+                self.origin = self.home
+                self.apply()
+            else:
+                self.say(
+                    Level.WARNING,
+                    "no GPS_GLOBAL_ORIGIN or HOME_POSITION yet: the mission cannot be placed",
+                    key="origin",
+                )
+
+    def forget(self) -> None:
+        """The autopilot restarted: its mission, its origin (the new boot's EKF origin may
+        differ) and the download in progress (its answers would come from the old boot)."""
+        self.mission_id = None
+        self.mission = None
+        self.origin = None
+        self.download = None
+
+    # --- the plan -----------------------------------------------------------------------------
+
+    def apply(self, *, reframed: bool = False) -> None:
+        """Convert the downloaded mission about the origin and hand it to the follower
+        (`reframed`: the same mission about a new origin)."""
+        if self.origin is None or self.mission_id is None:
+            return  # both are needed; whichever comes second calls again
+        if self.mission is None or not self.mission.items:
+            self.events(
+                self.follower.set_plan(None, why="the autopilot has no mission", level=Level.INFO)
+            )
+            return
+        try:
+            plan = MissionPlan.from_mission(self.mission, self.origin.lat_deg, self.origin.lon_deg)
+        except MissionError as exc:
+            self.events(self.follower.set_plan(None, why=f"refused: {exc}"))
+            return
+        for warning in plan.warnings:
+            self.say(Level.WARNING, warning, send=False)
+        why = f"id {self.mission_id}" if self.mission_id else ""
+        self.events(self.follower.set_plan(plan, why=why, reframed=reframed))
