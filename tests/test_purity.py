@@ -23,6 +23,19 @@ FORBIDDEN = {
 }  # fmt: skip
 
 
+#: The run loop's collaborators (companion/runner.py's docstring): they take wall time as an
+#: argument and send through the loop, so none of them reads a clock or opens a socket.
+LOOP_PARTS = [
+    ROOT / "companion" / f"{name}.py"
+    for name in (
+        "connection", "missionsync", "navigation", "supervision", "operator", "runlog", "engage",
+    )
+]  # fmt: skip
+CLOCK_OR_SOCKET = {
+    "socket", "time", "datetime", "select", "threading", "asyncio", "signal", "subprocess",
+}  # fmt: skip
+
+
 def imported_modules(path: Path) -> set[str]:
     names = set()
     for node in ast.walk(ast.parse(path.read_text())):
@@ -36,6 +49,11 @@ def imported_modules(path: Path) -> set[str]:
 @pytest.mark.parametrize("path", PURE, ids=lambda p: p.name)
 def test_pure_modules_import_no_io(path: Path) -> None:
     assert not (imported_modules(path) & FORBIDDEN)
+
+
+@pytest.mark.parametrize("path", LOOP_PARTS, ids=lambda p: p.name)
+def test_the_run_loops_collaborators_read_no_clock_and_open_no_socket(path: Path) -> None:
+    assert not (imported_modules(path) & CLOCK_OR_SOCKET)
 
 
 def test_the_companion_never_imports_the_simulator() -> None:
