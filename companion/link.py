@@ -260,6 +260,14 @@ def decode_attitude(msg: Any) -> Attitude:
     )
 
 
+def decode_timesync(msg: Any) -> tuple[int, int]:
+    """TIMESYNC -> (tc1, ts1) in ns; PeerMessageError if either is negative."""
+    tc1, ts1 = int(msg.tc1), int(msg.ts1)
+    if tc1 < 0 or ts1 < 0:
+        raise PeerMessageError(f"TIMESYNC: a negative time (tc1 {tc1}, ts1 {ts1})")
+    return tc1, ts1
+
+
 def decode_vfr_hud_speeds(msg: Any) -> tuple[float, float]:
     """VFR_HUD (airspeed, groundspeed) in m/s; on ArduSub and the SITL bridge the airspeed is
     the speed through the water. PeerMessageError if NaN/inf or negative."""
@@ -379,6 +387,11 @@ def heartbeat_message(*, active: bool) -> Any:
         system_status=MAV_STATE_ACTIVE if active else MAV_STATE_STANDBY,
         mavlink_version=3,
     )
+
+
+def timesync_request(ts1_ns: int) -> Any:
+    """A TIMESYNC request: tc1 = 0, ts1 = the sender's clock (ns), echoed in the answer."""
+    return mavlink.MAVLink_timesync_message(tc1=0, ts1=ts1_ns)
 
 
 def setpoint_message(

@@ -93,6 +93,10 @@ COMPANION_TOPICS: Final[dict[str, tuple[str, dict[str, Any]]]] = {
                 "yaw_rad": ("number", "commanded heading [rad]"),
                 "vel_down_m_s": ("number", "commanded vertical velocity, down positive [m/s]"),
                 "latency_ms": ("number", "receipt of the sample to send of the setpoint [ms]"),
+                "lead_ms": (
+                    "number",
+                    "link delay compensated: how far the sample was moved forward [ms]",
+                ),
             },
         ),
     ),
@@ -116,6 +120,10 @@ COMPANION_TOPICS: Final[dict[str, tuple[str, dict[str, Any]]]] = {
                 "setpoints": ("integer", "setpoints sent"),
                 "latency_median_ms": ("number", "median sample-to-setpoint latency [ms]"),
                 "latency_p99_ms": ("number", "99th percentile of the latency [ms]"),
+                "lead_median_ms": (
+                    "number",
+                    "median link delay compensated (null: none measured) [ms]",
+                ),
                 "cpu_percent": ("number", "CPU time over wall time, % of one core"),
                 "wall_s": ("number", "run length [s]"),
                 "bad_frames": ("integer", "frames that failed to parse"),
@@ -137,6 +145,8 @@ class RunStats:
     setpoints: int = 0
     #: the most recent setpoints' latencies (bounded: a long dive must not grow memory)
     latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
+    #: the same setpoints' link-delay leads (autopilot s; companion.linkdelay)
+    leads_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
     cpu_s: float = 0.0
     wall_s: float = 0.0
     bad_frames: int = 0
@@ -157,6 +167,12 @@ class RunStats:
         return 1e3 * ordered[min(len(ordered) - 1, math.ceil(0.99 * len(ordered)) - 1)]
 
     @property
+    def lead_median_ms(self) -> float | None:
+        """Median lead over the setpoints that had one (None: the delay was never measured)."""
+        leads = [lead for lead in self.leads_s if lead > 0.0]
+        return 1e3 * statistics.median(leads) if leads else None
+
+    @property
     def cpu_percent(self) -> float | None:
         return 100.0 * self.cpu_s / self.wall_s if self.wall_s > 0 else None
 
@@ -167,6 +183,9 @@ class RunStats:
             parts.append(f"latency median {med:.3f} ms, p99 {p99:.3f} ms")
         if cpu is not None:
             parts.append(f"CPU {cpu:.1f} % of one core over {self.wall_s:.1f} s")
+        lead = self.lead_median_ms
+        if lead is not None:
+            parts.append(f"link delay compensated: median {lead:.1f} ms")
         if self.signed:
             refused = self.unsigned_frames + self.bad_signature_frames
             parts.append(
@@ -270,7 +289,7 @@ class RunLog:
             )
             log.write("/guidance/state", ns, message)
 
-    def setpoint(self, t_s: float, setpoint: Setpoint, latency_ms: float) -> None:
+    def setpoint(self, t_s: float, setpoint: Setpoint, latency_ms: float, lead_ms: float) -> None:
         self.writer.write(
             "/companion/setpoint",
             log_time_ns(t_s),
@@ -281,6 +300,7 @@ class RunLog:
                 "yaw_rad": setpoint.yaw_rad,
                 "vel_down_m_s": setpoint.vel_down_m_s,
                 "latency_ms": latency_ms,
+                "lead_ms": lead_ms,
             },
         )
 
@@ -319,6 +339,7 @@ class RunLog:
                 "setpoints": s.setpoints,
                 "latency_median_ms": s.latency_median_ms,
                 "latency_p99_ms": s.latency_p99_ms,
+                "lead_median_ms": s.lead_median_ms,
                 "cpu_percent": s.cpu_percent,
                 "wall_s": s.wall_s,
                 "bad_frames": s.bad_frames,

@@ -15,6 +15,7 @@ The loop owns the link, the clocks and the order of things; each job is a collab
 | `companion.missionsync` | the origin, the mission download and re-download, the plan |
 | `companion.navigation` | navigation samples, staleness, the stream-rate check |
 | `companion.supervision` | the current estimate, leg feasibility, the GCS current report |
+| `companion.linkdelay` | TIMESYNC; how far forward a sample is moved for the link's delay |
 | `companion.engage` | the follower: which leg, whether to steer, the guidance step (pure) |
 | `companion.operator` | what is said: stderr, STATUSTEXT, events, status lines |
 | `companion.runlog` | the MCAP topics and what is written when; `RunStats` |
@@ -37,6 +38,10 @@ Recovery:
 | | changes | then follow it |
 | pilot takeover | HEARTBEAT: not GUIDED, or | setpoints stop at once; back in GUIDED: |
 | | disarmed | resume from where the vehicle is |
+
+Link delay (docs/MODEL.md §12, `companion.linkdelay`): the sample the follower steers from
+is moved forward by the time from its measurement to its setpoint's arrival, measured with
+TIMESYNC (0 until an answer arrives, or with `link.max_lead_s: 0`).
 
 Currents (docs/MODEL.md §9, `companion.supervision`): every sample also feeds the current
 estimator (with VFR_HUD's airspeed, the speed through the water, when it is fresh); while
@@ -62,6 +67,7 @@ from typing import Any, Final
 
 from companion.connection import VERTICAL_SPEED_PARAMS, Connection, Contact, VehicleClock
 from companion.core.guidance import GuidanceOutput
+from companion.core.latency import predict
 from companion.engage import Event, Follower, Level, Phase
 from companion.errors import LinkError
 from companion.link import (
@@ -75,11 +81,13 @@ from companion.link import (
     decode_mission_current,
     decode_origin,
     decode_param_value,
+    decode_timesync,
     decode_vfr_hud_speeds,
     mission_set_current_message,
     mode_name,
     setpoint_message,
 )
+from companion.linkdelay import LinkDelay
 from companion.mcaplog import LogWriter
 from companion.missionsync import MissionSync
 from companion.navigation import Navigation
@@ -123,6 +131,7 @@ class Runner:
         self.operator = Operator(report=report, status=status, send=send, log=self.runlog)
         self.connection = Connection(lc, send=send, say=self._say)
         self.navigation = Navigation(lc, say=self._say)
+        self.delay = LinkDelay(lc.max_lead_s, send=send)
         self.missions = MissionSync(
             config.mission,
             self.connection,
@@ -210,6 +219,8 @@ class Runner:
                 self.connection.on_command_ack(decode_command_ack(msg))
             elif kind == "PARAM_VALUE":
                 self._on_param_value(*decode_param_value(msg))
+            elif kind == "TIMESYNC":
+                self.delay.on_timesync(*decode_timesync(msg), now)
             elif kind.startswith("MISSION_") and self.missions.download is not None:
                 self.missions.on_transfer_message(msg, now)
         except PeerMessageError as exc:
@@ -224,6 +235,7 @@ class Runner:
         self.connection.watch(now)
         self.navigation.watch(now, steering=self.follower.phase is Phase.ENGAGED)
         self.connection.poll_commands(now)
+        self.delay.tick(now)
         self.missions.tick(now)
         if self.navigation.rate_too_low(now, self.t_s):
             self.connection.request_position_streams(now)
@@ -263,6 +275,7 @@ class Runner:
         t_s, restarted = self.vclock.convert(time_boot_ms)
         if restarted:
             self.navigation.reset()
+            self.delay.forget()
             self._say(Level.WARNING, "autopilot restarted (its clock went back)", send=False)
             self.connection.on_restart()
             self._events(self.follower.on_restart())
@@ -308,9 +321,13 @@ class Runner:
             return
         est = self.currents.observe(sample)
         ap = self.connection.autopilot
-        assert ap is not None
+        att = self.navigation.attitude
+        assert ap is not None and att is not None
+        # steer from where the vehicle will be when the setpoint takes effect (the link's
+        # delay, companion.linkdelay); estimate, supervise and log what was measured
+        lead_s = self.delay.lead_s(pos.time_boot_ms, now)
         step = self.follower.on_sample(
-            sample,
+            predict(sample, att.yaw_rate_rad_s, lead_s),
             guided_and_armed=ap.guided_and_armed,
             current_ned_m_s=(est.north_m_s, est.east_m_s) if est.valid else None,
             depth_m=pos.down_m,
@@ -346,6 +363,7 @@ class Runner:
             latency_ms = 1e3 * latency_s
             self.stats.setpoints += 1
             self.stats.latencies_s.append(latency_s)
+            self.stats.leads_s.append(lead_s)
         if step.target_seq is not None:
             self.link.send(
                 mission_set_current_message(ap.system_id, ap.component_id, step.target_seq)
@@ -366,7 +384,7 @@ class Runner:
                 depth=step.depth,
             )
             if step.setpoint is not None and latency_ms is not None:
-                self.runlog.setpoint(t_s, step.setpoint, latency_ms)
+                self.runlog.setpoint(t_s, step.setpoint, latency_ms, 1e3 * lead_s)
         self._events(list(step.events))
         for msg in self.currents.report(t_s, pos.time_boot_ms, supervision):
             self.link.send(msg)

@@ -15,6 +15,7 @@ the file, the key and what was expected (`companion.typed_yaml.build`).
 | `link.connect_timeout_s` | 30 | wall s to find the autopilot at start (then exit 1) |
 | `link.command_timeout_s` | 0.5 | COMMAND_LONG resent after this without COMMAND_ACK |
 | `link.command_retries` | 4 | ... this many times |
+| `link.max_lead_s` | 1.0 | longest link delay compensated (TIMESYNC, docs/MODEL.md §12); 0: off |
 | `mission.timeout_s` | 1.5 | mission protocol: resend after this without an answer (mavlink.io) |
 | `mission.item_timeout_s` | 0.25 | ... re-request a mission item after this (download) |
 | `mission.deadline_s` | 60 | a download gives up after this much time in all (then retried) |
@@ -37,6 +38,7 @@ the file, the key and what was expected (`companion.typed_yaml.build`).
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,6 +54,9 @@ AUTOPILOT_SETPOINT_TIMEOUT_S = 3.0
 #: Slowest telemetry that still streams setpoints at MAVLINK.md's 10 Hz.
 MIN_TELEMETRY_RATE_HZ = 10.0
 MAX_TELEMETRY_RATE_HZ = 50.0
+#: Longest link delay `link.max_lead_s` may compensate (s): beyond it dead reckoning over
+#: the delay is no longer a fair guess of where the vehicle is.
+MAX_LEAD_S = 2.0
 
 
 class EndMode(enum.Enum):
@@ -80,6 +85,7 @@ class LinkConfig:
     connect_timeout_s: float = 30.0
     command_timeout_s: float = 0.5
     command_retries: int = 4
+    max_lead_s: float = 1.0
 
     def __post_init__(self) -> None:
         if self.system_id is not None and not 1 <= self.system_id <= 255:
@@ -105,6 +111,11 @@ class LinkConfig:
         _positive("command_timeout_s", self.command_timeout_s, 10.0)
         if not 0 <= self.command_retries <= 20:
             raise ValueError(f"command_retries must be in 0..20, got {self.command_retries!r}")
+        if not (math.isfinite(self.max_lead_s) and 0.0 <= self.max_lead_s <= MAX_LEAD_S):
+            raise ValueError(
+                f"max_lead_s must be in [0, {MAX_LEAD_S:g}] s (0: no delay compensation), "
+                f"got {self.max_lead_s!r}"
+            )
 
 
 @dataclass(frozen=True, slots=True)

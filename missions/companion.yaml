@@ -36,6 +36,7 @@ link:
   stale_after_s: 0.5           # vehicle time without a sample before setpoints stop
   autopilot_timeout_s: 3.0     # wall time without an autopilot heartbeat
   connect_timeout_s: 30        # wall time to find the autopilot at start (then exit 1)
+  max_lead_s: 1.0              # longest link delay compensated (TIMESYNC); 0: off
 mission:
   timeout_s: 1.5               # mission protocol: resend after this (mavlink.io's default)
   item_timeout_s: 0.25         # ... and this while waiting for an item (download)

@@ -21,6 +21,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -481,3 +482,86 @@ def test_the_current_estimate_goes_to_the_gcs_at_1_hz_of_vehicle_time(paper_scen
     assert cur and abs(cur[-1][0] - 1.0) < 0.1
     assert {name for name, _, _ in values} == {"CUR_SPD", "CUR_DIR", "SMG_LEG"}
     assert not w.saw("too strong")  # 1 m/s: every leg of the paper mission can be made good
+
+
+class SlowRadio(LoopbackLink):
+    """The in-process vehicle behind a radio that holds every message 0.1 s each way (the
+    same over real UDP is `test_lossy_loop.py`'s; here the delay is exact and the run
+    deterministic)."""
+
+    def __init__(self, vehicle: VehicleCore, wall) -> None:
+        super().__init__(vehicle, wall=wall, delay_s=0.1)
+
+
+def test_the_link_delay_is_measured_with_timesync_and_steered_ahead_of(paper_scenario) -> None:
+    # GIVEN the companion behind a radio with 0.1 s each way
+    w = World(paper_scenario, link_class=SlowRadio)
+    w.run(6.0)
+    # THEN it asks TIMESYNC once a second and learns the 0.2 s round trip from the answers
+    syncs = [m for _, m in w.link.received if m.get_type() == "TIMESYNC"]
+    assert 4 <= len(syncs) <= 7 and all(m.tc1 == 0 for m in syncs)
+    assert w.runner.delay.sync.rtt_s == pytest.approx(0.2, abs=STEP_S)
+    # WHEN it steers for a while
+    assert w.phase is Phase.ENGAGED
+    n_before = len(w.runner.stats.leads_s)
+    w.run(5.0)
+    leads = list(w.runner.stats.leads_s)[n_before:]
+    # THEN each sample went to the guidance moved forward by the time from its measurement
+    # to its setpoint's effect: in this world a sample of vehicle time t is in hand 0.1 s
+    # of wall later, its setpoint reaches the vehicle 0.1 s after that, at the start of the
+    # physics step from t + 0.15 (the vehicle's clock leads the wall by one 50 ms step)
+    assert len(leads) >= 90
+    assert sorted(leads)[len(leads) // 2] == pytest.approx(0.15, abs=0.01)
+    assert w.runner.stats.summary().endswith(" ms")  # "link delay compensated: median ..."
+
+
+def test_without_compensation_no_timesync_is_sent_and_samples_are_steered_as_measured(
+    paper_scenario,
+) -> None:
+    config = CompanionConfig(link=replace(CompanionConfig().link, max_lead_s=0.0))
+    w = World(paper_scenario, link_class=SlowRadio, config=config)
+    w.run(6.0)
+    assert not [m for _, m in w.link.received if m.get_type() == "TIMESYNC"]
+    assert w.phase is Phase.ENGAGED and set(w.runner.stats.leads_s) == {0.0}
+    assert "link delay" not in w.runner.stats.summary()
+
+
+class VerySlowRadio(LoopbackLink):
+    """0.25 s each way: an acoustic modem's order of delay (deterministic, lossless)."""
+
+    def __init__(self, vehicle: VehicleCore, wall) -> None:
+        super().__init__(vehicle, wall=wall, delay_s=0.25)
+
+
+def _rms_after_the_approach(scenario: Scenario, config: CompanionConfig) -> tuple[float, float]:
+    """(distance-to-path RMS of the vehicle's true track from 5 s after engagement to the
+    end of the mission, mission time) behind `VerySlowRadio`."""
+    from companion.metrics import distances_to_polyline
+
+    w = World(scenario, link_class=VerySlowRadio, config=config)
+    w.run(20.0, until=lambda: w.phase is Phase.ENGAGED)
+    assert w.phase is Phase.ENGAGED
+    t_engaged = w.vehicle.t_s
+    start = (w.vehicle.state.north_m, w.vehicle.state.east_m)
+    track = []
+    while w.phase is not Phase.COMPLETE and w.vehicle.t_s < t_engaged + 120.0:
+        w.run(STEP_S)
+        track.append((w.vehicle.t_s, w.vehicle.state.north_m, w.vehicle.state.east_m))
+    assert w.phase is Phase.COMPLETE
+    after = [(n, e) for t, n, e in track if t >= t_engaged + 5.0]
+    north, east = (np.array(c) for c in zip(*after))
+    d = distances_to_polyline(north, east, [start, *PAPER_NE])
+    return float(np.sqrt(np.mean(d * d))), w.vehicle.t_s - t_engaged
+
+
+def test_over_a_slow_radio_steering_ahead_of_the_delay_keeps_the_vehicle_on_the_path(
+    paper_scenario,
+) -> None:
+    # GIVEN the paper mission behind 0.25 s each way, with and without the compensation
+    off = CompanionConfig(link=replace(CompanionConfig().link, max_lead_s=0.0))
+    rms_off, time_off = _rms_after_the_approach(paper_scenario, off)
+    rms_on, time_on = _rms_after_the_approach(paper_scenario, CompanionConfig())
+    # THEN with it the vehicle stays much closer to the path (measured: 0.147 -> 0.102 m;
+    # over a perfect link 0.092 m) and finishes sooner (the detours the delay caused)
+    assert rms_on < 0.8 * rms_off, (rms_on, rms_off)
+    assert time_on < time_off

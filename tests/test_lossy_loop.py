@@ -14,8 +14,14 @@ current): 0.23 m from the scenario's start, 0.36 m from 4 s later. So each run i
 against an offline run started from the bridge's ground truth at its own engagement (a
 perfect link, as in `test_sitl_loop.py`), and the radio's run must stay within 15 % of the
 clean link's on that measure: both runs see the same machine load. Measured on an idle
-machine: clean 1.00, radio 1.11, 1.12, 1.11 (20 % loss alone +3 %, 50 ms alone +12 %);
-under the full suite's load the radio's reached 1.15.
+machine before the companion compensated the link's delay: clean 1.00, radio 1.11, 1.12,
+1.11 (20 % loss alone +3 %, 50 ms alone +12 %; under the full suite's load once 1.15). With
+the compensation (docs/MODEL.md §12), over seeds 1-8: median 1.02, mean 1.08, 1.41 at
+worst, against median 1.09, mean 1.10, 1.12 at worst without it; the spread comes from the
+start (which telemetry and setpoints the radio loses while the vehicle turns onto the
+first leg), and at 50 ms the compensation's own gain is small (`test_companion_runner.py`
+measures it at 0.25 s). The companion's TIMESYNC must have measured the radio's 50 ms each
+way.
 """
 
 from __future__ import annotations
@@ -67,6 +73,10 @@ def test_the_paper_mission_over_a_lossy_delayed_link_stays_within_15_percent_of_
     (radio,) = [c for url, c in stats["links"].items() if "loss=0.2" in url]
     for side in ("in", "out"):
         assert 0.15 < radio[f"{side}_dropped"] / radio[f"{side}_offered"] < 0.25, radio
+    # ... the companion measured the delay (50 ms down, 50 ms up) and steered ahead of it ...
+    companion = read_log(tmp_path / "radio" / "companion.mcap").topic("/companion/stats")
+    lead_ms = companion[-1][1]["lead_median_ms"]
+    assert lead_ms is not None and 85.0 < lead_ms < 125.0, lead_ms
     # ... both completed the mission, and the radio's distance-to-path RMS is within 15 %
     # of the clean link's (each against a perfect link from its own engagement)
     assert lossy <= 1.15 * clean, f"{lossy_why}; {clean_why}"

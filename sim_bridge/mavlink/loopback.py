@@ -13,6 +13,8 @@ second of vehicle time). Deterministic, so tests can break things at exact vehic
 The vehicle is link 0; `gcs_upload` / `gcs_clear` act as a ground station on link 1 (its
 replies are not delivered anywhere). `paused` drops everything in both directions (a
 radio that went quiet); `inject` delivers a frame the vehicle would never send itself.
+`delay_s` holds every message, both ways, that long on the caller's wall clock (a slow
+radio; the companion's link-delay compensation measures it with TIMESYNC).
 """
 
 from __future__ import annotations
@@ -56,8 +58,11 @@ class LoopbackLink:
 
     url = "loopback:vehicle"
 
-    def __init__(self, vehicle: VehicleCore, wall: Callable[[], float]) -> None:
+    def __init__(
+        self, vehicle: VehicleCore, wall: Callable[[], float], *, delay_s: float = 0.0
+    ) -> None:
         self.vehicle = vehicle
+        self.delay_s = delay_s
         self.wall = wall  # the clock of the mission-transfer timeouts (the companion's)
         self.bad_frames = 0
         self.signed = False  # no MAVLink 2 signing in-process: nothing is refused for it
@@ -70,7 +75,8 @@ class LoopbackLink:
         self._vehicle_mav = new_mavlink(VEHICLE_SYSID, VEHICLE_COMPID)
         self._decoder = FrameDecoder(new_mavlink(VEHICLE_SYSID, VEHICLE_COMPID), None)
         self._parser = new_mavlink(self._src, COMPANION_COMPID)
-        self._outbox: deque[Any] = deque()
+        self._outbox: deque[tuple[float, Any]] = deque()  # (wall time sent, message)
+        self._uplink: deque[tuple[float, bytes]] = deque()  # (wall time sent, frame)
         self._next_heartbeat_s = 0.0
 
     # --- the companion's side --------------------------------------------------------------
@@ -83,14 +89,28 @@ class LoopbackLink:
         self._src = sysid
 
     def send(self, msg: Any) -> None:
-        """A message from the companion, as frame bytes into the vehicle's decoder."""
+        """A message from the companion, as frame bytes into the vehicle's decoder (after
+        `delay_s`)."""
         frame = bytes(msg.pack(new_mavlink(self._src, COMPANION_COMPID)))
         if self.paused:
             return
+        if self.delay_s > 0.0:
+            self._uplink.append((self.wall(), frame))
+            return
+        self._to_vehicle(frame)
+
+    def _deliver_uplink(self) -> None:
+        """The companion's frames held `delay_s` or longer, into the vehicle."""
+        due = self.wall() - self.delay_s + 1e-9
+        while self._uplink and self._uplink[0][0] <= due:
+            self._to_vehicle(self._uplink.popleft()[1])
+
+    def _to_vehicle(self, frame: bytes) -> None:
         for dec in self._decoder.decode_datagram(frame):
             self.received.append((self.vehicle.t_s, dec.msg))
-            target_system, target_component = targets(dec.msg)
-            if target_system not in (0, VEHICLE_SYSID) or target_component not in (
+            target_system, target_component = targets(dec.msg)  # -1: no such field
+            if target_system not in (-1, 0, VEHICLE_SYSID) or target_component not in (
+                -1,
                 0,
                 VEHICLE_COMPID,
             ):
@@ -101,9 +121,12 @@ class LoopbackLink:
                 self.deliver(self.vehicle.handle(event, peer, self.wall()))
 
     def poll(self, timeout_s: float) -> Iterator[tuple[Any, float]]:
-        """What the vehicle sent since the last poll (never waits: time is the caller's)."""
-        while self._outbox:
-            yield self._outbox.popleft(), self.wall()
+        """What the vehicle sent since the last poll, `delay_s` ago or earlier (never waits:
+        time is the caller's)."""
+        self._deliver_uplink()
+        due = self.wall() - self.delay_s + 1e-9
+        while self._outbox and self._outbox[0][0] <= due:
+            yield self._outbox.popleft()[1], self.wall()
 
     # --- the vehicle's side ----------------------------------------------------------------
 
@@ -132,10 +155,12 @@ class LoopbackLink:
         if self.paused:
             return
         msgs = self._parser.parse_buffer(bytearray(frame)) or []
-        self._outbox.extend(msgs)
+        now = self.wall()
+        self._outbox.extend((now, msg) for msg in msgs)
 
     def advance(self, seconds: float) -> None:
         """Run the vehicle for `seconds` of its time, then send what is due."""
+        self._deliver_uplink()
         vehicle = self.vehicle
         n = max(1, round(seconds / vehicle.step_s))
         replies, _ = vehicle.advance(n)
