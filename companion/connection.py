@@ -207,12 +207,15 @@ class Connection:
         return self.commands
 
     def submit(self, command: Command, now: float) -> None:
-        self.send(self._tracker().submit(command, now))
+        """`command` now, or once the command in flight with its id is answered."""
+        msg = self._tracker().submit(command, now)
+        if msg is not None:
+            self.send(msg)
 
     def submit_once(self, command: Command, now: float) -> None:
         """`command`, unless the same one is still waiting for its ack."""
         if not self._tracker().pending(command):
-            self.send(self._tracker().submit(command, now))
+            self.submit(command, now)
 
     def poll_commands(self, now: float) -> None:
         """Resend unacknowledged commands; say which ran out of tries."""

@@ -862,6 +862,7 @@ class _Pending:
     first_s: float
     last_s: float
     tries: int
+    sent: bool = True  # False: queued behind another command with its id
 
 
 @dataclass(frozen=True, slots=True)
@@ -883,8 +884,12 @@ class CommandOutcome:
 
 class CommandTracker:
     """Sends COMMAND_LONGs and resends them until a COMMAND_ACK (MAVLINK.md: clients resend
-    every 0.5 s; duplicates are harmless). Acks carry only the command id, so they resolve
-    the oldest pending command with that id. Pure: returns messages, takes times."""
+    every 0.5 s; duplicates are harmless). An ack carries only the command id, so one
+    command per id is in flight at a time: another with the same id (the four
+    SET_MESSAGE_INTERVALs of a connection) waits until the first is answered or given up,
+    and an ack resolves the command in flight. (With several in flight, a lost ack of one
+    was taken by another's, and the one whose ack was lost was never resent: over a lossy
+    radio a stream could stay at its default rate.) Pure: returns messages, takes times."""
 
     def __init__(
         self, target_system: int, target_component: int, *, timeout_s: float, retries: int
@@ -895,11 +900,18 @@ class CommandTracker:
         self.retries = retries
         self._pending: list[_Pending] = []
 
-    def submit(self, command: Command, now_s: float) -> Any:
-        """Track `command`, replacing a pending identical one; return its first message."""
+    def submit(self, command: Command, now_s: float) -> Any | None:
+        """Track `command`, replacing a pending identical one; return its first message, or
+        None while another command with its id is in flight (`poll` sends it after)."""
         self._pending = [p for p in self._pending if p.command != command]
-        self._pending.append(_Pending(command, now_s, now_s, 0))
+        queued = self._in_flight(command.command) is not None
+        self._pending.append(_Pending(command, now_s, now_s, 0, sent=not queued))
+        if queued:
+            return None
         return command.message(self.target_system, self.target_component, 0)
+
+    def _in_flight(self, command_id: int) -> _Pending | None:
+        return next((p for p in self._pending if p.sent and p.command.command == command_id), None)
 
     def pending(self, command: Command) -> bool:
         return any(p.command == command for p in self._pending)
@@ -907,17 +919,22 @@ class CommandTracker:
     def on_ack(self, ack: CommandAck) -> CommandOutcome | None:
         if ack.result == MAV_RESULT_IN_PROGRESS:
             return None
-        for p in self._pending:
-            if p.command.command == ack.command:
-                self._pending.remove(p)
-                return CommandOutcome(p.command, ack.result)
-        return None
+        p = self._in_flight(ack.command)
+        if p is None:
+            return None
+        self._pending.remove(p)
+        return CommandOutcome(p.command, ack.result)
 
     def poll(self, now_s: float) -> tuple[list[Any], list[CommandOutcome]]:
         """(messages to resend, commands that ran out of tries)."""
         resend: list[Any] = []
         failed: list[CommandOutcome] = []
         for p in list(self._pending):
+            if not p.sent:
+                if self._in_flight(p.command.command) is None:  # its turn
+                    p.sent, p.first_s, p.last_s = True, now_s, now_s
+                    resend.append(p.command.message(self.target_system, self.target_component, 0))
+                continue
             if now_s - p.last_s < self.timeout_s:
                 continue
             if p.tries >= self.retries:

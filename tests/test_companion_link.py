@@ -265,16 +265,35 @@ def test_commands_are_resent_until_acknowledged_and_then_given_up() -> None:
     assert not tracker.pending(command)
 
 
-def test_an_ack_resolves_the_oldest_command_with_its_id() -> None:
+def test_one_command_per_id_is_in_flight_so_a_lost_ack_is_resent() -> None:
+    # GIVEN two SET_MESSAGE_INTERVALs (command 511 both: an ack cannot say which it answers)
     tracker = mav.CommandTracker(1, 1, timeout_s=0.5, retries=3)
     a = mav.set_message_interval(32, 20.0, "LOCAL_POSITION_NED")
     b = mav.set_message_interval(30, 20.0, "ATTITUDE")
     assert a.params[:2] == (32, 50_000)
-    tracker.submit(a, 0.0)
-    tracker.submit(b, 0.0)
-    assert tracker.on_ack(mav.CommandAck(511, 5)) is None  # IN_PROGRESS: still pending
+    assert tracker.submit(a, 0.0) is not None
+    assert tracker.submit(b, 0.0) is None  # queued behind a
+    assert tracker.on_ack(mav.CommandAck(511, 5)) is None  # IN_PROGRESS: still in flight
+    # WHEN a's ack is lost: a is resent, b still waits (it cannot take a's place)
+    resent, _ = tracker.poll(0.5)
+    assert [(m.param1, m.confirmation) for m in resent] == [(32, 1)]
     outcome = tracker.on_ack(mav.CommandAck(511, 0))
     assert outcome is not None and outcome.command == a and outcome.accepted
+    # THEN b goes out at the next poll, as a first try, and its ack is its own
+    resent, _ = tracker.poll(0.52)
+    assert [(m.param1, m.confirmation) for m in resent] == [(30, 0)]
     outcome = tracker.on_ack(mav.CommandAck(511, 3))
     assert outcome is not None and outcome.describe() == "ATTITUDE at 20 Hz: UNSUPPORTED"
     assert tracker.on_ack(mav.CommandAck(511, 0)) is None
+
+
+def test_a_command_given_up_lets_the_next_with_its_id_go() -> None:
+    tracker = mav.CommandTracker(1, 1, timeout_s=0.5, retries=0)
+    a = mav.set_message_interval(32, 20.0, "LOCAL_POSITION_NED")
+    b = mav.set_message_interval(30, 20.0, "ATTITUDE")
+    tracker.submit(a, 0.0)
+    assert tracker.submit(b, 0.1) is None
+    resent, failed = tracker.poll(0.5)  # a: no tries left; b: its turn, in the same poll
+    assert [f.command for f in failed] == [a]
+    assert [(m.param1, m.confirmation) for m in resent] == [(30, 0)]
+    assert tracker.pending(b) and not tracker.pending(a)
