@@ -45,7 +45,7 @@ from sim_bridge.autopilot import AutopilotGains
 from sim_bridge.current import CurrentModel
 from sim_bridge.heave import DepthTarget
 from sim_bridge.navnoise import NavNoise, NoiseModel
-from sim_bridge.plant import Setpoint, plant_step
+from sim_bridge.plant import Plant, Setpoint
 from sim_bridge.vehicle import MAX_STEP_S, VehicleParams, VehicleState
 
 
@@ -254,15 +254,14 @@ class ClosedLoopResult:
 def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     """Run the closed loop from t = 0 (engagement) until completion or `duration_s`.
 
-    Each physics step: `plant_step` integrates the vehicle and its (continuous) inner
+    Each physics step: `Plant.step` integrates the vehicle and its (continuous) inner
     loops with the setpoint and the current held over the step.
     Every `steps_per_guidance` steps the guidance takes a sample (ground truth, plus the
     bridge's sensor errors when `noise` is set) and
     produces a new setpoint. The trace records the state at the start of each step with
     the inputs applied over it.
     """
-    vp = cfg.vehicle
-    gains = cfg.gains
+    plant = Plant(cfg.vehicle, cfg.gains)
     current = cfg.current
     gp = cfg.guidance
     h = cfg.step_s
@@ -338,7 +337,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
             if heave:
                 trace.append_heave(s)
             break
-        s_next, tau_x, tau_n = plant_step(vp, gains, s, setpoint, cn, ce, h)
+        s_next, tau_x, tau_n = plant.step(s, setpoint, cn, ce, h)
         trace.append(t, s, tau_x, tau_n, cn, ce)
         if heave:
             trace.append_heave(s)

@@ -128,7 +128,7 @@ from sim_bridge.mav_types import (
     UnsupportedTarget,
 )
 from sim_bridge.navnoise import NavError, NavNoise, NoiseModel
-from sim_bridge.plant import NO_THRUST, Setpoint, plant_step
+from sim_bridge.plant import NO_THRUST, Plant, Setpoint
 from sim_bridge.vehicle import VehicleState
 
 if TYPE_CHECKING:  # the scenario loader reads files; the core only needs the type
@@ -273,8 +273,7 @@ class VehicleCore:
         `sample_every` (none when 0), taken at the start of the step."""
         replies: list[Reply] = []
         samples: list[dict[str, float]] = []
-        vp = self.scenario.vehicle
-        gains = self.scenario.gains
+        plant = Plant(self.scenario.vehicle, self.scenario.gains)
         h = self.step_s
         every = self._every
         varies = self.current.varies
@@ -284,9 +283,7 @@ class VehicleCore:
                 self._cn, self._ce = self.current.ned_at(k * h)
             if k % every == 0:
                 replies += self._control_tick()
-            s_next, tau_x, tau_n = plant_step(
-                vp, gains, self.state, self._setpoint, self._cn, self._ce, h
-            )
+            s_next, tau_x, tau_n = plant.step(self.state, self._setpoint, self._cn, self._ce, h)
             self.tau_x_n = tau_x
             self.tau_n_nm = tau_n
             if sample_every and k % sample_every == 0:

@@ -10,17 +10,18 @@ h <= 0.01 s); the setpoint and the current are held over the step.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from companion.core.angles import ssa
 from companion.core.depth import DEFAULT_SPEED_DOWN_M_S, DEFAULT_SPEED_UP_M_S
-from sim_bridge.autopilot import AutopilotGains, heave_tau, inner_loops
+from sim_bridge.autopilot import AutopilotGains, YawMode, heave_tau, sqrt_controller
 from sim_bridge.vehicle import (
     VehicleParams,
     VehicleState,
-    derivatives,
     heave_accel,
     heave_rk4_step,
+    saturate,
     surface_limit,
 )
 
@@ -56,6 +57,105 @@ class Setpoint:
 NO_THRUST = Setpoint(thrust=False)
 
 
+class Plant:
+    """The vehicle under its inner loops for one (vehicle, gains) pair: `step` is
+    `plant_step` with the per-run constants derived once (the hot path of every run).
+
+    PERFORMANCE_NOTE: an offline run spends most of its time in the four RK4 stages of
+    every step, so `closed_loop_stage` binds the constants of `inner_loops` and
+    `derivatives` (gains, mass terms, the shaped yaw's slope and deceleration) once and
+    shares the terms both compute (the heading's cos/sin, damping and Coriolis terms). It
+    computes the same numbers as the two (`tests/test_vehicle.py` checks).
+    """
+
+    __slots__ = ("_stage", "gains", "vehicle")
+
+    def __init__(self, vp: VehicleParams, g: AutopilotGains) -> None:
+        self.vehicle = vp
+        self.gains = g
+        self._stage = closed_loop_stage(vp, g)
+
+    def step(
+        self,
+        s: VehicleState,
+        sp: Setpoint,
+        current_north_m_s: float,
+        current_east_m_s: float,
+        dt_s: float,
+    ) -> tuple[VehicleState, float, float]:
+        """Advance the vehicle and its inner loops by dt_s with RK4.
+
+        Returns the new state and (tau_X, tau_N) at the step's start, for logging. The heave
+        is decoupled (docs/MODEL.md §10) and integrated by its own RK4 over the same step; at
+        rest at the surface with nothing pushing it down it is not integrated at all (the
+        horizontal step costs what it did in 3 DOF).
+        """
+        stage = self._stage
+        cn = current_north_m_s
+        ce = current_east_m_s
+        thrust = sp.thrust
+        vn = sp.vel_north_m_s
+        ve = sp.vel_east_m_s
+        yaw_cmd = sp.yaw_rad
+        n0, e0, y0, u0, v0, r0 = s.north_m, s.east_m, s.yaw_rad, s.u_r_m_s, s.v_r_m_s, s.r_rad_s
+        h = dt_s
+        hh = 0.5 * h
+        k1 = stage(y0, u0, v0, r0, thrust, vn, ve, yaw_cmd, cn, ce)
+        k2 = stage(
+            y0 + hh * k1[2], u0 + hh * k1[3], v0 + hh * k1[4], r0 + hh * k1[5],
+            thrust, vn, ve, yaw_cmd, cn, ce,
+        )  # fmt: skip
+        k3 = stage(
+            y0 + hh * k2[2], u0 + hh * k2[3], v0 + hh * k2[4], r0 + hh * k2[5],
+            thrust, vn, ve, yaw_cmd, cn, ce,
+        )  # fmt: skip
+        k4 = stage(
+            y0 + h * k3[2], u0 + h * k3[3], v0 + h * k3[4], r0 + h * k3[5],
+            thrust, vn, ve, yaw_cmd, cn, ce,
+        )  # fmt: skip
+        w = h / 6.0
+        north = n0 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        east = e0 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        yaw = ssa(y0 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]))
+        u_r = u0 + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+        v_r = v0 + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+        r = r0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+        tau_x0 = k1[6]
+        tau_n0 = k1[7]
+        z0 = s.down_m
+        wz0 = s.w_m_s
+        heave = sp.heave
+        if z0 <= 0.0 and wz0 <= 0.0 and not (heave and (sp.depth_m > 0.0 or sp.vel_down_m_s > 0.0)):
+            # At rest at the surface and nothing pushes it down (idle thrusters and the
+            # buoyancy, or a depth loop whose w_ref <= 0): it stays there, nothing to integrate.
+            return VehicleState(north, east, yaw, u_r, v_r, r), tau_x0, tau_n0
+        vp = self.vehicle
+        if heave:
+            g = self.gains
+            depth_t = sp.depth_m
+            ff = sp.vel_down_m_s
+            up = sp.speed_up_m_s
+            dn = sp.speed_down_m_s
+            t1 = heave_tau(vp, g, z0, wz0, depth_t, ff, up, dn)
+            a1 = heave_accel(vp, wz0, t1)
+            z2 = z0 + hh * wz0
+            wz2 = wz0 + hh * a1
+            a2 = heave_accel(vp, wz2, heave_tau(vp, g, z2, wz2, depth_t, ff, up, dn))
+            z3 = z0 + hh * wz2
+            wz3 = wz0 + hh * a2
+            a3 = heave_accel(vp, wz3, heave_tau(vp, g, z3, wz3, depth_t, ff, up, dn))
+            z4 = z0 + h * wz3
+            wz4 = wz0 + h * a3
+            a4 = heave_accel(vp, wz4, heave_tau(vp, g, z4, wz4, depth_t, ff, up, dn))
+            z1, wz1 = surface_limit(
+                z0 + w * (wz0 + 2.0 * wz2 + 2.0 * wz3 + wz4),
+                wz0 + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+            )
+        else:
+            z1, wz1 = heave_rk4_step(vp, z0, wz0, 0.0, h)
+        return VehicleState(north, east, yaw, u_r, v_r, r, z1, wz1), tau_x0, tau_n0
+
+
 def plant_step(
     vp: VehicleParams,
     g: AutopilotGains,
@@ -65,70 +165,91 @@ def plant_step(
     current_east_m_s: float,
     dt_s: float,
 ) -> tuple[VehicleState, float, float]:
-    """Advance the vehicle and its inner loops by dt_s with RK4.
+    """`Plant.step` for a single step (run loops build the `Plant` once)."""
+    return Plant(vp, g).step(s, sp, current_north_m_s, current_east_m_s, dt_s)
 
-    Returns the new state and (tau_X, tau_N) at the step's start, for logging. The heave is
-    decoupled (docs/MODEL.md §10) and integrated by its own RK4 over the same step; at rest at
-    the surface with nothing pushing it down it is not integrated at all (the horizontal
-    step costs what it did in 3 DOF).
+
+#: (psi, u_r, v_r, r, thrust, vel_north_cmd, vel_east_cmd, yaw_cmd, current_north,
+#: current_east) -> (N', E', psi', u_r', v_r', r', tau_X, tau_N)
+StageFn = Callable[
+    [float, float, float, float, bool, float, float, float, float, float],
+    tuple[float, float, float, float, float, float, float, float],
+]
+
+
+def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
+    """The right-hand side of one RK4 stage: the inner loops' (tau_X, tau_N) for the held
+    setpoint at this state (`autopilot.inner_loops`, MODEL.md §4; surge target = the
+    setpoint's body-x component at this heading), then the state derivative with them
+    (`vehicle.derivatives`, MODEL.md §2). `thrust` False: no thrust at all.
+
+    The same expressions as those two functions, in the same order (so the same numbers):
+    the constants bound here once, the heading's cos/sin and the damping and Coriolis terms
+    computed once for both.
     """
-    cn = current_north_m_s
-    ce = current_east_m_s
-    thrust = sp.thrust
-    vn = sp.vel_north_m_s
-    ve = sp.vel_east_m_s
-    yaw_cmd = sp.yaw_rad
+    m11, m22, m23, m33 = vp.m11, vp.m22, vp.m23, vp.m33
+    x_u, x_uu, y_v, y_vv, n_r, n_rr = vp.x_u, vp.x_uu, vp.y_v, vp.y_vv, vp.n_r, vp.n_rr
+    tau_x_max, tau_n_max = vp.tau_x_max_n, vp.tau_n_max_nm
+    det = vp.det_sway_yaw
+    paper_yaw = g.yaw_mode is YawMode.PAPER
+    k_heading = g.k_heading
+    k_rate = g.k_rate
+    k_rate_shaped = g.k_rate_shaped
+    ref_slope = g.k_heading / k_rate  # sqrt_controller's linear slope (autopilot docstring)
+    yaw_accel = g.yaw_accel_fraction * vp.tau_n_max_nm / vp.m33
+    k_surge = g.k_1 + g.k_u
+    cos = math.cos
+    sin = math.sin
 
     def stage(
-        y: float, u: float, v: float, r: float
-    ) -> tuple[tuple[float, float, float, float, float, float], float, float]:
+        y: float,
+        u: float,
+        v: float,
+        r: float,
+        thrust: bool,
+        vn: float,
+        ve: float,
+        yaw_cmd: float,
+        cn: float,
+        ce: float,
+    ) -> tuple[float, float, float, float, float, float, float, float]:
+        cos_yaw = cos(y)
+        sin_yaw = sin(y)
+        d11 = x_u + x_uu * abs(u)
+        d22 = y_v + y_vv * abs(v)
+        d33 = n_r + n_rr * abs(r)
+        c13 = -(m22 * v + m23 * r)
+        c23 = m11 * u
+        rhs_y = -c23 * r - d22 * v
         if thrust:
-            surge = vn * math.cos(y) + ve * math.sin(y)
-            tx, tn = inner_loops(vp, g, y, u, v, r, surge, yaw_cmd, cn, ce)
+            # inner_loops: the yaw law, then the model cancellation for r' = r_dot_cmd and
+            # the surge law (autopilot module docstring)
+            surge = vn * cos_yaw + ve * sin_yaw
+            u_c = cn * cos_yaw + ce * sin_yaw
+            v_c = -cn * sin_yaw + ce * cos_yaw
+            psi_t = ssa(yaw_cmd - y)
+            if paper_yaw:
+                r_dot_cmd = k_heading * psi_t - k_rate * r
+            else:
+                r_dot_cmd = k_rate_shaped * (sqrt_controller(psi_t, ref_slope, yaw_accel) - r)
+            rhs_n_needed = (det * r_dot_cmd + m23 * rhs_y) / m22
+            tn = saturate(rhs_n_needed - (c13 * u + c23 * v - d33 * r), tau_n_max)
+            u_t = surge - (u + u_c)
+            tx = saturate(c13 * r + d11 * u + m11 * (k_surge * u_t - r * v_c), tau_x_max)
         else:
             tx = tn = 0.0
-        return derivatives(vp, y, u, v, r, tx, tn, cn, ce), tx, tn
-
-    n0, e0, y0, u0, v0, r0 = s.north_m, s.east_m, s.yaw_rad, s.u_r_m_s, s.v_r_m_s, s.r_rad_s
-    h = dt_s
-    hh = 0.5 * h
-    k1, tau_x0, tau_n0 = stage(y0, u0, v0, r0)
-    k2 = stage(y0 + hh * k1[2], u0 + hh * k1[3], v0 + hh * k1[4], r0 + hh * k1[5])[0]
-    k3 = stage(y0 + hh * k2[2], u0 + hh * k2[3], v0 + hh * k2[4], r0 + hh * k2[5])[0]
-    k4 = stage(y0 + h * k3[2], u0 + h * k3[3], v0 + h * k3[4], r0 + h * k3[5])[0]
-    w = h / 6.0
-    north = n0 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-    east = e0 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-    yaw = ssa(y0 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]))
-    u_r = u0 + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-    v_r = v0 + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-    r = r0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
-    z0 = s.down_m
-    wz0 = s.w_m_s
-    if z0 <= 0.0 and wz0 <= 0.0 and not (sp.heave and (sp.depth_m > 0.0 or sp.vel_down_m_s > 0.0)):
-        # At rest at the surface and nothing pushes it down (idle thrusters and the
-        # buoyancy, or a depth loop whose w_ref <= 0): it stays there, nothing to integrate.
-        return VehicleState(north, east, yaw, u_r, v_r, r), tau_x0, tau_n0
-    if sp.heave:
-        depth_t = sp.depth_m
-        ff = sp.vel_down_m_s
-        up = sp.speed_up_m_s
-        dn = sp.speed_down_m_s
-        t1 = heave_tau(vp, g, z0, wz0, depth_t, ff, up, dn)
-        a1 = heave_accel(vp, wz0, t1)
-        z2 = z0 + hh * wz0
-        wz2 = wz0 + hh * a1
-        a2 = heave_accel(vp, wz2, heave_tau(vp, g, z2, wz2, depth_t, ff, up, dn))
-        z3 = z0 + hh * wz2
-        wz3 = wz0 + hh * a2
-        a3 = heave_accel(vp, wz3, heave_tau(vp, g, z3, wz3, depth_t, ff, up, dn))
-        z4 = z0 + h * wz3
-        wz4 = wz0 + h * a3
-        a4 = heave_accel(vp, wz4, heave_tau(vp, g, z4, wz4, depth_t, ff, up, dn))
-        z1, wz1 = surface_limit(
-            z0 + w * (wz0 + 2.0 * wz2 + 2.0 * wz3 + wz4),
-            wz0 + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+        # derivatives: M nu_r' = tau - C nu_r - D nu_r through the 2x2 sway-yaw inverse
+        rhs_x = tx - c13 * r - d11 * u
+        rhs_n = tn + c13 * u + c23 * v - d33 * r
+        return (
+            u * cos_yaw - v * sin_yaw + cn,
+            u * sin_yaw + v * cos_yaw + ce,
+            r,
+            rhs_x / m11,
+            (m33 * rhs_y - m23 * rhs_n) / det,
+            (m22 * rhs_n - m23 * rhs_y) / det,
+            tx,
+            tn,
         )
-    else:
-        z1, wz1 = heave_rk4_step(vp, z0, wz0, 0.0, h)
-    return VehicleState(north, east, yaw, u_r, v_r, r, z1, wz1), tau_x0, tau_n0
+
+    return stage

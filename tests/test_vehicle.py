@@ -6,14 +6,18 @@ import dataclasses
 import math
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from sim_bridge.autopilot import (
     AutopilotCommand,
     AutopilotGains,
     YawMode,
     autopilot_tau,
+    inner_loops,
     sqrt_controller,
 )
+from sim_bridge.plant import closed_loop_stage
 from sim_bridge.vehicle import VehicleParams, VehicleState, derivatives, rk4_step
 
 
@@ -156,3 +160,39 @@ def test_no_thrust_command_gives_zero_inputs(girona) -> None:
         0.0,
         0.0,
     )
+
+
+GAINS = {
+    "shaped": AutopilotGains(),
+    "paper": AutopilotGains(yaw_mode=YawMode.PAPER),
+    "shaped, K_r <= 40": AutopilotGains(yaw_rate_gain_max_per_s=40.0),
+}
+
+
+@given(
+    gains=st.sampled_from(sorted(GAINS)),
+    tau_n_max=st.sampled_from([350.0, 70.0]),
+    state=st.tuples(
+        st.floats(-4.0, 4.0), st.floats(-2.0, 2.0), st.floats(-1.0, 1.0), st.floats(-2.0, 2.0)
+    ),
+    command=st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-4.0, 4.0)),
+    current=st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)),
+    thrust=st.booleans(),
+)
+def test_the_plants_stage_is_the_inner_loops_then_the_dynamics(
+    girona, gains, tau_n_max, state, command, current, thrust
+) -> None:
+    # The plant's fused RK4 stage (constants bound once, shared terms computed once) gives
+    # the very numbers of autopilot.inner_loops followed by vehicle.derivatives, bit for bit.
+    vp = dataclasses.replace(girona, tau_n_max_nm=tau_n_max)
+    g = GAINS[gains]
+    y, u, v, r = state
+    vn, ve, yaw_cmd = command
+    cn, ce = current
+    if thrust:
+        surge = vn * math.cos(y) + ve * math.sin(y)
+        tx, tn = inner_loops(vp, g, y, u, v, r, surge, yaw_cmd, cn, ce)
+    else:
+        tx = tn = 0.0
+    expected = (*derivatives(vp, y, u, v, r, tx, tn, cn, ce), tx, tn)
+    assert closed_loop_stage(vp, g)(y, u, v, r, thrust, vn, ve, yaw_cmd, cn, ce) == expected
