@@ -105,9 +105,14 @@ class VehicleParams:
         return self.m22 * self.m33 - self.m23 * self.m23
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen: PERFORMANCE_NOTE
 class VehicleState:
-    """Vehicle state (see the module's table)."""
+    """Vehicle state (see the module's table).
+
+    PERFORMANCE_NOTE: a plain (not frozen) slots dataclass, as the guidance's per-step
+    records: one is built at every physics step, and a frozen one costs about 0.7 µs more to
+    build. No function changes a state it is given; treat it as a value.
+    """
 
     north_m: float = 0.0
     east_m: float = 0.0
