@@ -26,7 +26,7 @@ from sim_bridge.vehicle import (
 )
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen: VehicleState's PERFORMANCE_NOTE (one per guidance step)
 class Setpoint:
     """A velocity + yaw setpoint as SET_POSITION_TARGET_LOCAL_NED carries it (LOCAL_NED).
 

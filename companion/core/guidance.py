@@ -323,7 +323,13 @@ def build_path(
     return Path(wps, (None, *radii[1:]), (None, *speeds[1:]))
 
 
-@dataclass(frozen=True, slots=True)
+# PERFORMANCE_NOTE: the per-step records (sample, state and output) are plain (not frozen)
+# slots dataclasses, as in current_estimate.py: a frozen one costs about a microsecond more
+# to build, and three are built at every guidance step. No function changes a record it is
+# given; treat them as values.
+
+
+@dataclass(slots=True)  # not frozen (PERFORMANCE_NOTE)
 class NavSample:
     """One navigation measurement (see the module's table)."""
 
@@ -336,7 +342,7 @@ class NavSample:
     water_speed_m_s: float | None = None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen (PERFORMANCE_NOTE)
 class GuidanceState:
     """Everything the guidance remembers between steps.
 
@@ -363,7 +369,7 @@ class GuidanceState:
         return self.leg >= len(path.legs)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen (PERFORMANCE_NOTE)
 class GuidanceOutput:
     """The guidance's answer to one sample (the fields of `/guidance/state`)."""
 
@@ -392,11 +398,23 @@ def skip_leg(state: GuidanceState) -> GuidanceState:
     return replace(state, leg=state.leg + 1, y_int_s=0.0, beta_hat_rad=0.0)
 
 
+# The enum members the step compares against, bound once (PERFORMANCE_NOTE: in CPython 3.11
+# reading a member through its class, `Law.ILOS`, costs about 70 ns, a third of what the
+# rest of a comparison costs, and a step made about ten such reads).
+_SELOS_CONTINUOUS = Law.SELOS_CONTINUOUS
+_LLOS = Law.LLOS
+_ILOS = Law.ILOS
+_ALOS = Law.ALOS
+_CRAB_FROM_CURRENT = CrabSource.CURRENT
+_SETPOINT_PATH = VelocitySetpoint.PATH
+_SETPOINT_COURSE = VelocitySetpoint.COURSE
+
+
 def _radius(p: GuidanceParams, abs_y_m: float, actuator_radius_m: float = 0.0) -> float:
     """The ELOS radius for |y_e|, with R_min at least the actuators' radius (A1)."""
     law = p.law
     r_min = max(p.r_min_m, actuator_radius_m)
-    if law is Law.SELOS_CONTINUOUS:
+    if law is _SELOS_CONTINUOUS:
         # (A1) keeps a >= 1 + c/(2 R_min) true: R_min only grows.
         return radius_selos_continuous(abs_y_m, r_min, p.a, p.c)
     if law is Law.SELOS:
@@ -461,7 +479,7 @@ def _advance_leg(
             continue
         radius = radii[leg + 1]
         r_k = p.acceptance_radius_m if radius is None else radius
-        if p.velocity_setpoint is VelocitySetpoint.PATH:
+        if p.velocity_setpoint is _SETPOINT_PATH:
             r_k = 0.0  # the target passes through the waypoint (pathtarget)
         else:
             speed = path.speeds_m_s[leg + 1]
@@ -554,11 +572,11 @@ def guidance_step(
     speed = path.speeds_m_s[leg_index + 1]
     speed_cmd = p.speed_m_s if speed is None else speed
 
-    if law is Law.LLOS:
+    if law is _LLOS:
         lookahead = p.lookahead_m
         radius = math.hypot(lookahead, cross)
         course = ssa(alpha + course_offset_rad(cross, lookahead))
-    elif law is Law.ILOS:
+    elif law is _ILOS:
         # Børhaug et al. (2008): chi_d = alpha - atan((y + kappa y_int)/Delta).
         lookahead = p.lookahead_m
         kappa = p.kappa_m_s if p.kappa_m_s is not None else speed_cmd / 4.0
@@ -566,7 +584,7 @@ def guidance_step(
         course = ssa(alpha - math.atan(shifted / lookahead))
         y_int += dt * lookahead * cross / (lookahead * lookahead + shifted * shifted)
         radius = math.hypot(lookahead, cross)
-    elif law is Law.ALOS:
+    elif law is _ALOS:
         # Fossen (2023): psi_d = alpha - beta_hat - atan(y/Delta), beta_hat with projection.
         lookahead = p.lookahead_m
         if p.gamma_per_m_s is not None:
@@ -584,18 +602,20 @@ def guidance_step(
         course = ssa(alpha + course_offset_rad(cross, lookahead))  # paper (24)
 
     crab = beta_f
-    if law is Law.ALOS:
+    if law is _ALOS:
         heading = ssa(course - beta_hat)
         surge = speed_cmd
         sway_cmd = 0.0
-    elif law is Law.ILOS:
+        sideslip = beta_hat
+    elif law is _ILOS:
         heading = course
         surge = speed_cmd
         sway_cmd = 0.0
+        sideslip = beta_hat  # position only (Law.uses_ground_velocity)
     else:
         if (
             p.sideslip
-            and p.crab_source is CrabSource.CURRENT
+            and p.crab_source is _CRAB_FROM_CURRENT
             and current_ned_m_s is not None
             and math.isfinite(current_ned_m_s[0] + current_ned_m_s[1])
         ):
@@ -612,9 +632,11 @@ def guidance_step(
             # otherwise).
             surge = math.sqrt(max(speed_cmd * speed_cmd - sway_f * sway_f, 0.0))
             sway_cmd = sway_f
+        sideslip = crab
     surge = max(surge, min(p.steerage_speed_m_s, speed_cmd))
     target_north = target_east = math.nan
-    if p.velocity_setpoint is VelocitySetpoint.PATH:
+    velocity_setpoint = p.velocity_setpoint
+    if velocity_setpoint is _SETPOINT_PATH:
         target = path_target(
             legs,
             leg_index,
@@ -630,7 +652,7 @@ def guidance_step(
         vel_north, vel_east = target.vel_north_m_s, target.vel_east_m_s
         heading = target.yaw_rad
         surge = target.speed_m_s
-    elif p.velocity_setpoint is VelocitySetpoint.COURSE:
+    elif velocity_setpoint is _SETPOINT_COURSE:
         vel_north = speed_cmd * math.cos(course)
         vel_east = speed_cmd * math.sin(course)
     else:
@@ -657,7 +679,7 @@ def guidance_step(
         radius_m=radius,
         lookahead_m=lookahead,
         course_cmd_rad=course,
-        sideslip_rad=crab if law.uses_ground_velocity else beta_hat,
+        sideslip_rad=sideslip,
         heading_cmd_rad=heading,
         surge_cmd_m_s=surge,
         vel_north_cmd_m_s=vel_north,
