@@ -100,28 +100,30 @@ class Plant:
         n0, e0, y0, u0, v0, r0 = s.north_m, s.east_m, s.yaw_rad, s.u_r_m_s, s.v_r_m_s, s.r_rad_s
         h = dt_s
         hh = 0.5 * h
-        k1 = stage(y0, u0, v0, r0, thrust, vn, ve, yaw_cmd, cn, ce)
-        k2 = stage(
-            y0 + hh * k1[2], u0 + hh * k1[3], v0 + hh * k1[4], r0 + hh * k1[5],
+        # (N', E', psi', u_r', v_r', r') of each stage; the inner loops' torques of the first
+        # are the step's, for logging
+        dn1, de1, dy1, du1, dv1, dr1, tau_x0, tau_n0 = stage(
+            y0, u0, v0, r0, thrust, vn, ve, yaw_cmd, cn, ce
+        )
+        dn2, de2, dy2, du2, dv2, dr2, _, _ = stage(
+            y0 + hh * dy1, u0 + hh * du1, v0 + hh * dv1, r0 + hh * dr1,
             thrust, vn, ve, yaw_cmd, cn, ce,
         )  # fmt: skip
-        k3 = stage(
-            y0 + hh * k2[2], u0 + hh * k2[3], v0 + hh * k2[4], r0 + hh * k2[5],
+        dn3, de3, dy3, du3, dv3, dr3, _, _ = stage(
+            y0 + hh * dy2, u0 + hh * du2, v0 + hh * dv2, r0 + hh * dr2,
             thrust, vn, ve, yaw_cmd, cn, ce,
         )  # fmt: skip
-        k4 = stage(
-            y0 + h * k3[2], u0 + h * k3[3], v0 + h * k3[4], r0 + h * k3[5],
+        dn4, de4, dy4, du4, dv4, dr4, _, _ = stage(
+            y0 + h * dy3, u0 + h * du3, v0 + h * dv3, r0 + h * dr3,
             thrust, vn, ve, yaw_cmd, cn, ce,
         )  # fmt: skip
         w = h / 6.0
-        north = n0 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-        east = e0 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-        yaw = ssa(y0 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]))
-        u_r = u0 + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-        v_r = v0 + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-        r = r0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
-        tau_x0 = k1[6]
-        tau_n0 = k1[7]
+        north = n0 + w * (dn1 + 2.0 * dn2 + 2.0 * dn3 + dn4)
+        east = e0 + w * (de1 + 2.0 * de2 + 2.0 * de3 + de4)
+        yaw = ssa(y0 + w * (dy1 + 2.0 * dy2 + 2.0 * dy3 + dy4))
+        u_r = u0 + w * (du1 + 2.0 * du2 + 2.0 * du3 + du4)
+        v_r = v0 + w * (dv1 + 2.0 * dv2 + 2.0 * dv3 + dv4)
+        r = r0 + w * (dr1 + 2.0 * dr2 + 2.0 * dr3 + dr4)
         z0 = s.down_m
         wz0 = s.w_m_s
         heave = sp.heave
