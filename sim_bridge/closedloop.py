@@ -289,6 +289,9 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     estimator = supervisor.estimator if supervisor is not None else CurrentEstimator()
     supervision: list[Supervision] = []
     n_wp = len(cfg.waypoints_ne_m)
+    # the supervisor's name of each leg (for its events), made once; a finished guidance
+    # reports leg == len(path.legs)
+    leg_labels = [_leg_label(leg, gp, n_wp) for leg in range(len(path.legs) + 1)]
     events: list[CurrentEvent] = []
     profile = _depth_profile(cfg, path, s.down_m)
     depth_target = DepthTarget(s.down_m, 0.0)
@@ -296,9 +299,10 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     # Without depths and from the surface the vehicle stays there (vz = 0 holds it): the
     # run is the 3-DOF one, with nothing spent on the heave.
     heave = profile is not None or s.down_m > 0.0
+    varies = current.varies
     for k in range(n_steps + 1):
         t = k * h
-        if current.varies:
+        if varies:
             cn, ce = current.ned_at(t)
         if k % every == 0:
             sample = noisy_sample(nav_sample(t, s, (cn, ce)), noise)
@@ -309,7 +313,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
             g_state, out = guidance_step(gp, path, g_state, sample, estimate)
             if supervisor is not None:
                 alpha = path.legs[out.leg].alpha_rad if not out.finished else 0.0
-                sup = supervisor.supervise(out, alpha, vn, ve, _leg_label(out.leg, gp, n_wp))
+                sup = supervisor.supervise(out, alpha, vn, ve, leg_labels[out.leg])
                 supervision.append(sup)
                 out = sup.output
                 if sup.event is not None:

@@ -170,7 +170,8 @@ def estimate_step(
             # astern through the water: v_ground + S_w (cos, sin) is nearer the estimate
             an = vel_north_m_s + speed_w * c
             ae = vel_east_m_s + speed_w * s
-            if (an - wt_n) ** 2 + (ae - wt_e) ** 2 < (cn - wt_n) ** 2 + (ce - wt_e) ** 2:
+            dan, dae, dcn, dce = an - wt_n, ae - wt_e, cn - wt_n, ce - wt_e
+            if dan * dan + dae * dae < dcn * dcn + dce * dce:
                 cn, ce = an, ae
         if fresh:
             wt_n, wt_e, wt_age = cn, ce, WT_FIRST_WEIGHT_S
@@ -213,12 +214,17 @@ def estimate_step(
     return new, _estimate(p, new, water=recent)
 
 
+#: Bound once: reading an enum member through its class costs ~70 ns in CPython 3.11, and
+#: the water-track estimate is built at every sample (guidance.py's PERFORMANCE_NOTE).
+_WATER_TRACK = EstimateSource.WATER_TRACK
+
+
 def _estimate(p: CurrentEstimateParams, st: EstimatorState, *, water: bool) -> CurrentEstimate:
     if st.t_prev_s is None:
         return CurrentEstimate()
     if water and st.wt_age_s >= 0.0:
         return CurrentEstimate(
-            st.wt_north_m_s, st.wt_east_m_s, valid=True, source=EstimateSource.WATER_TRACK
+            st.wt_north_m_s, st.wt_east_m_s, valid=True, source=_WATER_TRACK
         )
     return _sway_fit(p, st)
 
