@@ -6,8 +6,9 @@ Writes into `--out` (default runs/bench): REPORT.md (tables), PNG charts, and CS
    degree steps x the comparison scenarios) through `selos-bridge sweep`'s machinery.
 2. Sweep throughput: `missions/grids/paper_1000.yaml` (1,000 paper-mission runs).
 3. Compute: guidance step and plant step (medians over many calls) against numpy
-   baselines (`sim_bridge.baseline`) measured in the same run; the offline paper mission's
-   real-time factor.
+   baselines (`sim_bridge.baseline`) measured in the same run; the offline real-time factor
+   of the paper mission and of a straight 1 km line (`missions/straight_1km.yaml`).
+   `--only compute` runs this section alone (about a minute).
 4. Over UDP, when the companion is installed: telemetry-in to setpoint-out latency and CPU
    at 20 Hz in real time (`sim_bridge.bench_udp`).
 
@@ -54,7 +55,8 @@ def _median_call_s(fn: Callable[[], object], number: int, repeat: int = 7) -> fl
 
 
 def compute_figures() -> list[dict[str, Any]]:
-    """Step timings of the product against the numpy baselines."""
+    """Step timings of the product against the numpy baselines, and the offline real-time
+    factors with the numpy steps' estimate as their baselines."""
     from companion.core.guidance import (
         FirstLeg,
         GuidanceState,
@@ -63,8 +65,7 @@ def compute_figures() -> list[dict[str, Any]]:
         guidance_step,
     )
     from sim_bridge.baseline import guidance_step_numpy, plant_step_numpy
-    from sim_bridge.closedloop import run_closed_loop
-    from sim_bridge.plant import Setpoint, plant_step
+    from sim_bridge.plant import Plant, Setpoint
     from sim_bridge.scenario import load_scenario
     from sim_bridge.vehicle import VehicleState
 
@@ -76,6 +77,9 @@ def compute_figures() -> list[dict[str, Any]]:
     state, _ = guidance_step(p, path, GuidanceState(), NavSample(1.0, 6.0, 5.3, 0.1, 0.9, 0.4))
     sample = NavSample(1.05, 6.0, 5.3, 0.1, 0.9, 0.4)
     t_guid = _median_call_s(lambda: guidance_step(p, path, state, sample), 5000)
+    # the default crab source with a valid current estimate (the offline runs' case; the
+    # numpy baseline is the measured crab angle's step, the row's value)
+    t_guid_est = _median_call_s(lambda: guidance_step(p, path, state, sample, (0.7, 0.7)), 5000)
     a, b = np.array([4.0, 5.0]), np.array([10.0, 5.0])
     pos, vel = np.array([6.0, 5.3]), np.array([0.9, 0.4])
     t_guid_np = _median_call_s(
@@ -86,29 +90,19 @@ def compute_figures() -> list[dict[str, Any]]:
     )
     vs = VehicleState(5.0, 5.0, 0.1, 0.8, 0.1, 0.05)
     sp = Setpoint(0.9, 0.3, 0.2)
-    t_plant = _median_call_s(lambda: plant_step(sc.vehicle, sc.gains, vs, sp, 0.7, 0.7, 0.01), 3000)
+    plant = Plant(sc.vehicle, sc.gains)  # as the offline loop and the bridge build it, once
+    t_plant = _median_call_s(lambda: plant.step(vs, sp, 0.7, 0.7, 0.01), 3000)
     x = np.array([5.0, 5.0, 0.1, 0.8, 0.1, 0.05])
     vc, cur = np.array([0.9, 0.3]), np.array([0.7, 0.7])
     t_plant_np = _median_call_s(
         lambda: plant_step_numpy(sc.vehicle, sc.gains, x, vc, 0.2, cur, 0.01), 300
     )
-    cfg = sc.closed_loop_config()
-    walls = []
-    sim_s = 0.0
-    for _ in range(7):
-        t0 = time.perf_counter()
-        res = run_closed_loop(cfg)
-        walls.append(time.perf_counter() - t0)
-        sim_s = res.t_complete_s or cfg.duration_s
-    wall = statistics.median(walls)
-    steps = round(sim_s / cfg.step_s)
-    numpy_wall = steps * t_plant_np + (steps / cfg.steps_per_guidance) * t_guid_np
     return [
         {
             "figure": "guidance step",
             "value": t_guid * 1e6,
-            "unit": "µs (median)",
-            "target": "<= 10 µs",
+            "unit": f"µs (median; {t_guid_est * 1e6:.2f} µs with a current estimate)",
+            "target": "<= 5 µs",
             "baseline": t_guid_np * 1e6,
             "ratio": t_guid_np / t_guid,
         },
@@ -120,15 +114,41 @@ def compute_figures() -> list[dict[str, Any]]:
             "baseline": t_plant_np * 1e6,
             "ratio": t_plant_np / t_plant,
         },
-        {
-            "figure": "offline paper mission, real-time factor",
-            "value": sim_s / wall,
-            "unit": f"x real time ({sim_s:.1f} s in {wall * 1e3:.0f} ms, median of 7)",
-            "target": ">= 500x",
-            "baseline": sim_s / numpy_wall,
-            "ratio": numpy_wall / wall,
-        },
+        _real_time_factor("offline paper mission", "paper.yaml", 7, t_plant_np, t_guid_np),
+        _real_time_factor(
+            "offline straight 1 km line", "straight_1km.yaml", 3, t_plant_np, t_guid_np
+        ),
     ]
+
+
+def _real_time_factor(
+    figure: str, scenario: str, repeat: int, t_plant_np_s: float, t_guid_np_s: float
+) -> dict[str, Any]:
+    """The scenario's offline run (`run_closed_loop`, median wall time of `repeat` runs)
+    against the same run with the numpy steps: its physics and guidance steps at the numpy
+    baselines' per-step times."""
+    from sim_bridge.closedloop import run_closed_loop
+    from sim_bridge.scenario import load_scenario
+
+    cfg = load_scenario(MISSIONS / scenario).closed_loop_config()
+    walls = []
+    sim_s = 0.0
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = run_closed_loop(cfg)
+        walls.append(time.perf_counter() - t0)
+        sim_s = res.t_complete_s or cfg.duration_s
+    wall = statistics.median(walls)
+    steps = round(sim_s / cfg.step_s)
+    numpy_wall = steps * t_plant_np_s + (steps / cfg.steps_per_guidance) * t_guid_np_s
+    return {
+        "figure": f"{figure}, real-time factor",
+        "value": sim_s / wall,
+        "unit": f"x real time ({sim_s:.1f} s in {wall * 1e3:.0f} ms, median of {repeat})",
+        "target": ">= 1000x",
+        "baseline": sim_s / numpy_wall,
+        "ratio": numpy_wall / wall,
+    }
 
 
 def _num(row: dict[str, str], key: str) -> float | None:
@@ -290,6 +310,42 @@ def realistic_table(rows: list[dict[str, str]]) -> str:
     return _md_table(header, lines)
 
 
+def _compute_section(figures: list[dict[str, Any]], out: Path) -> list[str]:
+    """The report's compute table; writes `compute.csv`."""
+    lines = [
+        "## Compute",
+        "",
+        "Each figure against its baseline, measured in the same run: numpy versions of the",
+        "same steps (`sim_bridge/baseline.py`, checked equal by `tests/test_baseline.py`);",
+        "for the sweep, the sum of its runs' own wall times (one process, no parallelism);",
+        "for the mission round trip over a bad radio (`sim_bridge/bench_transfer.py`), the",
+        "same client with mavlink.io's fixed timeouts (no measured round-trip time).",
+        "",
+        _md_table(
+            ["figure", "value", "unit", "target", "baseline", "baseline / value"],
+            [
+                [
+                    f["figure"],
+                    f"{f['value']:.3g}",
+                    f["unit"],
+                    f["target"],
+                    f"{f['baseline']:.3g}",
+                    _fmt(f["ratio"], 2) + "x",
+                ]
+                for f in figures
+            ],
+        ),
+        "",
+    ]
+    with (out / "compute.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(
+            fh, fieldnames=["figure", "value", "unit", "target", "baseline", "ratio"]
+        )
+        w.writeheader()
+        w.writerows(figures)
+    return lines
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from sim_bridge.sweep import ProcessExecutor, load_grid, read_results, run_sweep
 
@@ -297,6 +353,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default="runs/bench")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--skip-udp", action="store_true", help="leave out the UDP figures")
+    parser.add_argument(
+        "--only",
+        choices=["compute"],
+        help="run one section alone (compute: step timings and real-time factors, ~1 min)",
+    )
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -311,6 +372,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     print("compute figures ...", flush=True)
     figures = compute_figures()
+    if args.only == "compute":
+        report += _compute_section(figures, out)
+        (out / "REPORT.md").write_text("\n".join(report) + "\n")
+        (out / "compute.json").write_text(json.dumps(figures, indent=2) + "\n")
+        print(f"report: {out / 'REPORT.md'}")
+        return 0
 
     print("sweep throughput: 1,000 paper-mission runs ...", flush=True)
     sweep_dir = out / "paper_1000"
@@ -368,37 +435,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         transfer = importlib.import_module("sim_bridge.bench_transfer")
         figures.extend(transfer.transfer_figures())
 
-    report += [
-        "## Compute",
-        "",
-        "Each figure against its baseline, measured in the same run: numpy versions of the",
-        "same steps (`sim_bridge/baseline.py`, checked equal by `tests/test_baseline.py`);",
-        "for the sweep, the sum of its runs' own wall times (one process, no parallelism);",
-        "for the mission round trip over a bad radio (`sim_bridge/bench_transfer.py`), the",
-        "same client with mavlink.io's fixed timeouts (no measured round-trip time).",
-        "",
-        _md_table(
-            ["figure", "value", "unit", "target", "baseline", "baseline / value"],
-            [
-                [
-                    f["figure"],
-                    f"{f['value']:.3g}",
-                    f["unit"],
-                    f["target"],
-                    f"{f['baseline']:.3g}",
-                    _fmt(f["ratio"], 2) + "x",
-                ]
-                for f in figures
-            ],
-        ),
-        "",
-    ]
-    with (out / "compute.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(
-            fh, fieldnames=["figure", "value", "unit", "target", "baseline", "ratio"]
-        )
-        w.writeheader()
-        w.writerows(figures)
+    report += _compute_section(figures, out)
 
     print("comparison suite: every law x current direction x scenario ...", flush=True)
     laws_dir = out / "laws"

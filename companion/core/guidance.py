@@ -661,31 +661,33 @@ def guidance_step(
         sin_h = math.sin(heading)
         vel_north = surge * cos_h - sway_cmd * sin_h
         vel_east = surge * sin_h + sway_cmd * cos_h
+    # Both records positionally, in field order (PERFORMANCE_NOTE: fifteen keywords cost 0.6
+    # µs here, an eighth of the step); each argument is the field named beside it.
     new_state = GuidanceState(
-        leg=leg_index,
-        t_prev_s=t,
-        beta_f_rad=beta_f,
-        sway_f_m_s=sway_f,
-        y_int_s=y_int,
-        beta_hat_rad=beta_hat,
-        hold_yaw_rad=ssa(yaw),
+        leg_index,  # leg
+        t,  # t_prev_s
+        beta_f,  # beta_f_rad
+        sway_f,  # sway_f_m_s
+        y_int,  # y_int_s
+        beta_hat,  # beta_hat_rad
+        ssa(yaw),  # hold_yaw_rad
     )
     return new_state, GuidanceOutput(
-        t_s=t,
-        leg=leg_index,
-        finished=False,
-        cross_track_m=cross,
-        along_track_m=along,
-        radius_m=radius,
-        lookahead_m=lookahead,
-        course_cmd_rad=course,
-        sideslip_rad=sideslip,
-        heading_cmd_rad=heading,
-        surge_cmd_m_s=surge,
-        vel_north_cmd_m_s=vel_north,
-        vel_east_cmd_m_s=vel_east,
-        target_north_m=target_north,
-        target_east_m=target_east,
+        t,  # t_s
+        leg_index,  # leg
+        False,  # finished
+        cross,  # cross_track_m
+        along,  # along_track_m
+        radius,  # radius_m
+        lookahead,  # lookahead_m
+        course,  # course_cmd_rad
+        sideslip,  # sideslip_rad
+        heading,  # heading_cmd_rad
+        surge,  # surge_cmd_m_s
+        vel_north,  # vel_north_cmd_m_s
+        vel_east,  # vel_east_cmd_m_s
+        target_north,  # target_north_m
+        target_east,  # target_east_m
     )
 
 
