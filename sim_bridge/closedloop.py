@@ -72,14 +72,14 @@ def nav_sample(t_s: float, s: VehicleState, current_ned_m_s: tuple[float, float]
     through the water (the bridge's VFR_HUD airspeed)."""
     c = math.cos(s.yaw_rad)
     sn = math.sin(s.yaw_rad)
-    return NavSample(
-        t_s=t_s,
-        north_m=s.north_m,
-        east_m=s.east_m,
-        yaw_rad=s.yaw_rad,
-        vel_north_m_s=s.u_r_m_s * c - s.v_r_m_s * sn + current_ned_m_s[0],
-        vel_east_m_s=s.u_r_m_s * sn + s.v_r_m_s * c + current_ned_m_s[1],
-        water_speed_m_s=math.hypot(s.u_r_m_s, s.v_r_m_s),
+    return NavSample(  # in field order (the guidance's PERFORMANCE_NOTE: one per step)
+        t_s,  # t_s
+        s.north_m,  # north_m
+        s.east_m,  # east_m
+        s.yaw_rad,  # yaw_rad
+        s.u_r_m_s * c - s.v_r_m_s * sn + current_ned_m_s[0],  # vel_north_m_s
+        s.u_r_m_s * sn + s.v_r_m_s * c + current_ned_m_s[1],  # vel_east_m_s
+        math.hypot(s.u_r_m_s, s.v_r_m_s),  # water_speed_m_s
     )
 
 

@@ -197,18 +197,20 @@ def estimate_step(
             weight = dt / (1.0 + rate * rate)
         else:
             weight = 0.0
+    # positionally, in field order, each argument commented with its field (keywords cost
+    # a fifth of the step: guidance.py's PERFORMANCE_NOTE)
     new = EstimatorState(
-        t_prev_s=t_s,
-        wt_north_m_s=wt_n,
-        wt_east_m_s=wt_e,
-        wt_age_s=wt_age,
-        wt_t_s=t_s if water_speed_m_s is not None else state.wt_t_s,
-        i_nn=keep * state.i_nn + weight * phi_n * phi_n,
-        i_ne=keep * state.i_ne + weight * phi_n * phi_e,
-        i_ee=keep * state.i_ee + weight * phi_e * phi_e,
-        b_n=keep * state.b_n + weight * phi_n * y,
-        b_e=keep * state.b_e + weight * phi_e * y,
-        yaw_prev_rad=yaw_rad,
+        t_s,  # t_prev_s
+        wt_n,  # wt_north_m_s
+        wt_e,  # wt_east_m_s
+        wt_age,  # wt_age_s
+        t_s if water_speed_m_s is not None else state.wt_t_s,  # wt_t_s
+        keep * state.i_nn + weight * phi_n * phi_n,  # i_nn
+        keep * state.i_ne + weight * phi_n * phi_e,  # i_ne
+        keep * state.i_ee + weight * phi_e * phi_e,  # i_ee
+        keep * state.b_n + weight * phi_n * y,  # b_n
+        keep * state.b_e + weight * phi_e * y,  # b_e
+        yaw_rad,  # yaw_prev_rad
     )
     recent = water_speed_m_s is not None or (new.wt_age_s >= 0.0 and t_s - new.wt_t_s <= MAX_GAP_S)
     return new, _estimate(p, new, water=recent)
@@ -223,9 +225,7 @@ def _estimate(p: CurrentEstimateParams, st: EstimatorState, *, water: bool) -> C
     if st.t_prev_s is None:
         return CurrentEstimate()
     if water and st.wt_age_s >= 0.0:
-        return CurrentEstimate(
-            st.wt_north_m_s, st.wt_east_m_s, valid=True, source=_WATER_TRACK
-        )
+        return CurrentEstimate(st.wt_north_m_s, st.wt_east_m_s, True, _WATER_TRACK)  # valid
     return _sway_fit(p, st)
 
 

@@ -205,9 +205,9 @@ def monitor_step(
             infeasible = not infeasible
             changed = True
             t_cond = None
-    new = MonitorState(
-        leg=leg, infeasible=infeasible, t_condition_s=t_cond, t_prev_s=t_s, smg_f_m_s=smg_f
-    )
+    # in field order (leg, infeasible, t_condition_s, t_prev_s, smg_f_m_s): built at every
+    # sample (guidance.py's PERFORMANCE_NOTE)
+    new = MonitorState(leg, infeasible, t_cond, t_s, smg_f)
     return new, Feasibility(infeasible, changed, predicted, smg_f)
 
 
