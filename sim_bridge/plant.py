@@ -64,8 +64,8 @@ class Plant:
     PERFORMANCE_NOTE: an offline run spends most of its time in the four RK4 stages of
     every step, so `closed_loop_stage` binds the constants of `inner_loops` and
     `derivatives` (gains, mass terms, the shaped yaw's slope and deceleration) once and
-    shares the terms both compute (the heading's cos/sin, damping and Coriolis terms). It
-    computes the same numbers as the two (`tests/test_vehicle.py` checks).
+    shares the terms both compute (the heading's cos/sin, the damping and Coriolis terms).
+    It computes what the two do, to rounding (`tests/test_vehicle.py` checks).
     """
 
     __slots__ = ("_stage", "gains", "vehicle")
@@ -185,9 +185,8 @@ def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
     setpoint's body-x component at this heading), then the state derivative with them
     (`vehicle.derivatives`, MODEL.md §2). `thrust` False: no thrust at all.
 
-    The same expressions as those two functions, in the same order (so the same numbers):
-    the constants bound here once, the heading's cos/sin and the damping and Coriolis terms
-    computed once for both.
+    The same formulas as those two functions, to rounding: the constants bound here once, the
+    heading's cos/sin and the model terms (C + D) nu_r computed once for both.
     """
     m11, m22, m23, m33 = vp.m11, vp.m22, vp.m23, vp.m33
     x_u, x_uu, y_v, y_vv, n_r, n_rr = vp.x_u, vp.x_uu, vp.y_v, vp.y_vv, vp.n_r, vp.n_rr
@@ -222,10 +221,13 @@ def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
         d33 = n_r + n_rr * abs(r)
         c13 = -(m22 * v + m23 * r)
         c23 = m11 * u
-        rhs_y = -c23 * r - d22 * v
+        # (C + D) nu_r by rows (MODEL.md §2): the inner loops cancel it, the dynamics subtract it
+        bias_x = c13 * r + d11 * u
+        bias_y = c23 * r + d22 * v
+        bias_n = d33 * r - c13 * u - c23 * v
         if thrust:
-            # inner_loops: the yaw law, then the model cancellation for r' = r_dot_cmd and
-            # the surge law (autopilot module docstring)
+            # inner_loops: the yaw law, then the model cancellation for r' = r_dot_cmd (the sway
+            # row's share through the 2x2 inverse) and the surge law (autopilot docstring)
             surge = vn * cos_yaw + ve * sin_yaw
             u_c = cn * cos_yaw + ce * sin_yaw
             v_c = -cn * sin_yaw + ce * cos_yaw
@@ -234,15 +236,15 @@ def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
                 r_dot_cmd = k_heading * psi_t - k_rate * r
             else:
                 r_dot_cmd = k_rate_shaped * (sqrt_controller(psi_t, ref_slope, yaw_accel) - r)
-            rhs_n_needed = (det * r_dot_cmd + m23 * rhs_y) / m22
-            tn = saturate(rhs_n_needed - (c13 * u + c23 * v - d33 * r), tau_n_max)
+            tn = saturate((det * r_dot_cmd - m23 * bias_y) / m22 + bias_n, tau_n_max)
             u_t = surge - (u + u_c)
-            tx = saturate(c13 * r + d11 * u + m11 * (k_surge * u_t - r * v_c), tau_x_max)
+            tx = saturate(bias_x + m11 * (k_surge * u_t - r * v_c), tau_x_max)
         else:
             tx = tn = 0.0
-        # derivatives: M nu_r' = tau - C nu_r - D nu_r through the 2x2 sway-yaw inverse
-        rhs_x = tx - c13 * r - d11 * u
-        rhs_n = tn + c13 * u + c23 * v - d33 * r
+        # derivatives: M nu_r' = tau - (C + D) nu_r, the sway-yaw pair through the 2x2 inverse
+        rhs_x = tx - bias_x
+        rhs_y = -bias_y
+        rhs_n = tn - bias_n
         return (
             u * cos_yaw - v * sin_yaw + cn,
             u * sin_yaw + v * cos_yaw + ce,

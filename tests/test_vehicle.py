@@ -183,7 +183,7 @@ def test_the_plants_stage_is_the_inner_loops_then_the_dynamics(
     girona, gains, tau_n_max, state, command, current, thrust
 ) -> None:
     # The plant's fused RK4 stage (constants bound once, shared terms computed once) gives
-    # the very numbers of autopilot.inner_loops followed by vehicle.derivatives, bit for bit.
+    # the numbers of autopilot.inner_loops followed by vehicle.derivatives, to rounding.
     vp = dataclasses.replace(girona, tau_n_max_nm=tau_n_max)
     g = GAINS[gains]
     y, u, v, r = state
@@ -195,4 +195,5 @@ def test_the_plants_stage_is_the_inner_loops_then_the_dynamics(
     else:
         tx = tn = 0.0
     expected = (*derivatives(vp, y, u, v, r, tx, tn, cn, ce), tx, tn)
-    assert closed_loop_stage(vp, g)(y, u, v, r, thrust, vn, ve, yaw_cmd, cn, ce) == expected
+    got = closed_loop_stage(vp, g)(y, u, v, r, thrust, vn, ve, yaw_cmd, cn, ce)
+    assert got == pytest.approx(expected, rel=1e-12, abs=1e-9)
