@@ -94,8 +94,9 @@ class Plant:
         cn = current_north_m_s
         ce = current_east_m_s
         thrust = sp.thrust
-        vn = sp.vel_north_m_s
-        ve = sp.vel_east_m_s
+        # the setpoint's velocity relative to the water (its ground velocity minus the current)
+        rel_n = sp.vel_north_m_s - cn
+        rel_e = sp.vel_east_m_s - ce
         yaw_cmd = sp.yaw_rad
         n0, e0, y0, u0, v0, r0 = s.north_m, s.east_m, s.yaw_rad, s.u_r_m_s, s.v_r_m_s, s.r_rad_s
         h = dt_s
@@ -103,19 +104,19 @@ class Plant:
         # (N', E', psi', u_r', v_r', r') of each stage; the inner loops' torques of the first
         # are the step's, for logging
         dn1, de1, dy1, du1, dv1, dr1, tau_x0, tau_n0 = stage(
-            y0, u0, v0, r0, thrust, vn, ve, yaw_cmd, cn, ce
+            y0, u0, v0, r0, thrust, rel_n, rel_e, yaw_cmd, cn, ce
         )
         dn2, de2, dy2, du2, dv2, dr2, _, _ = stage(
             y0 + hh * dy1, u0 + hh * du1, v0 + hh * dv1, r0 + hh * dr1,
-            thrust, vn, ve, yaw_cmd, cn, ce,
+            thrust, rel_n, rel_e, yaw_cmd, cn, ce,
         )  # fmt: skip
         dn3, de3, dy3, du3, dv3, dr3, _, _ = stage(
             y0 + hh * dy2, u0 + hh * du2, v0 + hh * dv2, r0 + hh * dr2,
-            thrust, vn, ve, yaw_cmd, cn, ce,
+            thrust, rel_n, rel_e, yaw_cmd, cn, ce,
         )  # fmt: skip
         dn4, de4, dy4, du4, dv4, dr4, _, _ = stage(
             y0 + h * dy3, u0 + h * du3, v0 + h * dv3, r0 + h * dr3,
-            thrust, vn, ve, yaw_cmd, cn, ce,
+            thrust, rel_n, rel_e, yaw_cmd, cn, ce,
         )  # fmt: skip
         w = h / 6.0
         north = n0 + w * (dn1 + 2.0 * dn2 + 2.0 * dn3 + dn4)
@@ -171,8 +172,9 @@ def plant_step(
     return Plant(vp, g).step(s, sp, current_north_m_s, current_east_m_s, dt_s)
 
 
-#: (psi, u_r, v_r, r, thrust, vel_north_cmd, vel_east_cmd, yaw_cmd, current_north,
-#: current_east) -> (N', E', psi', u_r', v_r', r', tau_X, tau_N)
+#: (psi, u_r, v_r, r, thrust, the setpoint's velocity relative to the water north and east
+#: (its ground velocity minus the current), yaw_cmd, current_north, current_east)
+#: -> (N', E', psi', u_r', v_r', r', tau_X, tau_N)
 StageFn = Callable[
     [float, float, float, float, bool, float, float, float, float, float],
     tuple[float, float, float, float, float, float, float, float],
@@ -208,8 +210,8 @@ def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
         v: float,
         r: float,
         thrust: bool,
-        vn: float,
-        ve: float,
+        rel_n: float,
+        rel_e: float,
         yaw_cmd: float,
         cn: float,
         ce: float,
@@ -228,8 +230,6 @@ def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
         if thrust:
             # inner_loops: the yaw law, then the model cancellation for r' = r_dot_cmd (the sway
             # row's share through the 2x2 inverse) and the surge law (autopilot docstring)
-            surge = vn * cos_yaw + ve * sin_yaw
-            u_c = cn * cos_yaw + ce * sin_yaw
             v_c = -cn * sin_yaw + ce * cos_yaw
             psi_t = ssa(yaw_cmd - y)
             if paper_yaw:
@@ -237,7 +237,8 @@ def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
             else:
                 r_dot_cmd = k_rate_shaped * (sqrt_controller(psi_t, ref_slope, yaw_accel) - r)
             tn = saturate((det * r_dot_cmd - m23 * bias_y) / m22 + bias_n, tau_n_max)
-            u_t = surge - (u + u_c)
+            # u_d - (u_r + u_c): the body-x part of the setpoint relative to the water, less u_r
+            u_t = rel_n * cos_yaw + rel_e * sin_yaw - u
             tx = saturate(bias_x + m11 * (k_surge * u_t - r * v_c), tau_x_max)
         else:
             tx = tn = 0.0

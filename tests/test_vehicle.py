@@ -195,5 +195,5 @@ def test_the_plants_stage_is_the_inner_loops_then_the_dynamics(
     else:
         tx = tn = 0.0
     expected = (*derivatives(vp, y, u, v, r, tx, tn, cn, ce), tx, tn)
-    got = closed_loop_stage(vp, g)(y, u, v, r, thrust, vn, ve, yaw_cmd, cn, ce)
+    got = closed_loop_stage(vp, g)(y, u, v, r, thrust, vn - cn, ve - ce, yaw_cmd, cn, ce)
     assert got == pytest.approx(expected, rel=1e-12, abs=1e-9)
