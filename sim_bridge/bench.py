@@ -138,6 +138,10 @@ def _real_time_factor(
         res = run_closed_loop(cfg)
         walls.append(time.perf_counter() - t0)
         sim_s = res.t_complete_s or cfg.duration_s
+        # each run starts as a `simulate` does, without the previous result in memory (a
+        # 1,000 s run's result holds over a million objects; kept alive, it made the next
+        # run about 6 % slower)
+        del res
     wall = statistics.median(walls)
     steps = round(sim_s / cfg.step_s)
     numpy_wall = steps * t_plant_np_s + (steps / cfg.steps_per_guidance) * t_guid_np_s
@@ -158,6 +162,11 @@ def _num(row: dict[str, str], key: str) -> float | None:
 
 def _fmt(v: float | None, digits: int = 2) -> str:
     return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
+
+
+def _sig3(v: float) -> str:
+    """Three significant digits, without an exponent up to 10^6 (1050, not 1.05e+03)."""
+    return f"{v:.0f}" if 1e3 <= abs(v) < 1e6 else f"{v:.3g}"
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -326,10 +335,10 @@ def _compute_section(figures: list[dict[str, Any]], out: Path) -> list[str]:
             [
                 [
                     f["figure"],
-                    f"{f['value']:.3g}",
+                    _sig3(f["value"]),
                     f["unit"],
                     f["target"],
-                    f"{f['baseline']:.3g}",
+                    _sig3(f["baseline"]),
                     _fmt(f["ratio"], 2) + "x",
                 ]
                 for f in figures
