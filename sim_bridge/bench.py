@@ -165,7 +165,7 @@ def _fmt(v: float | None, digits: int = 2) -> str:
 
 
 def _sig3(v: float) -> str:
-    """Three significant digits, without an exponent up to 10^6 (1050, not 1.05e+03)."""
+    """Three significant digits, and whole numbers from 1000 to 10^6 (1046, not 1.05e+03)."""
     return f"{v:.0f}" if 1e3 <= abs(v) < 1e6 else f"{v:.3g}"
 
 
