@@ -58,8 +58,9 @@ NO_THRUST = Setpoint(thrust=False)
 
 
 class Plant:
-    """The vehicle under its inner loops for one (vehicle, gains) pair: `step` is
-    `plant_step` with the per-run constants derived once (the hot path of every run).
+    """The vehicle under its inner loops for one (vehicle, gains) pair, built once per run:
+    `step` advances it by one physics step (the hot path of every run; `plant_step` is the
+    same for a single step).
 
     PERFORMANCE_NOTE: an offline run spends most of its time in the four RK4 stages of
     every step, so `closed_loop_stage` binds the constants of `inner_loops` and
