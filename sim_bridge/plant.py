@@ -195,6 +195,12 @@ def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
     x_u, x_uu, y_v, y_vv, n_r, n_rr = vp.x_u, vp.x_uu, vp.y_v, vp.y_vv, vp.n_r, vp.n_rr
     tau_x_max, tau_n_max = vp.tau_x_max_n, vp.tau_n_max_nm
     det = vp.det_sway_yaw
+    # the inverse of M's sway-yaw block [[m22, m23], [m23, m33]] (MODEL.md §2)
+    i22, i23, i33 = m33 / det, -m23 / det, m22 / det
+    # r' = r'_cmd needs rhs_n = (r'_cmd - i23 rhs_y) / i33: the yaw inertia the loop sees
+    # and the sway row's share (autopilot.inner_loops)
+    yaw_inertia = det / m22
+    sway_share = m23 / m22
     paper_yaw = g.yaw_mode is YawMode.PAPER
     k_heading = g.k_heading
     k_rate = g.k_rate
@@ -229,31 +235,30 @@ def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
         bias_y = c23 * r + d22 * v
         bias_n = d33 * r - c13 * u - c23 * v
         if thrust:
-            # inner_loops: the yaw law, then the model cancellation for r' = r_dot_cmd (the sway
-            # row's share through the 2x2 inverse) and the surge law (autopilot docstring)
+            # inner_loops: the yaw law, then the model cancellation for r' = r_dot_cmd (with
+            # rhs_y = -bias_y) and the surge law (autopilot docstring)
             v_c = -cn * sin_yaw + ce * cos_yaw
             psi_t = ssa(yaw_cmd - y)
             if paper_yaw:
                 r_dot_cmd = k_heading * psi_t - k_rate * r
             else:
                 r_dot_cmd = k_rate_shaped * (sqrt_controller(psi_t, ref_slope, yaw_accel) - r)
-            tn = saturate((det * r_dot_cmd - m23 * bias_y) / m22 + bias_n, tau_n_max)
+            tn = saturate(yaw_inertia * r_dot_cmd - sway_share * bias_y + bias_n, tau_n_max)
             # u_d - (u_r + u_c): the body-x part of the setpoint relative to the water, less u_r
             u_t = rel_n * cos_yaw + rel_e * sin_yaw - u
             tx = saturate(bias_x + m11 * (k_surge * u_t - r * v_c), tau_x_max)
         else:
             tx = tn = 0.0
-        # derivatives: M nu_r' = tau - (C + D) nu_r, the sway-yaw pair through the 2x2 inverse
-        rhs_x = tx - bias_x
-        rhs_y = -bias_y
+        # derivatives: M nu_r' = tau - (C + D) nu_r (no sway force: rhs_y = -bias_y), the
+        # sway-yaw pair through the 2x2 inverse
         rhs_n = tn - bias_n
         return (
             u * cos_yaw - v * sin_yaw + cn,
             u * sin_yaw + v * cos_yaw + ce,
             r,
-            rhs_x / m11,
-            (m33 * rhs_y - m23 * rhs_n) / det,
-            (m22 * rhs_n - m23 * rhs_y) / det,
+            (tx - bias_x) / m11,
+            i23 * rhs_n - i22 * bias_y,
+            i33 * rhs_n - i23 * bias_y,
             tx,
             tn,
         )
