@@ -120,12 +120,12 @@ class Plant:
             thrust, rel_n, rel_e, yaw_cmd, cn, ce,
         )  # fmt: skip
         w = h / 6.0
-        north = n0 + w * (dn1 + 2.0 * dn2 + 2.0 * dn3 + dn4)
-        east = e0 + w * (de1 + 2.0 * de2 + 2.0 * de3 + de4)
-        yaw = ssa(y0 + w * (dy1 + 2.0 * dy2 + 2.0 * dy3 + dy4))
-        u_r = u0 + w * (du1 + 2.0 * du2 + 2.0 * du3 + du4)
-        v_r = v0 + w * (dv1 + 2.0 * dv2 + 2.0 * dv3 + dv4)
-        r = r0 + w * (dr1 + 2.0 * dr2 + 2.0 * dr3 + dr4)
+        north = n0 + w * (dn1 + 2.0 * (dn2 + dn3) + dn4)
+        east = e0 + w * (de1 + 2.0 * (de2 + de3) + de4)
+        yaw = ssa(y0 + w * (dy1 + 2.0 * (dy2 + dy3) + dy4))
+        u_r = u0 + w * (du1 + 2.0 * (du2 + du3) + du4)
+        v_r = v0 + w * (dv1 + 2.0 * (dv2 + dv3) + dv4)
+        r = r0 + w * (dr1 + 2.0 * (dr2 + dr3) + dr4)
         z0 = s.down_m
         wz0 = s.w_m_s
         heave = sp.heave
@@ -237,7 +237,7 @@ def closed_loop_stage(vp: VehicleParams, g: AutopilotGains) -> StageFn:
         if thrust:
             # inner_loops: the yaw law, then the model cancellation for r' = r_dot_cmd (with
             # rhs_y = -bias_y) and the surge law (autopilot docstring)
-            v_c = -cn * sin_yaw + ce * cos_yaw
+            v_c = ce * cos_yaw - cn * sin_yaw
             psi_t = ssa(yaw_cmd - y)
             if paper_yaw:
                 r_dot_cmd = k_heading * psi_t - k_rate * r
