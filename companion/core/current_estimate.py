@@ -225,7 +225,7 @@ def _estimate(p: CurrentEstimateParams, st: EstimatorState, *, water: bool) -> C
     if st.t_prev_s is None:
         return CurrentEstimate()
     if water and st.wt_age_s >= 0.0:
-        return CurrentEstimate(st.wt_north_m_s, st.wt_east_m_s, True, _WATER_TRACK)  # valid
+        return CurrentEstimate(st.wt_north_m_s, st.wt_east_m_s, True, _WATER_TRACK)  # valid, source
     return _sway_fit(p, st)
 
 
