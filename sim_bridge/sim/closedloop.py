@@ -45,7 +45,7 @@ from sim_bridge.sim.autopilot import AutopilotGains
 from sim_bridge.sim.current import CurrentModel
 from sim_bridge.sim.heave import DepthTarget
 from sim_bridge.sim.navnoise import NavNoise, NoiseModel
-from sim_bridge.sim.plant import Setpoint, plant_step
+from sim_bridge.sim.plant import Plant, Setpoint
 from sim_bridge.sim.vehicle import MAX_STEP_S, VehicleParams, VehicleState
 
 
@@ -72,14 +72,14 @@ def nav_sample(t_s: float, s: VehicleState, current_ned_m_s: tuple[float, float]
     through the water (the bridge's VFR_HUD airspeed)."""
     c = math.cos(s.yaw_rad)
     sn = math.sin(s.yaw_rad)
-    return NavSample(
-        t_s=t_s,
-        north_m=s.north_m,
-        east_m=s.east_m,
-        yaw_rad=s.yaw_rad,
-        vel_north_m_s=s.u_r_m_s * c - s.v_r_m_s * sn + current_ned_m_s[0],
-        vel_east_m_s=s.u_r_m_s * sn + s.v_r_m_s * c + current_ned_m_s[1],
-        water_speed_m_s=math.hypot(s.u_r_m_s, s.v_r_m_s),
+    return NavSample(  # in field order (the guidance's PERFORMANCE_NOTE: one per step)
+        t_s,  # t_s
+        s.north_m,  # north_m
+        s.east_m,  # east_m
+        s.yaw_rad,  # yaw_rad
+        s.u_r_m_s * c - s.v_r_m_s * sn + current_ned_m_s[0],  # vel_north_m_s
+        s.u_r_m_s * sn + s.v_r_m_s * c + current_ned_m_s[1],  # vel_east_m_s
+        math.hypot(s.u_r_m_s, s.v_r_m_s),  # water_speed_m_s
     )
 
 
@@ -254,15 +254,14 @@ class ClosedLoopResult:
 def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     """Run the closed loop from t = 0 (engagement) until completion or `duration_s`.
 
-    Each physics step: `plant_step` integrates the vehicle and its (continuous) inner
+    Each physics step: `Plant.step` integrates the vehicle and its (continuous) inner
     loops with the setpoint and the current held over the step.
     Every `steps_per_guidance` steps the guidance takes a sample (ground truth, plus the
     bridge's sensor errors when `noise` is set) and
     produces a new setpoint. The trace records the state at the start of each step with
     the inputs applied over it.
     """
-    vp = cfg.vehicle
-    gains = cfg.gains
+    plant = Plant(cfg.vehicle, cfg.gains)
     current = cfg.current
     gp = cfg.guidance
     h = cfg.step_s
@@ -290,6 +289,9 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     estimator = supervisor.estimator if supervisor is not None else CurrentEstimator()
     supervision: list[Supervision] = []
     n_wp = len(cfg.waypoints_ne_m)
+    # the supervisor's name of each leg (for its events), made once; a finished guidance
+    # reports leg == len(path.legs)
+    leg_labels = [_leg_label(leg, gp, n_wp) for leg in range(len(path.legs) + 1)]
     events: list[CurrentEvent] = []
     profile = _depth_profile(cfg, path, s.down_m)
     depth_target = DepthTarget(s.down_m, 0.0)
@@ -297,9 +299,10 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
     # Without depths and from the surface the vehicle stays there (vz = 0 holds it): the
     # run is the 3-DOF one, with nothing spent on the heave.
     heave = profile is not None or s.down_m > 0.0
+    varies = current.varies
     for k in range(n_steps + 1):
         t = k * h
-        if current.varies:
+        if varies:
             cn, ce = current.ned_at(t)
         if k % every == 0:
             sample = noisy_sample(nav_sample(t, s, (cn, ce)), noise)
@@ -310,7 +313,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
             g_state, out = guidance_step(gp, path, g_state, sample, estimate)
             if supervisor is not None:
                 alpha = path.legs[out.leg].alpha_rad if not out.finished else 0.0
-                sup = supervisor.supervise(out, alpha, vn, ve, _leg_label(out.leg, gp, n_wp))
+                sup = supervisor.supervise(out, alpha, vn, ve, leg_labels[out.leg])
                 supervision.append(sup)
                 out = sup.output
                 if sup.event is not None:
@@ -338,7 +341,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> ClosedLoopResult:
             if heave:
                 trace.append_heave(s)
             break
-        s_next, tau_x, tau_n = plant_step(vp, gains, s, setpoint, cn, ce, h)
+        s_next, tau_x, tau_n = plant.step(s, setpoint, cn, ce, h)
         trace.append(t, s, tau_x, tau_n, cn, ce)
         if heave:
             trace.append_heave(s)
