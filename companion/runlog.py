@@ -79,6 +79,12 @@ COMPANION_TOPICS: Final[dict[str, tuple[str, dict[str, Any]]]] = {
                     "number",
                     "VFR_HUD airspeed used for the current estimate [m/s]; null: none fresh",
                 ),
+                "yaw_rate_rad_s": ("number", "ATTITUDE yawspeed [rad/s]"),
+                "lead_s": (
+                    "number",
+                    "link delay the sample was moved forward by before the guidance (position "
+                    "+ ground velocity * lead, yaw + yaw rate * lead; docs/MODEL.md §12) [s]",
+                ),
             },
         ),
     ),
@@ -236,9 +242,12 @@ class RunLog:
         route: Route | None,
         supervision: Supervision | None = None,
         depth: DepthOutput | None = None,
+        yaw_rate_rad_s: float = 0.0,
+        lead_s: float = 0.0,
     ) -> None:
-        """One navigation sample: the route planned at it, the sample, the pose and the fix
-        (about `origin`, when known), and the guidance's state while following."""
+        """One navigation sample as measured (with the yaw rate and the lead the guidance
+        moved it forward by), the route planned at it, the pose and the fix (about `origin`,
+        when known), and the guidance's state while following."""
         log = self.writer
         ns = log_time_ns(t_s)
         if route is not None:
@@ -264,6 +273,8 @@ class RunLog:
                 "vel_north_m_s": sample.vel_north_m_s,
                 "vel_east_m_s": sample.vel_east_m_s,
                 "water_speed_m_s": sample.water_speed_m_s,
+                "yaw_rate_rad_s": yaw_rate_rad_s,
+                "lead_s": lead_s,
             },
         )
         log.write(

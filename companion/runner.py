@@ -382,6 +382,8 @@ class Runner:
                 route=step.route,
                 supervision=supervision,
                 depth=step.depth,
+                yaw_rate_rad_s=att.yaw_rate_rad_s,
+                lead_s=lead_s,
             )
             if step.setpoint is not None and latency_ms is not None:
                 self.runlog.setpoint(t_s, step.setpoint, latency_ms, 1e3 * lead_s)

@@ -46,6 +46,7 @@ import pytest
 
 from companion.core.feasibility import CurrentsParams, CurrentSupervisor
 from companion.core.guidance import Guidance, GuidanceParams, NavSample
+from companion.core.latency import predict
 from companion.engage import MissionPlan, plan_route
 from companion.mcaplog import guidance_message, read_log
 from companion.missionfile import read_mission
@@ -102,11 +103,13 @@ def test_the_full_loop_completes_the_paper_mission_like_offline(tmp_path, paper_
         # the companion's order: the current estimate, the guidance with it, the supervisor
         est = currents.observe(nav["t_s"], nav["yaw_rad"], nav["vel_north_m_s"],
                                nav["vel_east_m_s"], nav["water_speed_m_s"])  # fmt: skip
-        out = replay.update(
-            NavSample(nav["t_s"], nav["north_m"], nav["east_m"], nav["yaw_rad"],
-                      nav["vel_north_m_s"], nav["vel_east_m_s"], nav["water_speed_m_s"]),
+        measured = NavSample(nav["t_s"], nav["north_m"], nav["east_m"], nav["yaw_rad"],
+                             nav["vel_north_m_s"], nav["vel_east_m_s"],
+                             nav["water_speed_m_s"])  # fmt: skip
+        out = replay.update(  # steered from where the link's delay says the vehicle will be
+            predict(measured, nav["yaw_rate_rad_s"], nav["lead_s"]),
             (est.north_m_s, est.east_m_s) if est.valid else None,
-        )  # fmt: skip
+        )
         alpha = route.path.legs[out.leg].alpha_rad if not out.finished else 0.0
         sup = currents.supervise(out, alpha, nav["vel_north_m_s"], nav["vel_east_m_s"], "")
         assert not sup.holding and sup.event is None  # 1 m/s: every leg can be made good
