@@ -16,12 +16,10 @@ perfect link, as in `test_sitl_loop.py`), and the radio's run must stay within 1
 clean link's on that measure: both runs see the same machine load. Measured on an idle
 machine before the companion compensated the link's delay: clean 1.00, radio 1.11, 1.12,
 1.11 (20 % loss alone +3 %, 50 ms alone +12 %; under the full suite's load once 1.15). With
-the compensation (docs/MODEL.md §12), over seeds 1-8: median 1.02, mean 1.08, 1.41 at
-worst, against median 1.09, mean 1.10, 1.12 at worst without it; the spread comes from the
-start (which telemetry and setpoints the radio loses while the vehicle turns onto the
-first leg), and at 50 ms the compensation's own gain is small (`test_companion_runner.py`
-measures it at 0.25 s). The companion's TIMESYNC must have measured the radio's 50 ms each
-way.
+the compensation (docs/MODEL.md §12), over seeds 1-8: median 1.03, mean 1.04, 1.13 at
+worst, against median 1.10, mean 1.12, 1.21 at worst without it (this seed: 0.99-1.02
+with, 1.09-1.13 without). The companion's TIMESYNC must have measured the radio's 50 ms
+each way.
 """
 
 from __future__ import annotations
