@@ -211,7 +211,13 @@ class Step:
 class Follower:
     """The engagement state machine (module docstring). All inputs are arguments."""
 
-    def __init__(self, params: GuidanceParams, *, end_action: EndAction = EndAction.HOLD) -> None:
+    def __init__(
+        self,
+        params: GuidanceParams,
+        *,
+        end_action: EndAction = EndAction.HOLD,
+        depth_params: DepthParams | None = None,
+    ) -> None:
         self.params = params
         self.end_action = end_action
         self.phase = Phase.NO_MISSION
@@ -230,7 +236,7 @@ class Follower:
         self._parked: tuple[MissionPlan, int, bool] | None = None
         self._hold_yaw_rad: float | None = None
         #: The depth law's gain and the autopilot's vertical speeds (WPNAV_SPEED_UP / _DN).
-        self.depth_params = DepthParams()
+        self.depth_params = DepthParams() if depth_params is None else depth_params
         self._profile: DepthProfile | None = None
 
     # --- inputs -------------------------------------------------------------------------------

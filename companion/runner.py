@@ -120,7 +120,9 @@ class Runner:
         self.auto_engage = auto_engage
         self.clock = clock
         self.law = config.guidance.law.value
-        self.follower = Follower(config.guidance, end_action=config.end.action)
+        self.follower = Follower(
+            config.guidance, end_action=config.end.action, depth_params=config.depth.params()
+        )
         self.stats = RunStats()
         lc = config.link
         self.runlog = (

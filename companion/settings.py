@@ -33,6 +33,7 @@ the file, the key and what was expected (`companion.typed_yaml.build`).
 | `currents.estimate.tau_s` | 2 | low-pass (and lag) of the water-track current estimate |
 | `currents.estimate.rls_forget_s` | 60 | forgetting time of the estimate without a water speed |
 | `currents.estimate.rls_min_info` | 0.1 | heading spread needed for that estimate to be valid |
+| `depth.gain_per_s` | 1.0 | depth error -> vertical velocity (1/s, <= 10; docs/MODEL.md §10.5) |
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from companion.core.depth import DepthConfig
 from companion.core.feasibility import CurrentsParams
 from companion.core.guidance import GuidanceParams
 from companion.engage import EndAction
@@ -168,6 +170,7 @@ class CompanionConfig:
     end: EndConfig = field(default_factory=EndConfig)
     log: LogConfig = field(default_factory=LogConfig)
     currents: CurrentsParams = field(default_factory=CurrentsParams)
+    depth: DepthConfig = field(default_factory=DepthConfig)
 
 
 def load_companion_config(path: str | Path | None) -> CompanionConfig:

@@ -61,3 +61,5 @@ currents:                      # a current stronger than the vehicle (docs/MODEL
     tau_s: 2.0                 # low-pass of the current estimate (the guidance's crab uses it)
     rls_forget_s: 60.0         # forgetting time of the estimate without a water speed
     rls_min_info: 0.1          # heading spread that estimate needs to be valid
+depth:                         # the depth law (docs/MODEL.md §10.5)
+  gain_per_s: 1.0              # depth error -> vertical velocity (1/s); speeds: WPNAV_SPEED_UP/DN

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.core.depth import DepthParams, DepthProfile, along_speed, depth_step
+from companion.core.depth import DepthConfig, DepthParams, DepthProfile, along_speed, depth_step
 from companion.engage import Follower, MissionPlan
 from companion.mission import (
     MAV_FRAME_GLOBAL,
@@ -484,3 +484,31 @@ def test_position_and_velocity_moves_the_depth_until_the_timeout(paper: Scenario
     depths = run(v, 30.0)
     assert depths[-1] == pytest.approx(1.6, abs=0.03)
     assert max(depths) < 1.7
+
+
+def test_the_depth_gain_is_a_key_of_the_companion_and_of_a_scenario(tmp_path) -> None:
+    from companion.runner import Runner
+    from companion.settings import load_companion_config
+    from sim_bridge.mavlink.loopback import LoopbackLink
+
+    # GIVEN a companion file and a scenario that set the depth law's gain to 2 1/s
+    config_path = tmp_path / "companion.yaml"
+    config_path.write_text("depth: {gain_per_s: 2.0}\n")
+    config = load_companion_config(config_path)
+    scenario = load_scenario(ROOT / "missions" / "paper_depths.yaml")
+    runner = Runner(config, LoopbackLink(VehicleCore(scenario), wall=lambda: 0.0))
+    # THEN the companion's follower and the offline loop both use it ...
+    assert runner.follower.depth_params.gain_per_s == 2.0
+    text = (ROOT / "missions" / "paper_depths.yaml").read_text() + "depth: {gain_per_s: 2.0}\n"
+    (tmp_path / "paper_depths.waypoints").write_text(
+        (ROOT / "missions" / "paper_depths.waypoints").read_text()
+    )
+    (tmp_path / "s.yaml").write_text(text)
+    assert load_scenario(tmp_path / "s.yaml").closed_loop_config().depth.gain_per_s == 2.0
+    # ... 0.5 m too shallow on a level leg: vz = 2 1/s * 0.5 m = 1 m/s down (within 1.5)
+    profile = DepthProfile((3.0, 3.0), (10.0,))
+    out = depth_step(config.depth.params(), profile, 0, 5.0, 0.5, 2.5)
+    assert out.vel_down_cmd_m_s == pytest.approx(1.0)
+    # ... and a gain out of range is refused with the key named
+    with pytest.raises(ValueError, match="gain_per_s must be in"):
+        DepthConfig(gain_per_s=20.0)

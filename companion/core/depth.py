@@ -50,6 +50,29 @@ class DepthParams:
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
+#: Steepest depth gain a file may set (1/s): a 0.1 s time constant, faster than any
+#: autopilot's depth loop can follow.
+MAX_GAIN_PER_S = 10.0
+
+
+@dataclass(frozen=True, slots=True)
+class DepthConfig:
+    """The depth law's section of the companion's file and of a scenario (`depth:`): its
+    gain k_d. The vertical speed limits are the autopilot's (WPNAV_SPEED_UP / _DN), which
+    the companion reads from it."""
+
+    gain_per_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        g = self.gain_per_s
+        if not (math.isfinite(g) and 0.0 < g <= MAX_GAIN_PER_S):
+            raise ValueError(f"gain_per_s must be in (0, {MAX_GAIN_PER_S:g}] 1/s, got {g!r}")
+
+    def params(self) -> DepthParams:
+        """The law's parameters with the default vertical speeds (until the autopilot's)."""
+        return DepthParams(gain_per_s=self.gain_per_s)
+
+
 @dataclass(frozen=True, slots=True)
 class DepthProfile:
     """Depths (m, down) of the path's waypoints, one per `Path.waypoints_ne_m` entry."""
@@ -159,6 +182,8 @@ def along_speed(
 __all__ = [
     "DEFAULT_SPEED_DOWN_M_S",
     "DEFAULT_SPEED_UP_M_S",
+    "MAX_GAIN_PER_S",
+    "DepthConfig",
     "DepthOutput",
     "DepthParams",
     "DepthProfile",

@@ -16,6 +16,7 @@
 | autopilot | mapping | `sim_bridge.sim.autopilot.AutopilotGains` fields |
 | sim | {step_s, guidance_rate_hz, stop_at_completion, noise_seed} | integration, sensor noise |
 | currents | mapping | `companion.core.feasibility.CurrentsParams` (policy, thresholds, estimate) |
+| depth | mapping | `companion.core.depth.DepthConfig`: `gain_per_s`, the depth law's gain (1/s) |
 | duration_s | number | longest run |
 """
 
@@ -28,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from companion.core.depth import DepthConfig
 from companion.core.feasibility import CurrentsParams, top_speed_m_s
 from companion.core.guidance import GuidanceParams, build_path
 from companion.errors import ConfigError, MissionError
@@ -195,6 +197,7 @@ class Scenario:
     sim: SimSection
     duration_s: float
     currents: CurrentsParams = dataclasses.field(default_factory=CurrentsParams)
+    depth: DepthConfig = dataclasses.field(default_factory=DepthConfig)
 
     def with_guidance(self, **changes: Any) -> Scenario:
         """A copy with guidance fields replaced (e.g. `--guidance LAW`, `--no-sideslip`)."""
@@ -222,6 +225,7 @@ class Scenario:
             noise=None if self.sim.noise_seed is None else NoiseModel(),
             noise_seed=self.sim.noise_seed or 0,
             currents=self.currents,
+            depth=self.depth.params(),
         )
 
 
@@ -253,6 +257,7 @@ _TOP_KEYS = {
     "sim",
     "duration_s",
     "currents",
+    "depth",
 }
 
 
@@ -428,6 +433,7 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
     gains = build(AutopilotGains, data.get("autopilot"), where="autopilot", source=source)
     sim = build(SimSection, data.get("sim"), where="sim", source=source)
     currents = build(CurrentsParams, data.get("currents"), where="currents", source=source)
+    depth_law = build(DepthConfig, data.get("depth"), where="depth", source=source)
     duration = data.get("duration_s", 200.0)
     if (
         isinstance(duration, bool)
@@ -457,4 +463,5 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
         sim=sim,
         duration_s=float(duration),
         currents=currents,
+        depth=depth_law,
     )
