@@ -94,10 +94,6 @@ class ClockSync:
         return True
 
     @property
-    def synced(self) -> bool:
-        return self._best is not None
-
-    @property
     def rate(self) -> float:
         """Remote seconds per local second (1 until measured)."""
         return self._rate
@@ -118,10 +114,11 @@ class ClockSync:
         """How long (remote s) before its setpoint takes effect a sample stamped
         `sample_remote_s` was measured (the module docstring's `lead`); 0 before the first
         round trip; within [0, max_lead_s]."""
-        now = self.remote_s(local_s)
-        if now is None or self._best is None:
+        best = self._best
+        if best is None:
             return 0.0
-        lead = now - sample_remote_s + self._rate * 0.5 * self._best.rtt_s
+        now = best.remote_s + self._rate * (local_s - best.mid_local_s)
+        lead = now - sample_remote_s + self._rate * 0.5 * best.rtt_s
         return min(max(lead, 0.0), max_lead_s)
 
 

@@ -51,12 +51,6 @@ class ClusterError(SelosError, ConnectionError):
     """The Dask scheduler cannot be reached, or the cluster lost every worker."""
 
 
-def dask_config() -> Any:
-    import dask
-
-    return dask.config
-
-
 def _distributed() -> Any:
     try:
         import distributed
@@ -109,8 +103,10 @@ class DaskExecutor:
             if self.local_workers is not None:
                 # the workers' statistical profiler samples every thread's stack every 10 ms,
                 # taking the GIL from the run it measures: off for the cluster we start
+                import dask.config  # installed with distributed
+
                 self._stack.enter_context(
-                    dask_config().set({"distributed.worker.profile.enabled": False})
+                    dask.config.set({"distributed.worker.profile.enabled": False})
                 )
                 cluster = self._stack.enter_context(
                     distributed.LocalCluster(
