@@ -78,9 +78,10 @@ def timestamped_log_path(folder: Path, now_s: float | None = None) -> Path:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from companion.link import COMPANION_COMPONENT_ID, Link
-    from companion.mcaplog import LogWriter
-    from companion.runner import Runner
+    from companion.logs.writer import LogWriter
+    from companion.mavlink.link import Link
+    from companion.mavlink.messages import COMPANION_COMPONENT_ID
+    from companion.run.runner import Runner
     from companion.settings import load_companion_config
 
     config = load_companion_config(args.config)
@@ -161,7 +162,7 @@ def _signing_key(args: argparse.Namespace) -> bytes | None:
 
 def _transfer_config(args: argparse.Namespace) -> Any:
     from companion.errors import ConfigError
-    from companion.mission_client import TransferConfig
+    from companion.mavlink.mission_client import TransferConfig
 
     try:
         return TransferConfig(deadline_s=args.deadline)
@@ -170,7 +171,8 @@ def _transfer_config(args: argparse.Namespace) -> Any:
 
 
 def _open_gcs_link(args: argparse.Namespace) -> tuple[Any, Any]:
-    from companion.link import GCS_COMPONENT_ID, Link, wait_for_autopilot
+    from companion.mavlink.link import Link, wait_for_autopilot
+    from companion.mavlink.messages import GCS_COMPONENT_ID
 
     link = Link(
         args.connect,
@@ -189,10 +191,10 @@ def _open_gcs_link(args: argparse.Namespace) -> tuple[Any, Any]:
 
 
 def _cmd_upload(args: argparse.Namespace) -> int:
-    from companion.engage import MissionPlan
-    from companion.link import GCS_COMPONENT_ID
-    from companion.mission_client import MissionUpload, run_transfer
-    from companion.missionfile import read_mission
+    from companion.mavlink.messages import GCS_COMPONENT_ID
+    from companion.mavlink.mission_client import MissionUpload, run_transfer
+    from companion.missions.files import read_mission
+    from companion.run.engage import MissionPlan
 
     config = _transfer_config(args)
     mission = read_mission(args.mission)
@@ -218,9 +220,9 @@ def _cmd_upload(args: argparse.Namespace) -> int:
 
 
 def _cmd_download(args: argparse.Namespace) -> int:
-    from companion.link import GCS_COMPONENT_ID
-    from companion.mission_client import MissionDownload, run_transfer
-    from companion.missionfile import write_mission
+    from companion.mavlink.messages import GCS_COMPONENT_ID
+    from companion.mavlink.mission_client import MissionDownload, run_transfer
+    from companion.missions.files import write_mission
 
     config = _transfer_config(args)
     link, beat = _open_gcs_link(args)
@@ -246,7 +248,7 @@ def _cmd_download(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from companion.report import format_metrics, make_report
+    from companion.logs.report import format_metrics, make_report
 
     logs = [Path(p) for p in args.logs]
     out = Path(args.out) if args.out is not None else logs[0].parent

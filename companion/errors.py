@@ -21,3 +21,7 @@ class MissionError(SelosError, ValueError):
 
 class LinkError(SelosError, ConnectionError):
     """A MAVLink peer cannot be reached, or stopped answering."""
+
+
+class LogError(SelosError, ValueError):
+    """A log cannot be written as asked, or a file is not a readable selos MCAP log."""

@@ -46,9 +46,12 @@ from pathlib import Path
 from companion.core.depth import DepthConfig
 from companion.core.feasibility import CurrentsParams
 from companion.core.guidance import GuidanceParams
-from companion.engage import EndAction
 from companion.errors import ConfigError
-from companion.mission_client import DEFAULT_DEADLINE_S, DEFAULT_MIN_TIMEOUT_S, TransferConfig
+from companion.mavlink.mission_client import (
+    DEFAULT_DEADLINE_S,
+    DEFAULT_MIN_TIMEOUT_S,
+    TransferConfig,
+)
 from companion.typed_yaml import build, load_yaml
 
 #: ArduSub's velocity setpoint timeout (MAVLINK.md "Setpoints").
@@ -76,6 +79,13 @@ def _positive(name: str, value: float, upper: float | None = None) -> None:
         bound = f"(0, {upper:g}]" if upper is not None else "> 0"
         raise ValueError(f"{name} must be {bound}, got {value!r}")
 
+
+
+class EndAction(enum.Enum):
+    """What the companion does once the final waypoint is reached."""
+
+    HOLD = "hold"  # stream zero velocity and the heading held at arrival
+    RELEASE = "release"  # stop streaming: the autopilot's 3 s timeout zeroes the velocity
 
 @dataclass(frozen=True, slots=True)
 class LinkConfig:

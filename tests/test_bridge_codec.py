@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.errors import ConfigError
-from companion.missionfile import read_mission
-from companion.signing import SignatureChecker
+from companion.mavlink.signing import SignatureChecker
+from companion.missions.files import read_mission
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.codec import (
     FrameDecoder,

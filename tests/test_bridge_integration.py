@@ -29,9 +29,9 @@ import pytest
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil
 
-from companion.mcaplog import read_log
-from companion.mission import Mission, MissionItem
-from companion.missionfile import read_mission
+from companion.logs.reader import read_log
+from companion.missions.files import read_mission
+from companion.missions.model import Mission, MissionItem
 from sim_bridge.mavlink.codec import mission_current_ids
 
 pytestmark = pytest.mark.integration

@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.mission import Mission, MissionItem
-from companion.missionfile import read_mission
+from companion.missions.files import read_mission
+from companion.missions.model import Mission, MissionItem
 from sim_bridge.mavlink.ardusub import home_item
 from sim_bridge.mavlink.mission import MissionServer, mission_checksum
 from sim_bridge.mavlink.types import (

@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 
 from companion.core.angles import ssa
 from companion.core.guidance import Law, NavSample
-from companion.geodesy import geodetic_from_ned
-from companion.missionfile import read_mission
+from companion.missions.files import read_mission
+from companion.missions.geodesy import geodetic_from_ned
 from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
 from sim_bridge.mavlink.control import (
     POSITION_GAIN_1_S,
@@ -381,7 +381,7 @@ def test_any_bit_of_a_group_ignores_the_whole_group() -> None:
 def test_the_companions_path_setpoint_is_a_position_velocity_target() -> None:
     # `velocity_setpoint: path` sends position + velocity + yaw, type_mask 2496, through the
     # companion's own encoder; the bridge decodes it as ArduSub's posvel branch does
-    from companion.link import setpoint_message
+    from companion.mavlink.encode import setpoint_message
     from sim_bridge.mavlink.codec import to_event
 
     msg = setpoint_message(

@@ -79,8 +79,8 @@ def test_run_against_an_unreachable_autopilot_exits_1_without_a_traceback() -> N
 
 
 def test_upload_warns_about_a_mission_the_companion_will_refuse(tmp_path, capsys) -> None:
-    from companion.mission import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
-    from companion.missionfile import read_mission, write_mission
+    from companion.missions.files import read_mission, write_mission
+    from companion.missions.model import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
 
     mission = read_mission(ROOT / "missions" / "paper.waypoints")
     old = mission.items[1]

@@ -9,9 +9,8 @@ from pathlib import Path
 import pytest
 
 from companion.core.guidance import GuidanceParams, Law
-from companion.engage import EndAction
 from companion.errors import ConfigError
-from companion.settings import CompanionConfig, EndMode, load_companion_config
+from companion.settings import CompanionConfig, EndAction, EndMode, load_companion_config
 
 ROOT = Path(__file__).resolve().parent.parent
 

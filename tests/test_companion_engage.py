@@ -1,4 +1,4 @@
-"""companion.engage: mission -> plan, and the engagement state machine (pure)."""
+"""companion.run.engage: mission -> plan, and the engagement state machine (pure)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,9 @@ import math
 import pytest
 
 from companion.core.guidance import FirstLeg, GuidanceParams, NavSample
-from companion.engage import EndAction, Follower, MissionPlan, Phase, plan_route
 from companion.errors import MissionError
-from companion.geodesy import geodetic_from_ned
-from companion.mission import (
+from companion.missions.geodesy import geodetic_from_ned
+from companion.missions.model import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_DO_SET_SERVO,
     MAV_CMD_NAV_LOITER_UNLIM,
@@ -18,6 +17,8 @@ from companion.mission import (
     Mission,
     MissionItem,
 )
+from companion.run.engage import Follower, MissionPlan, Phase, plan_route
+from companion.settings import EndAction
 
 LAT0, LON0 = 41.9794, 2.8214
 PAPER_NE = [(10.0, 5.0), (14.0, 22.0), (21.0, 22.0), (26.0, 8.0), (32.0, 17.5)]

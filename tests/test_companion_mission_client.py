@@ -1,4 +1,4 @@
-"""companion.mission_client: the mission protocol's client side, driven without sockets.
+"""companion.mavlink.mission_client: the mission protocol's client side, driven without sockets.
 
 A small in-test vehicle answers the client's messages (packed and parsed as on the wire);
 the tests drop, duplicate and refuse messages and move the clock by hand.
@@ -9,10 +9,17 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion import link as mav
 from companion.errors import LinkError, MissionError
-from companion.mission import Mission, MissionItem
-from companion.mission_client import MissionDownload, MissionUpload, TransferConfig
+from companion.mavlink.encode import (
+    mission_ack_message,
+    mission_count_message,
+    mission_item_int_message,
+    mission_request_int_message,
+)
+from companion.mavlink.enums import MissionResult
+from companion.mavlink.messages import mission_item_from_message
+from companion.mavlink.mission_client import MissionDownload, MissionUpload, TransferConfig
+from companion.missions.model import Mission, MissionItem
 
 ME = (1, 191)
 AP = (1, 1)
@@ -49,18 +56,18 @@ class Vehicle:
         kind = msg.get_type()
         items = self.mission.all_items() if self.mission else ()
         if kind == "MISSION_REQUEST_LIST":
-            return [wire(mav.mission_count_message(*ME, len(items), 0), AP)]
+            return [wire(mission_count_message(*ME, len(items), 0), AP)]
         if kind == "MISSION_REQUEST_INT":
-            return [wire(mav.mission_item_int_message(*ME, items[msg.seq]), AP)]
+            return [wire(mission_item_int_message(*ME, items[msg.seq]), AP)]
         if kind == "MISSION_COUNT":
             self.upload_count = msg.count
             self.uploaded = []
-            return [wire(mav.mission_request_int_message(*ME, 0, 0), AP)]
+            return [wire(mission_request_int_message(*ME, 0, 0), AP)]
         if kind == "MISSION_ITEM_INT":
-            self.uploaded.append(mav.mission_item_from_message(msg))
+            self.uploaded.append(mission_item_from_message(msg))
             if len(self.uploaded) < self.upload_count:
-                return [wire(mav.mission_request_int_message(*ME, len(self.uploaded), 0), AP)]
-            return [wire(mav.mission_ack_message(*ME, mav.MissionResult.ACCEPTED, 0), AP)]
+                return [wire(mission_request_int_message(*ME, len(self.uploaded), 0), AP)]
+            return [wire(mission_ack_message(*ME, MissionResult.ACCEPTED, 0), AP)]
         return []
 
 
@@ -82,7 +89,7 @@ def test_download_whole_mission_and_acknowledge() -> None:
     assert dl.ok and dl.mission == paper_mission()
     assert progress == [(1, 4), (2, 4), (3, 4), (4, 4)]
     last = vehicle.received[-1]
-    assert last.get_type() == "MISSION_ACK" and last.type == mav.MissionResult.ACCEPTED
+    assert last.get_type() == "MISSION_ACK" and last.type == MissionResult.ACCEPTED
     assert [m.get_type() for m in vehicle.received].count("MISSION_REQUEST_INT") == 4
 
 
@@ -123,23 +130,23 @@ def test_out_of_sequence_and_foreign_messages_are_ignored() -> None:
     dl = MissionDownload(own=ME, target=AP)
     dl.start(0.0)
     mission = paper_mission()
-    assert dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.0)[0].seq == 0
+    assert dl.handle(wire(mission_count_message(*ME, 4, 0), AP), 0.0)[0].seq == 0
     # item 1 before item 0: dropped (the timeout re-requests 0)
-    assert dl.handle(wire(mav.mission_item_int_message(*ME, mission.all_items()[1]), AP), 0.0) == []
+    assert dl.handle(wire(mission_item_int_message(*ME, mission.all_items()[1]), AP), 0.0) == []
     # item 0 for another client, and item 0 from another system: not ours
-    other = wire(mav.mission_item_int_message(255, 190, mission.home), AP)
+    other = wire(mission_item_int_message(255, 190, mission.home), AP)
     assert dl.handle(other, 0.0) == []
-    assert dl.handle(wire(mav.mission_item_int_message(*ME, mission.home), (2, 1)), 0.0) == []
+    assert dl.handle(wire(mission_item_int_message(*ME, mission.home), (2, 1)), 0.0) == []
     # a duplicate MISSION_COUNT (answer to a resent request list) changes nothing
-    assert dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.0) == []
-    reply = dl.handle(wire(mav.mission_item_int_message(*ME, mission.home), AP), 0.0)
+    assert dl.handle(wire(mission_count_message(*ME, 4, 0), AP), 0.0) == []
+    reply = dl.handle(wire(mission_item_int_message(*ME, mission.home), AP), 0.0)
     assert [(m.get_type(), m.seq) for m in reply] == [("MISSION_REQUEST_INT", 1)]
 
 
 def test_a_legacy_mission_item_answer_is_accepted() -> None:
     dl = MissionDownload(own=ME, target=AP)
     dl.start(0.0)
-    dl.handle(wire(mav.mission_count_message(*ME, 1, 0), AP), 0.0)
+    dl.handle(wire(mission_count_message(*ME, 1, 0), AP), 0.0)
     legacy = mavlink.MAVLink_mission_item_message(
         *ME, 0, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, 41.9794, 2.8214, 0.0
     )
@@ -150,14 +157,14 @@ def test_a_legacy_mission_item_answer_is_accepted() -> None:
 def test_count_zero_is_an_empty_result() -> None:
     dl = MissionDownload(own=ME, target=AP)
     dl.start(0.0)
-    reply = dl.handle(wire(mav.mission_count_message(*ME, 0, 0), AP), 0.0)
+    reply = dl.handle(wire(mission_count_message(*ME, 0, 0), AP), 0.0)
     assert dl.ok and dl.mission is None and reply[0].get_type() == "MISSION_ACK"
 
 
 def test_a_refusal_while_downloading_ends_it() -> None:
     dl = MissionDownload(own=ME, target=AP)
     dl.start(0.0)
-    dl.handle(wire(mav.mission_ack_message(*ME, mav.MissionResult.DENIED, 0), AP), 0.0)
+    dl.handle(wire(mission_ack_message(*ME, MissionResult.DENIED, 0), AP), 0.0)
     assert isinstance(dl.error, LinkError)
     assert "answered DENIED to MISSION_REQUEST_LIST" in str(dl.error)
 
@@ -165,11 +172,11 @@ def test_a_refusal_while_downloading_ends_it() -> None:
 def test_a_bad_item_ends_the_download_with_a_mission_error_and_cancels() -> None:
     dl = MissionDownload(own=ME, target=AP)
     dl.start(0.0)
-    dl.handle(wire(mav.mission_count_message(*ME, 1, 0), AP), 0.0)
+    dl.handle(wire(mission_count_message(*ME, 1, 0), AP), 0.0)
     bad = mavlink.MAVLink_mission_item_int_message(*ME, 0, 3, 16, 0, 1, 0, 0, 0, 0, 10**9, 0, 0)
     reply = dl.handle(wire(bad, AP), 0.0)
     assert isinstance(dl.error, MissionError) and "mission item 0: latitude" in str(dl.error)
-    assert reply[0].type == mav.MissionResult.OPERATION_CANCELLED
+    assert reply[0].type == MissionResult.OPERATION_CANCELLED
 
 
 def test_upload_answers_each_request_and_finishes_on_accept() -> None:
@@ -185,18 +192,18 @@ def test_upload_resends_the_count_then_the_last_item_on_timeouts() -> None:
     up = MissionUpload(paper_mission(), own=ME, target=AP, config=fixed)
     assert up.start(0.0)[0].get_type() == "MISSION_COUNT"
     assert up.poll(1.5)[0].get_type() == "MISSION_COUNT"
-    item0 = up.handle(wire(mav.mission_request_int_message(*ME, 0, 0), AP), 2.0)
+    item0 = up.handle(wire(mission_request_int_message(*ME, 0, 0), AP), 2.0)
     assert item0[0].seq == 0
     again = up.poll(3.5)
     assert [(m.get_type(), m.seq) for m in again] == [("MISSION_ITEM_INT", 0)]
     # a duplicate request is answered again
-    assert up.handle(wire(mav.mission_request_int_message(*ME, 0, 0), AP), 3.6)[0].seq == 0
+    assert up.handle(wire(mission_request_int_message(*ME, 0, 0), AP), 3.6)[0].seq == 0
 
 
 def test_upload_carries_on_after_invalid_sequence_like_ardupilot() -> None:
     up = MissionUpload(paper_mission(), own=ME, target=AP)
     up.start(0.0)
-    up.handle(wire(mav.mission_ack_message(*ME, mav.MissionResult.INVALID_SEQUENCE, 0), AP), 0.1)
+    up.handle(wire(mission_ack_message(*ME, MissionResult.INVALID_SEQUENCE, 0), AP), 0.1)
     assert not up.done
 
 
@@ -204,26 +211,26 @@ def test_upload_carries_on_after_invalid_sequence_like_ardupilot() -> None:
     ("result", "error", "text"),
     [
         (
-            mav.MissionResult.UNSUPPORTED_FRAME,
+            MissionResult.UNSUPPORTED_FRAME,
             MissionError,
             "answered UNSUPPORTED_FRAME after item 1",
         ),
-        (mav.MissionResult.DENIED, LinkError, "answered DENIED after item 1"),
+        (MissionResult.DENIED, LinkError, "answered DENIED after item 1"),
     ],
 )
 def test_upload_refusals(result, error, text) -> None:
     up = MissionUpload(paper_mission(), own=ME, target=AP)
     up.start(0.0)
-    up.handle(wire(mav.mission_request_int_message(*ME, 0, 0), AP), 0.0)
-    up.handle(wire(mav.mission_request_int_message(*ME, 1, 0), AP), 0.0)
-    up.handle(wire(mav.mission_ack_message(*ME, result, 0), AP), 0.0)
+    up.handle(wire(mission_request_int_message(*ME, 0, 0), AP), 0.0)
+    up.handle(wire(mission_request_int_message(*ME, 1, 0), AP), 0.0)
+    up.handle(wire(mission_ack_message(*ME, result, 0), AP), 0.0)
     assert isinstance(up.error, error) and text in str(up.error)
 
 
 def test_a_request_beyond_the_mission_fails_the_upload() -> None:
     up = MissionUpload(paper_mission(), own=ME, target=AP)
     up.start(0.0)
-    up.handle(wire(mav.mission_request_int_message(*ME, 9, 0), AP), 0.0)
+    up.handle(wire(mission_request_int_message(*ME, 9, 0), AP), 0.0)
     assert isinstance(up.error, LinkError) and "requested item 9 of a 4-item mission" in str(
         up.error
     )

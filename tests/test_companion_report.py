@@ -1,4 +1,4 @@
-"""companion.report and `selos-companion report`: the same metrics as `simulate --json`."""
+"""companion.logs.report and `selos-companion report`: the same metrics as `simulate --json`."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main
-from companion.mcaplog import LogWriter, path_message, pose_message, read_log
-from companion.report import compute, load_runs, make_report
+from companion.logs.messages import path_message, pose_message
+from companion.logs.reader import read_log
+from companion.logs.report import compute, load_runs, make_report
+from companion.logs.writer import LogWriter
 from sim_bridge.sim.offline import simulate, write_log
 from sim_bridge.sim.scenario import load_scenario
 
@@ -115,7 +117,7 @@ def test_cli_report_on_a_file_that_is_not_a_log_is_bad_input(tmp_path, capsys) -
 def test_cli_report_without_metrics_exits_1_and_says_why(tmp_path, capsys) -> None:
     # a bridge log of a GUIDED run alone: ground truth and the path, no guidance
     from companion.cli import main
-    from companion.mcaplog import LogWriter
+    from companion.logs.writer import LogWriter
 
     log = tmp_path / "bridge.mcap"
     with LogWriter(log, metadata={"source": "test"}) as w:

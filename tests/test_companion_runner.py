@@ -1,4 +1,5 @@
-"""companion.runner against the bridge's simulated ArduSub in-process: deterministic, no sockets.
+"""companion.run.runner against the bridge's simulated ArduSub in-process: deterministic, no
+sockets.
 
 The vehicle is `sim_bridge.mavlink.ardusub.VehicleCore`, the one `selos-bridge serve` runs (modes,
 arming, GUIDED with its timeouts, the mission protocol, telemetry rates, the Girona 500's
@@ -25,12 +26,17 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion import link as mav
-from companion.engage import Phase
 from companion.errors import LinkError
-from companion.geodesy import geodetic_from_ned
-from companion.mission import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
-from companion.runner import Runner
+from companion.mavlink.enums import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    Severity,
+)
+from companion.missions.geodesy import geodetic_from_ned
+from companion.missions.model import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
+from companion.run.engage import Phase
+from companion.run.runner import Runner
 from companion.settings import CompanionConfig
 from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
 from sim_bridge.mavlink.loopback import LoopbackLink
@@ -80,7 +86,7 @@ class RefusingArm(LoopbackLink):
         if (
             self.refuse
             and msg.get_type() == "COMMAND_LONG"
-            and msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM
+            and msg.command == MAV_CMD_COMPONENT_ARM_DISARM
         ):
             self.received.append((self.vehicle.t_s, msg))
             self.inject(mavlink.MAVLink_command_ack_message(msg.command, 4, 0, 0, 1, 191))
@@ -155,7 +161,7 @@ class World:
         return {
             int(m.param1): int(m.param2)
             for _, m in self.link.received[since:]
-            if m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL
+            if m.get_type() == "COMMAND_LONG" and m.command == MAV_CMD_SET_MESSAGE_INTERVAL
         }
 
     def set_current(self) -> list[int]:
@@ -205,8 +211,8 @@ def test_without_engage_it_waits_for_the_pilot(paper_scenario) -> None:
     w = World(paper_scenario, engage=False)
     w.run(3.0)
     assert w.phase is Phase.READY and not w.setpoints()
-    assert not w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE)
-    assert not w.sent("COMMAND_LONG", mav.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert not w.sent("COMMAND_LONG", MAV_CMD_DO_SET_MODE)
+    assert not w.sent("COMMAND_LONG", MAV_CMD_COMPONENT_ARM_DISARM)
     # the pilot engages (the RC switch: no message on the companion's link)
     assert w.vehicle.set_mode(SubMode.GUIDED.value).name == "ACCEPTED"
     w.vehicle.arm()
@@ -225,7 +231,7 @@ def test_guided_refused_without_a_position_is_asked_again_until_accepted(paper_s
     assert w.saw("no GPS_GLOBAL_ORIGIN: using HOME_POSITION as the origin of local NED")
     assert w.vehicle.mode is SubMode.MANUAL and w.phase is not Phase.ENGAGED
     assert not w.setpoints()
-    asked = len(w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE))
+    asked = len(w.sent("COMMAND_LONG", MAV_CMD_DO_SET_MODE))
     assert asked >= 3  # once per engage.retry_s (1 s), each resent until acknowledged
     # WHEN the position arrives, the next request is accepted and the mission followed
     w.run(3.0, until=lambda: w.phase is Phase.ENGAGED)
@@ -242,7 +248,7 @@ def test_a_refused_arm_is_reported_and_nothing_is_streamed(paper_scenario) -> No
     assert w.saw("the autopilot refused arm")
     assert w.vehicle.mode is SubMode.GUIDED and not w.vehicle.armed
     assert w.phase is not Phase.ENGAGED and not w.setpoints()
-    assert len(w.sent("COMMAND_LONG", mav.MAV_CMD_COMPONENT_ARM_DISARM)) >= 2  # asked again
+    assert len(w.sent("COMMAND_LONG", MAV_CMD_COMPONENT_ARM_DISARM)) >= 2  # asked again
     # the pre-arm problem goes away: the next request arms it and the mission is followed
     w.link.refuse = False
     w.run(3.0, until=lambda: w.phase is Phase.ENGAGED)
@@ -259,10 +265,10 @@ def test_pilot_takeover_stops_setpoints_at_once_and_return_resumes(paper_scenari
     w.run(1.0)
     assert w.phase is Phase.SUSPENDED and w.saw("pilot has control (mode MANUAL)")
     takeover_s = w.vehicle.t_s
-    modes_before = len(w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE))
+    modes_before = len(w.sent("COMMAND_LONG", MAV_CMD_DO_SET_MODE))
     w.run(3.0)
     assert not [t for t, _ in w.setpoints() if t > takeover_s]
-    assert len(w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE)) == modes_before  # no fighting
+    assert len(w.sent("COMMAND_LONG", MAV_CMD_DO_SET_MODE)) == modes_before  # no fighting
     # the pilot moved it 5 m north, off the leg (no pilot input exists in the simulation)
     w.vehicle.state = dataclasses.replace(w.vehicle.state, north_m=w.vehicle.state.north_m + 5.0)
     w.vehicle.set_mode(SubMode.GUIDED.value)
@@ -406,8 +412,8 @@ def test_a_mission_with_a_navigation_command_it_cannot_follow_is_refused(paper_s
         "(NAV_LOITER_UNLIM) is not supported, only NAV_WAYPOINT (16)"
     )
     assert w.phase is Phase.NO_MISSION and not w.setpoints()
-    assert not w.sent("COMMAND_LONG", mav.MAV_CMD_DO_SET_MODE)  # nothing to engage for
-    assert any(m.severity == mav.Severity.ERROR for m in w.sent("STATUSTEXT"))
+    assert not w.sent("COMMAND_LONG", MAV_CMD_DO_SET_MODE)  # nothing to engage for
+    assert any(m.severity == Severity.ERROR for m in w.sent("STATUSTEXT"))
     assert w.vehicle.mode is SubMode.MANUAL and not w.vehicle.armed
 
 
@@ -536,7 +542,7 @@ class VerySlowRadio(LoopbackLink):
 def _rms_after_the_approach(scenario: Scenario, config: CompanionConfig) -> tuple[float, float]:
     """(distance-to-path RMS of the vehicle's true track from 5 s after engagement to the
     end of the mission, mission time) behind `VerySlowRadio`."""
-    from companion.metrics import distances_to_polyline
+    from companion.logs.metrics import distances_to_polyline
 
     w = World(scenario, link_class=VerySlowRadio, config=config)
     w.run(20.0, until=lambda: w.phase is Phase.ENGAGED)

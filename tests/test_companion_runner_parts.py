@@ -10,12 +10,12 @@ from typing import Any
 
 import pytest
 
-from companion.connection import Connection, Contact, VehicleClock
 from companion.core.guidance import GuidanceParams
-from companion.engage import Follower, Level, Phase
-from companion.link import Attitude, Heartbeat, LocalPosition
-from companion.navigation import Navigation
-from companion.operator import Operator, RepeatFilter, progress_fields
+from companion.mavlink.messages import Attitude, Heartbeat, LocalPosition
+from companion.run.connection import Connection, Contact, VehicleClock
+from companion.run.engage import Follower, Level, Phase
+from companion.run.navigation import Navigation
+from companion.run.operator import Operator, RepeatFilter, progress_fields
 from companion.settings import LinkConfig
 
 # --- the vehicle clock ------------------------------------------------------------------------

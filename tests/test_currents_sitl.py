@@ -19,10 +19,11 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion import link as mav
-from companion.mcaplog import read_log
-from companion.mission_client import MissionUpload, run_transfer
-from companion.missionfile import read_mission, waypoints_ned_from_mission
+from companion.logs.reader import read_log
+from companion.mavlink.link import Link, wait_for_autopilot
+from companion.mavlink.mission_client import MissionUpload, run_transfer
+from companion.missions.files import read_mission
+from companion.missions.waypoints import waypoints_ned_from_mission
 from sim_bridge.lab.demo import Proc, bridge_command, companion_command, free_udp_ports
 from sim_bridge.sim.scenario import load_scenario
 
@@ -79,7 +80,7 @@ def _run(tmp: Path, policy: str, stop_after_s: float) -> dict[str, Any]:
     config.write_text(f"currents: {{policy: {policy}}}\n", encoding="utf-8")
     mission = read_mission(SCENARIO.with_suffix(".waypoints"))  # what a user uploads
     gcs_port, companion_port = free_udp_ports(2)
-    gcs = mav.Link(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
+    gcs = Link(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
     procs: list[Proc] = []
     try:
         companion = Proc(
@@ -104,7 +105,7 @@ def _run(tmp: Path, policy: str, stop_after_s: float) -> dict[str, Any]:
         )  # fmt: skip
         procs.append(bridge)
         assert bridge.wait_line(lambda s: "ready" in s, 20.0), bridge.last_error()
-        mav.wait_for_autopilot(gcs, timeout_s=5.0)
+        wait_for_autopilot(gcs, timeout_s=5.0)
         run_transfer(gcs, MissionUpload(mission, own=(255, 190), target=(1, 1)))
         deadline = time.monotonic() + 30.0
         while True:

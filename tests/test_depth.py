@@ -16,8 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.core.depth import DepthConfig, DepthParams, DepthProfile, along_speed, depth_step
-from companion.engage import Follower, MissionPlan
-from companion.mission import (
+from companion.missions.files import read_mission
+from companion.missions.model import (
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_GLOBAL_TERRAIN_ALT,
@@ -25,7 +25,8 @@ from companion.mission import (
     MissionItem,
     item_depth_m,
 )
-from companion.missionfile import mission_from_waypoints_ned, read_mission, waypoint_depths
+from companion.missions.waypoints import mission_from_waypoints_ned, waypoint_depths
+from companion.run.engage import Follower, MissionPlan
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.codec import encode_telemetry
 from sim_bridge.mavlink.telemetry import Msg
@@ -487,7 +488,7 @@ def test_position_and_velocity_moves_the_depth_until_the_timeout(paper: Scenario
 
 
 def test_the_depth_gain_is_a_key_of_the_companion_and_of_a_scenario(tmp_path) -> None:
-    from companion.runner import Runner
+    from companion.run.runner import Runner
     from companion.settings import load_companion_config
     from sim_bridge.mavlink.loopback import LoopbackLink
 

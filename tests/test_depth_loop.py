@@ -22,11 +22,11 @@ import pytest
 
 from companion.core.current_estimate import CurrentEstimator
 from companion.core.guidance import GuidanceParams
-from companion.engage import Follower, MissionPlan
-from companion.mcaplog import read_log
-from companion.metrics import distances_to_polyline
-from companion.missionfile import read_mission
-from companion.report import load_runs
+from companion.logs.metrics import distances_to_polyline
+from companion.logs.reader import read_log
+from companion.logs.report import load_runs
+from companion.missions.files import read_mission
+from companion.run.engage import Follower, MissionPlan
 from sim_bridge.lab.demo import run_demo
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.types import (

@@ -1,4 +1,4 @@
-"""companion.geodesy: ArduPilot's flat earth about an origin, and its inverse."""
+"""companion.missions.geodesy: ArduPilot's flat earth about an origin, and its inverse."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from companion.geodesy import (
+from companion.missions.geodesy import (
     LATLON_TO_M,
     M_PER_DEG_LAT,
     MIN_LONGITUDE_SCALE,

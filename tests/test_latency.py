@@ -1,4 +1,4 @@
-"""Link-delay compensation (companion.core.latency, companion.linkdelay): the autopilot's
+"""Link-delay compensation (companion.core.latency, companion.run.linkdelay): the autopilot's
 clock from TIMESYNC round trips, the lead of a sample, and the sample moved forward."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from companion.core.guidance import NavSample
 from companion.core.latency import REBOOT_STEP_S, ClockSync, predict
-from companion.linkdelay import PERIOD_S, LinkDelay
+from companion.run.linkdelay import PERIOD_S, LinkDelay
 
 
 def test_one_round_trip_gives_the_remote_clock_and_the_lead_by_hand() -> None:

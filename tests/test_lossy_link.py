@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from companion.missionfile import read_mission, write_mission
+from companion.missions.files import read_mission, write_mission
 from sim_bridge.lab.bench_transfer import (
     BAD_RADIO,
     round_trips,

@@ -29,8 +29,8 @@ from pathlib import Path
 
 import pytest
 
-from companion.mcaplog import read_log
-from companion.report import load_runs
+from companion.logs.reader import read_log
+from companion.logs.report import load_runs
 from sim_bridge.lab.demo import run_demo
 from sim_bridge.sim.offline import simulate
 from sim_bridge.sim.scenario import load_scenario

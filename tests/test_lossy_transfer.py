@@ -1,6 +1,6 @@
 """Mission transfer over a bad radio: the client's and the bridge's state machines.
 
-1. Details of the client (`companion.mission_client`) and of the bridge's server
+1. Details of the client (`companion.mavlink.mission_client`) and of the bridge's server
    (`sim_bridge.mavlink.mission`), messages built and parsed as on the wire, time moved by hand.
 2. A property: the real client and the real server, joined by the real codecs and two
    seeded `Impairment`s (loss up to 50 %, duplicates, reordering) on a virtual clock, always
@@ -15,16 +15,21 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion import cli
-from companion import link as mav
 from companion.errors import LinkError
-from companion.mission import Mission, MissionItem
-from companion.mission_client import (
+from companion.mavlink.encode import (
+    mission_ack_message,
+    mission_count_message,
+    mission_item_int_message,
+    mission_request_int_message,
+)
+from companion.mavlink.mission_client import (
     BACKOFF_AFTER,
     DEFAULT_DEADLINE_S,
     MissionDownload,
     MissionUpload,
     TransferConfig,
 )
+from companion.missions.model import Mission, MissionItem
 from sim_bridge.mavlink.codec import FrameDecoder, encode_reply, new_mavlink, to_event
 from sim_bridge.mavlink.impair import Impairment, ImpairSpec
 from sim_bridge.mavlink.mission import REREQUEST_INTERVAL_S, MissionServer
@@ -59,11 +64,11 @@ def mission(waypoints: int = 24) -> Mission:
 
 
 def request(seq: int):
-    return wire(mav.mission_request_int_message(*ME, seq, 0), AP)
+    return wire(mission_request_int_message(*ME, seq, 0), AP)
 
 
 def ack(result: MissionResult):
-    return wire(mav.mission_ack_message(*ME, result, 0), AP)
+    return wire(mission_ack_message(*ME, result, 0), AP)
 
 
 # --- 1. the client ---------------------------------------------------------------------------
@@ -87,8 +92,8 @@ def test_the_deadline_error_names_the_item_and_the_time_spent() -> None:
     )
     dl = MissionDownload(own=ME, target=AP, config=TransferConfig(deadline_s=5.0))
     dl.start(0.0)
-    dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.1)
-    dl.handle(wire(mav.mission_item_int_message(*ME, m.home), AP), 0.2)
+    dl.handle(wire(mission_count_message(*ME, 4, 0), AP), 0.1)
+    dl.handle(wire(mission_item_int_message(*ME, m.home), AP), 0.2)
     dl.poll(5.0)
     assert str(dl.error).startswith(
         "mission download: gave up after 5.0 s (deadline 5 s) waiting for MISSION_ITEM_INT 1 of "
@@ -101,7 +106,7 @@ def test_resends_follow_the_measured_round_trip_then_back_off_to_the_table_value
     dl = MissionDownload(own=ME, target=AP)
     dl.start(0.0)
     assert dl.poll(1.49) == []  # nothing measured yet: mavlink.io's 1.5 s
-    dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.01)
+    dl.handle(wire(mission_count_message(*ME, 4, 0), AP), 0.01)
     assert dl.srtt_s == pytest.approx(0.01)
     # WHEN item 0 does not come THEN the request is resent after min_timeout_s (0.1 s), ...
     times = []
@@ -119,7 +124,7 @@ def test_fixed_timeouts_when_min_timeout_is_the_table_value() -> None:
     config = TransferConfig(min_timeout_s=0.25)
     dl = MissionDownload(own=ME, target=AP, config=config)
     dl.start(0.0)
-    dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.01)
+    dl.handle(wire(mission_count_message(*ME, 4, 0), AP), 0.01)
     assert dl.poll(0.25) == [] and len(dl.poll(0.26)) == 1
 
 
@@ -163,12 +168,12 @@ def test_a_download_starts_again_when_the_count_or_the_id_changes() -> None:
     m = mission(3)
     dl = MissionDownload(own=ME, target=AP)
     dl.start(0.0)
-    dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.0)
-    dl.handle(wire(mav.mission_item_int_message(*ME, m.home), AP), 0.0)
+    dl.handle(wire(mission_count_message(*ME, 4, 0), AP), 0.0)
+    dl.handle(wire(mission_item_int_message(*ME, m.home), AP), 0.0)
     # the same count again (an answer to a resent list request): nothing
-    assert dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.0) == []
+    assert dl.handle(wire(mission_count_message(*ME, 4, 0), AP), 0.0) == []
     # another count: the mission changed, from item 0 again
-    restart = dl.handle(wire(mav.mission_count_message(*ME, 3, 0), AP), 0.1)
+    restart = dl.handle(wire(mission_count_message(*ME, 3, 0), AP), 0.1)
     assert [(r.get_type(), r.seq) for r in restart] == [("MISSION_REQUEST_INT", 0)]
     assert dl.count == 3 and dl.counters["restarts"] == 1
 
@@ -176,7 +181,7 @@ def test_a_download_starts_again_when_the_count_or_the_id_changes() -> None:
 def test_invalid_sequence_during_a_download_asks_for_the_count_again() -> None:
     dl = MissionDownload(own=ME, target=AP)
     dl.start(0.0)
-    dl.handle(wire(mav.mission_count_message(*ME, 4, 0), AP), 0.0)
+    dl.handle(wire(mission_count_message(*ME, 4, 0), AP), 0.0)
     again = dl.handle(ack(MissionResult.INVALID_SEQUENCE), 0.1)
     assert [m.get_type() for m in again] == ["MISSION_REQUEST_LIST"]
     assert not dl.done and dl.count is None

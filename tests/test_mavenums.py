@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.mavenums import MavResult, MissionResult, MissionType, Severity, SubMode
+from companion.mavlink.enums import MavResult, MissionResult, MissionType, Severity, SubMode
 
 
 @pytest.mark.parametrize(
@@ -32,7 +32,7 @@ def test_ardusub_mode_numbers() -> None:
 
 
 def test_command_and_mode_flag_numbers_match_pymavlink() -> None:
-    import companion.mavenums as enums
+    import companion.mavlink.enums as enums
 
     names = [n for n in dir(enums) if n.startswith(("MAV_CMD_", "MAV_MODE_FLAG_"))]
     assert len(names) >= 14
@@ -41,7 +41,7 @@ def test_command_and_mode_flag_numbers_match_pymavlink() -> None:
 
 
 def test_the_frame_bound_is_pymavlinks() -> None:
-    from companion.mavenums import MAV_FRAME_ENUM_END
+    from companion.missions.model import MAV_FRAME_ENUM_END
 
     frames = [v for v in mavlink.enums["MAV_FRAME"] if v != mavlink.MAV_FRAME_ENUM_END]
     assert mavlink.MAV_FRAME_ENUM_END == MAV_FRAME_ENUM_END == max(frames) + 1

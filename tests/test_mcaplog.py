@@ -1,4 +1,5 @@
-"""companion.mcaplog: the log contract's topics, Foxglove schemas, ENU poses, crash safety."""
+"""companion.logs (schemas, messages, writer, reader): the log contract's topics, Foxglove schemas,
+ENU poses, crash safety."""
 
 from __future__ import annotations
 
@@ -19,8 +20,16 @@ from hypothesis import given
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from companion.errors import SelosError
-from companion.mcaplog import (
+from companion.errors import LogError, SelosError
+from companion.logs.messages import (
+    enu_yaw_from_ned_heading,
+    foxglove_time,
+    location_message,
+    path_message,
+    pose_message,
+)
+from companion.logs.reader import read_log
+from companion.logs.schemas import (
     CURRENT_STATE_FIELDS,
     GUIDANCE_EVENT_TOPIC,
     GUIDANCE_STATE_TOPIC,
@@ -31,15 +40,8 @@ from companion.mcaplog import (
     SIM_STATE_TOPIC,
     VEHICLE_LOCATION_TOPIC,
     VEHICLE_POSE_TOPIC,
-    LogError,
-    LogWriter,
-    enu_yaw_from_ned_heading,
-    foxglove_time,
-    location_message,
-    path_message,
-    pose_message,
-    read_log,
 )
+from companion.logs.writer import LogWriter
 
 ROOT = Path(__file__).resolve().parent.parent
 S = 1_000_000_000  # ns per s
@@ -460,7 +462,7 @@ def test_chunks_are_flushed_every_second_of_log_time(tmp_path: Path) -> None:
 
 CHILD = """
 import signal, sys, time
-from companion.mcaplog import LogWriter
+from companion.logs.writer import LogWriter
 # a process started in the background inherits SIGINT ignored; this one wants it
 signal.signal(signal.SIGINT, signal.default_int_handler)
 with LogWriter(sys.argv[1], metadata={"run": "child"}) as log:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from companion.metrics import (
+from companion.logs.metrics import (
     compute_metrics,
     convergence_time_s,
     distances_to_polyline,

@@ -1,4 +1,4 @@
-"""companion.mission: MISSION_ITEM_INT records, 1e-7 degree conversion, home-at-seq-0."""
+"""companion.missions.model: MISSION_ITEM_INT records, 1e-7 degree conversion, home-at-seq-0."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from companion.errors import MissionError
-from companion.mission import (
+from companion.missions.model import (
     MAV_CMD_CONDITION_DELAY,
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_DO_DIGICAM_CONTROL,
@@ -203,7 +203,7 @@ def test_constants_match_the_ardupilotmega_dialect() -> None:
     # The module must not import pymavlink (plumbing); the test cross-checks every number.
     from pymavlink.dialects.v20 import ardupilotmega as dialect
 
-    import companion.mission as mission_module
+    import companion.missions.model as mission_module
 
     names = [n for n in vars(mission_module) if n.startswith(("MAV_CMD_", "MAV_FRAME_"))]
     assert len(names) > 30

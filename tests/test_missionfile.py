@@ -1,4 +1,4 @@
-"""companion.missionfile: QGC WPL 110 and .plan files, and missions <-> NED waypoints."""
+"""companion.missions.files: QGC WPL 110 and .plan files, and missions <-> NED waypoints."""
 
 from __future__ import annotations
 
@@ -13,8 +13,16 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from companion.errors import MissionError
-from companion.geodesy import LATLON_TO_M
-from companion.mission import (
+from companion.missions.files import (
+    format_plan,
+    format_wpl,
+    parse_plan,
+    parse_wpl,
+    read_mission,
+    write_mission,
+)
+from companion.missions.geodesy import LATLON_TO_M
+from companion.missions.model import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_DO_SET_SERVO,
     MAV_CMD_NAV_LOITER_UNLIM,
@@ -26,16 +34,10 @@ from companion.mission import (
     Mission,
     MissionItem,
 )
-from companion.missionfile import (
+from companion.missions.waypoints import (
     NedWaypoint,
-    format_plan,
-    format_wpl,
     mission_from_waypoints_ned,
-    parse_plan,
-    parse_wpl,
-    read_mission,
     waypoints_ned_from_mission,
-    write_mission,
 )
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -18,9 +18,9 @@ from companion.core.guidance import (
     guidance_step,
 )
 from companion.core.pathtarget import corner_speed, path_target
-from companion.engage import Follower, MissionPlan
-from companion.geodesy import geodetic_from_ned
-from companion.mission import Mission, MissionItem
+from companion.missions.geodesy import geodetic_from_ned
+from companion.missions.model import Mission, MissionItem
+from companion.run.engage import Follower, MissionPlan
 
 PATH = GuidanceParams(
     velocity_setpoint=VelocitySetpoint.PATH,

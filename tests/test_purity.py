@@ -23,14 +23,14 @@ FORBIDDEN = {
 }  # fmt: skip
 
 
-#: The run loop's collaborators (companion/runner.py's docstring): they take wall time as an
-#: argument and send through the loop, so none of them reads a clock or opens a socket.
-LOOP_PARTS = [
-    ROOT / "companion" / f"{name}.py"
-    for name in (
-        "connection", "missionsync", "navigation", "supervision", "operator", "runlog", "engage",
-    )
-]  # fmt: skip
+#: The run loop's collaborators (companion/run/runner.py's docstring): every module of
+#: companion/run/ but the loop itself. They take wall time as an argument and send through
+#: the loop, so none of them reads a clock or opens a socket.
+LOOP_PARTS = sorted(
+    p
+    for p in (ROOT / "companion" / "run").glob("*.py")
+    if p.name not in {"runner.py", "__init__.py"}
+)
 CLOCK_OR_SOCKET = {
     "socket", "time", "datetime", "select", "threading", "asyncio", "signal", "subprocess",
 }  # fmt: skip

@@ -27,7 +27,7 @@ from companion.core.guidance import (
 )
 from companion.core.guidance import Path as GuidancePath
 from companion.core.radius import radius_selos_continuous
-from companion.metrics import torque_reversals
+from companion.logs.metrics import torque_reversals
 from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
 from sim_bridge.sim.navnoise import NavNoise, NoiseModel
 from sim_bridge.sim.offline import simulate

@@ -16,8 +16,9 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main as companion_main
-from companion.mcaplog import read_log
-from companion.missionfile import read_mission, waypoints_ned_from_mission
+from companion.logs.reader import read_log
+from companion.missions.files import read_mission
+from companion.missions.waypoints import waypoints_ned_from_mission
 from companion.settings import CompanionConfig, load_companion_config
 from companion.typed_yaml import build, load_yaml
 from sim_bridge.cli import main as bridge_main

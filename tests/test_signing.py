@@ -14,10 +14,10 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.link import Link
-from companion.mavenums import MAV_CMD_DO_SET_MODE, MAV_CMD_REQUEST_MESSAGE, SubMode
-from companion.mcaplog import read_log
-from companion.runlog import RunStats
+from companion.logs.reader import read_log
+from companion.mavlink.enums import MAV_CMD_DO_SET_MODE, MAV_CMD_REQUEST_MESSAGE, SubMode
+from companion.mavlink.link import Link
+from companion.run.runlog import RunStats
 from companion.typed_yaml import signing_key_from_text
 from sim_bridge.lab.demo import ROOT, child_env, free_udp_ports
 from sim_bridge.mavlink.serve import SIGNING_EPOCH_S, SIGNING_UNITS_PER_S

@@ -47,10 +47,11 @@ import pytest
 from companion.core.feasibility import CurrentsParams, CurrentSupervisor
 from companion.core.guidance import Guidance, GuidanceParams, NavSample
 from companion.core.latency import predict
-from companion.engage import MissionPlan, plan_route
-from companion.mcaplog import guidance_message, read_log
-from companion.missionfile import read_mission
-from companion.report import load_runs
+from companion.logs.messages import guidance_message
+from companion.logs.reader import read_log
+from companion.logs.report import load_runs
+from companion.missions.files import read_mission
+from companion.run.engage import MissionPlan, plan_route
 from sim_bridge.lab.demo import run_demo
 from sim_bridge.sim.offline import simulate
 from sim_bridge.sim.scenario import load_scenario

@@ -21,13 +21,15 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion import link as mav
-from companion.geodesy import geodetic_from_ned
-from companion.mcaplog import read_log
-from companion.mission import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
-from companion.mission_client import MissionUpload, run_transfer
-from companion.missionfile import read_mission
-from companion.report import compute, load_runs
+from companion.logs.reader import read_log
+from companion.logs.report import compute, load_runs
+from companion.mavlink.commands import Command, set_mode
+from companion.mavlink.enums import SubMode
+from companion.mavlink.link import Link, wait_for_autopilot
+from companion.mavlink.mission_client import MissionUpload, run_transfer
+from companion.missions.files import read_mission
+from companion.missions.geodesy import geodetic_from_ned
+from companion.missions.model import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
 from sim_bridge.lab.demo import Proc, bridge_command, companion_command, free_udp_ports
 
 pytestmark = pytest.mark.integration
@@ -101,7 +103,7 @@ class Sitl:
         self.bridges = 0
         gcs_port, self.companion_port = free_udp_ports(2)
         self.gcs_port = gcs_port
-        self.gcs = mav.Link(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
+        self.gcs = Link(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
         self.vehicle_s = 0.0  # the bridge's clock, as last heard on the ground station's link
         self.acks: list[Any] = []
         self.relay = Relay(self.companion_port) if relay else None
@@ -177,10 +179,10 @@ class Sitl:
 
     def upload(self, mission: Mission) -> None:
         # a udpin link answers whoever spoke last: hear the bridge first
-        mav.wait_for_autopilot(self.gcs, timeout_s=5.0)
+        wait_for_autopilot(self.gcs, timeout_s=5.0)
         run_transfer(self.gcs, MissionUpload(mission, own=(255, 190), target=(1, 1)))
 
-    def command(self, command: mav.Command) -> int:
+    def command(self, command: Command) -> int:
         """Send a COMMAND_LONG as the ground station (resent after 1 s without an answer, as a
         ground station does); the COMMAND_ACK's result."""
         self.drain()
@@ -260,10 +262,10 @@ def test_pilot_takeover_stops_setpoints_and_return_to_guided_resumes(sitl) -> No
     s = sitl()
     s.upload(paper())
     s.until(lambda st: wp(st, 2) and st["phase"] == "engaged")
-    assert s.command(mav.set_mode(mav.SubMode.MANUAL)) == 0
+    assert s.command(set_mode(SubMode.MANUAL)) == 0
     s.until(lambda st: st["phase"] == "suspended")
     s.wait_vehicle_time(6.0)  # under the pilot
-    assert s.command(mav.set_mode(mav.SubMode.GUIDED)) == 0
+    assert s.command(set_mode(SubMode.GUIDED)) == 0
     s.until(complete)
     s.finish()
 

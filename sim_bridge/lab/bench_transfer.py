@@ -1,7 +1,7 @@
 """Mission transfer over a bad radio: the round-trip figure of `make bench`.
 
 A real `selos-bridge serve` (the paper scenario, real time) and the companion's mission
-client (`companion.mission_client`, what `selos-companion upload` / `download` run) talk
+client (`companion.mavlink.mission_client`, what `selos-companion upload` / `download` run) talk
 through `udp_proxy.UdpProxy`, which drops 30 %, duplicates 5 % and holds back 5 % of the
 datagrams by 20-80 ms, both ways (a bad radio). A 24-waypoint mission (25 items with
 home) is uploaded and downloaded `rounds` times; each round trip is timed on the wall clock
@@ -26,8 +26,8 @@ from typing import Final
 os.environ.setdefault("MAVLINK20", "1")
 
 from companion.errors import SelosError
-from companion.mission import Mission, MissionItem
-from companion.mission_client import TransferConfig
+from companion.mavlink.mission_client import TransferConfig
+from companion.missions.model import Mission, MissionItem
 from sim_bridge.mavlink.impair import ImpairSpec
 from sim_bridge.mavlink.udp_proxy import UdpProxy
 
@@ -94,8 +94,9 @@ def round_trips(
     port: int, rounds: int, *, config: TransferConfig | None = None, mission: Mission | None = None
 ) -> list[RoundTrip]:
     """Upload then download `mission` `rounds` times through UDP port `port`."""
-    from companion.link import GCS_COMPONENT_ID, Link, wait_for_autopilot
-    from companion.mission_client import MissionDownload, MissionUpload, run_transfer
+    from companion.mavlink.link import Link, wait_for_autopilot
+    from companion.mavlink.messages import GCS_COMPONENT_ID
+    from companion.mavlink.mission_client import MissionDownload, MissionUpload, run_transfer
 
     mission = mission or waypoint_mission()
     config = config or TransferConfig()

@@ -125,7 +125,7 @@ def bridge_speedup(requested: float = 20.0, wall_s: float = 6.0, setpoint_hz: fl
 
 def udp_figures(out_dir: Path) -> list[dict[str, Any]]:
     """Run the real-time loop and return the benchmark rows."""
-    from companion.mcaplog import read_log
+    from companion.logs.reader import read_log
     from sim_bridge.lab.demo import run_demo
 
     baseline_s = _baseline_cycle_s()

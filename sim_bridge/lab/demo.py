@@ -259,7 +259,7 @@ def run_demo(
     finally:
         for proc in procs:
             proc.stop(timeout_s=2.0)
-    from companion.report import make_report
+    from companion.logs.report import make_report
 
     report = make_report([out / "companion.mcap", out / "bridge.mcap"], out, figures=figures)
     summary = next(
@@ -382,7 +382,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"\n{PROG}: interrupted", file=sys.stderr)
         return 130
-    from companion.report import format_metrics
+    from companion.logs.report import format_metrics
 
     print()
     if result.metrics is None:

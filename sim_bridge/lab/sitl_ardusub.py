@@ -53,10 +53,10 @@ from typing import Any, Final
 
 import numpy as np
 
-from companion import link as mav  # sets MAVLINK20 before pymavlink's mavutil is imported
-from companion.geodesy import geodetic_from_ned
-from companion.metrics import distances_to_polyline
-from companion.mission import MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MissionItem
+from companion.logs.metrics import distances_to_polyline
+from companion.mavlink.encode import mission_item_int_message
+from companion.missions.geodesy import geodetic_from_ned
+from companion.missions.model import MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MissionItem
 
 ENV_SITL: Final = "SELOS_ARDUSUB_SITL"
 _ENV_IN_NETNS: Final = "SELOS_SITL_IN_NETNS"
@@ -365,7 +365,7 @@ class GroundStation:
                 if msg.type != 0:  # MAV_MISSION_ACCEPTED
                     raise SitlError(f"mission upload refused: MISSION_ACK type {msg.type}")
                 return
-            conn.mav.send(mav.mission_item_int_message(1, 1, items[msg.seq]))
+            conn.mav.send(mission_item_int_message(1, 1, items[msg.seq]))
         raise SitlError("mission upload timed out")
 
     def close(self) -> None:

@@ -271,7 +271,7 @@ def load_grid(path: str | Path) -> Grid:
 
 def run_spec(spec: RunSpec) -> dict[str, Any]:
     """Run one spec and return its CSV row (errors are recorded, not raised)."""
-    from companion.metrics import convergence_time_s
+    from companion.logs.metrics import convergence_time_s
     from sim_bridge.sim.offline import simulate
     from sim_bridge.sim.scenario import load_scenario
 

@@ -50,23 +50,23 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Final
 
 from companion.core.guidance import GuidanceOutput, GuidanceParams, NavSample
-from companion.geodesy import geodetic_from_ned
-from companion.mavenums import MAV_CMD_COMPONENT_ARM_DISARM as CMD_COMPONENT_ARM_DISARM
-from companion.mavenums import MAV_CMD_DO_SET_MISSION_CURRENT as CMD_DO_SET_MISSION_CURRENT
-from companion.mavenums import MAV_CMD_DO_SET_MODE as CMD_DO_SET_MODE
-from companion.mavenums import MAV_CMD_GET_HOME_POSITION as CMD_GET_HOME_POSITION
-from companion.mavenums import MAV_CMD_GET_MESSAGE_INTERVAL as CMD_GET_MESSAGE_INTERVAL
-from companion.mavenums import MAV_CMD_MISSION_START as CMD_MISSION_START
-from companion.mavenums import (
+from companion.mavlink.enums import MAV_CMD_COMPONENT_ARM_DISARM as CMD_COMPONENT_ARM_DISARM
+from companion.mavlink.enums import MAV_CMD_DO_SET_MISSION_CURRENT as CMD_DO_SET_MISSION_CURRENT
+from companion.mavlink.enums import MAV_CMD_DO_SET_MODE as CMD_DO_SET_MODE
+from companion.mavlink.enums import MAV_CMD_GET_HOME_POSITION as CMD_GET_HOME_POSITION
+from companion.mavlink.enums import MAV_CMD_GET_MESSAGE_INTERVAL as CMD_GET_MESSAGE_INTERVAL
+from companion.mavlink.enums import MAV_CMD_MISSION_START as CMD_MISSION_START
+from companion.mavlink.enums import (
     MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES as CMD_REQUEST_AUTOPILOT_CAPABILITIES,
 )
-from companion.mavenums import MAV_CMD_REQUEST_MESSAGE as CMD_REQUEST_MESSAGE
-from companion.mavenums import MAV_CMD_SET_MESSAGE_INTERVAL as CMD_SET_MESSAGE_INTERVAL
-from companion.mavenums import (
+from companion.mavlink.enums import MAV_CMD_REQUEST_MESSAGE as CMD_REQUEST_MESSAGE
+from companion.mavlink.enums import MAV_CMD_SET_MESSAGE_INTERVAL as CMD_SET_MESSAGE_INTERVAL
+from companion.mavlink.enums import (
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED as MODE_FLAG_CUSTOM_MODE_ENABLED,
 )
-from companion.mission import MAV_CMD_DO_CHANGE_SPEED as CMD_DO_CHANGE_SPEED
-from companion.mission import MAV_FRAME_GLOBAL, MissionItem
+from companion.missions.geodesy import geodetic_from_ned
+from companion.missions.model import MAV_CMD_DO_CHANGE_SPEED as CMD_DO_CHANGE_SPEED
+from companion.missions.model import MAV_FRAME_GLOBAL, MissionItem
 from sim_bridge.mavlink.control import (
     MAX_AUTO_SPEED_M_S,
     AutoRunner,

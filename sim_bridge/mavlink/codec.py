@@ -1,7 +1,7 @@
 """The bridge's MAVLink translation module: wire frames <-> the domain types of `types`.
 
 The only bridge module that imports pymavlink, and the only one where centidegrees, mm,
-cm/s and `time_boot_ms` exist (1e-7 degrees also live in `companion.mission.MissionItem`,
+cm/s and `time_boot_ms` exist (1e-7 degrees also live in `companion.missions.model.MissionItem`,
 which mirrors MISSION_ITEM_INT). MAVLink 2, dialect
 `ardupilotmega` (pymavlink's generated v2.0 module is imported directly, so the protocol
 version does not depend on the `MAVLINK20` environment variable; it is set anyway for any
@@ -24,7 +24,7 @@ here (wire order: extensions follow the base fields in definition order):
 
 Readers with that older dialect ignore the extra bytes; `mission_current_ids` reads them.
 
-Signing: `companion.signing.SignatureChecker` verifies MAVLink 2 signatures on receive
+Signing: `companion.mavlink.signing.SignatureChecker` verifies MAVLink 2 signatures on receive
 (after the CRC), the outgoing side is pymavlink's own signing on each link's codec object.
 
 What the telemetry says where the wire leaves a choice:
@@ -58,18 +58,19 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.errors import MissionError
-from companion.mavenums import (
+from companion.mavlink.enums import (
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED as MODE_FLAG_CUSTOM_MODE_ENABLED,
 )
-from companion.mavenums import MAV_MODE_FLAG_GUIDED_ENABLED as MODE_FLAG_GUIDED_ENABLED
-from companion.mavenums import (
+from companion.mavlink.enums import MAV_MODE_FLAG_GUIDED_ENABLED as MODE_FLAG_GUIDED_ENABLED
+from companion.mavlink.enums import (
     MAV_MODE_FLAG_MANUAL_INPUT_ENABLED as MODE_FLAG_MANUAL_INPUT_ENABLED,
 )
-from companion.mavenums import MAV_MODE_FLAG_SAFETY_ARMED as MODE_FLAG_SAFETY_ARMED
-from companion.mavenums import (
+from companion.mavlink.enums import MAV_MODE_FLAG_SAFETY_ARMED as MODE_FLAG_SAFETY_ARMED
+from companion.mavlink.enums import (
     MAV_MODE_FLAG_STABILIZE_ENABLED as MODE_FLAG_STABILIZE_ENABLED,
 )
-from companion.mission import (
+from companion.mavlink.signing import SignatureChecker
+from companion.missions.model import (
     MAX_LAT_E7,
     MAX_LON_E7,
     MissionItem,
@@ -77,7 +78,6 @@ from companion.mission import (
     e7_to_deg,
     xy_is_position,
 )
-from companion.signing import SignatureChecker
 from sim_bridge.mavlink.telemetry import (
     WATER_TEMPERATURE_C,
     Msg,

@@ -45,7 +45,7 @@ acceptance radius and WPNAV_SPEED (or DO_CHANGE_SPEED) as speed. Other navigatio
 are skipped with a warning. The depth target moves along each leg from the previous
 waypoint's depth to the next one's, linearly in the along-track distance (ArduSub's wpnav
 target moves along the 3-D segment), with its rate as feed-forward; waypoint depths come from
-the item's altitude and frame (`companion.mission.item_depth_m`), clipped at the surface.
+the item's altitude and frame (`companion.missions.model.item_depth_m`), clipped at the surface.
 """
 
 from __future__ import annotations
@@ -72,8 +72,8 @@ from companion.core.guidance import (
     NavSample,
     build_path,
 )
-from companion.geodesy import ned_from_geodetic
-from companion.mission import (
+from companion.missions.geodesy import ned_from_geodetic
+from companion.missions.model import (
     GLOBAL_FRAMES,
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_WAYPOINT,

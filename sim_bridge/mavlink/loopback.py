@@ -1,6 +1,6 @@
 """The bridge's vehicle in-process, behind a link object the companion can use: no sockets.
 
-`LoopbackLink` has the part of `companion.link.Link` the companion's `Runner` uses (`send`,
+`LoopbackLink` has the part of `companion.mavlink.link.Link` the companion's `Runner` uses (`send`,
 `poll`, `url`, the frame counters, `source_system`, `set_source_system`; no signing). Every
 message either way is packed into real MAVLink 2 frame bytes and decoded again, with the
 codec the bridge uses (`sim_bridge.mavlink.codec`) on the vehicle's side and pymavlink's parser on
@@ -23,7 +23,7 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from typing import Any, Final
 
-from companion.mission import Mission
+from companion.missions.model import Mission
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.codec import (
     FrameDecoder,

@@ -56,7 +56,7 @@ from dataclasses import dataclass, field, replace
 from typing import Final
 
 from companion.errors import MissionError
-from companion.mission import GLOBAL_FRAMES, MAV_FRAME_MISSION, Mission, MissionItem
+from companion.missions.model import GLOBAL_FRAMES, MAV_FRAME_MISSION, Mission, MissionItem
 from sim_bridge.mavlink.types import (
     Event,
     MissionAckIn,

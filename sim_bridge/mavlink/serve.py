@@ -45,17 +45,11 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, Final
 
-from companion.errors import ConfigError
-from companion.geodesy import geodetic_from_ned
-from companion.mcaplog import (
-    LogError,
-    LogWriter,
-    guidance_message,
-    location_message,
-    path_message,
-    pose_message,
-)
-from companion.signing import SignatureChecker
+from companion.errors import ConfigError, LogError
+from companion.logs.messages import guidance_message, location_message, path_message, pose_message
+from companion.logs.writer import LogWriter
+from companion.mavlink.signing import SignatureChecker
+from companion.missions.geodesy import geodetic_from_ned
 from companion.typed_yaml import signing_key_from_text
 from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
 from sim_bridge.mavlink.codec import (

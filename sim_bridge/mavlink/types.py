@@ -27,14 +27,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Final
 
-from companion.mavenums import MavResult as MavResult
-from companion.mavenums import MissionResult as MissionResult
-from companion.mavenums import MissionState as MissionState
-from companion.mavenums import MissionType as MissionType
-from companion.mavenums import Severity as Severity
-from companion.mavenums import SubMode as SubMode
-from companion.mavenums import SystemStatus as SystemStatus
-from companion.mission import MissionItem
+from companion.mavlink.enums import MavResult as MavResult
+from companion.mavlink.enums import MissionResult as MissionResult
+from companion.mavlink.enums import MissionState as MissionState
+from companion.mavlink.enums import MissionType as MissionType
+from companion.mavlink.enums import Severity as Severity
+from companion.mavlink.enums import SubMode as SubMode
+from companion.mavlink.enums import SystemStatus as SystemStatus
+from companion.missions.model import MissionItem
 
 #: The vehicle's identity (MAVLINK.md "Identities"): MAVSDK only treats compid 1 as an
 #: autopilot.

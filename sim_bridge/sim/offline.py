@@ -2,7 +2,7 @@
 
 The run itself is `closedloop.run_closed_loop` (pure); this shell turns its result into
 the messages of the MCAP contract (ARCHITECTURE.md), writes them when asked, and computes
-the metrics from those same messages with `companion.metrics.compute_metrics`.
+the metrics from those same messages with `companion.logs.metrics.compute_metrics`.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from companion.core.feasibility import Supervision
-from companion.mcaplog import guidance_event_message, guidance_message
-from companion.metrics import metrics_from_messages
+from companion.logs.messages import guidance_event_message, guidance_message
+from companion.logs.metrics import metrics_from_messages
 from sim_bridge.sim.closedloop import ClosedLoopResult, run_closed_loop
 from sim_bridge.sim.scenario import Scenario
 
@@ -87,8 +87,9 @@ def simulate(scenario: Scenario) -> OfflineRun:
 
 def write_log(run: OfflineRun, path: Path) -> None:
     """Write the run as an MCAP file (ARCHITECTURE.md's topics)."""
-    from companion.geodesy import geodetic_from_ned
-    from companion.mcaplog import LogWriter, location_message, pose_message
+    from companion.logs.messages import location_message, pose_message
+    from companion.logs.writer import LogWriter
+    from companion.missions.geodesy import geodetic_from_ned
 
     sc = run.scenario
     with LogWriter(path, metadata={"source": "selos-bridge simulate", "scenario": sc.name}) as log:

@@ -311,7 +311,8 @@ def _waypoints_from_list(value: Any, source: str) -> Waypoints:
 def _waypoints_from_mission(
     spec: Any, base_dir: Path, origin: OriginSection, source: str
 ) -> Waypoints:
-    from companion.missionfile import read_mission, waypoint_depths, waypoints_ned_from_mission
+    from companion.missions.files import read_mission
+    from companion.missions.waypoints import waypoint_depths, waypoints_ned_from_mission
 
     if not isinstance(spec, str) or not spec:
         raise ConfigError(f"{source}: mission: expected a file path")

@@ -19,10 +19,10 @@ from typing import Any, Final
 from companion.core.current_estimate import CurrentEstimate
 from companion.core.feasibility import CurrentsParams, CurrentSupervisor, Supervision
 from companion.core.guidance import NavSample
-from companion.engage import Follower, Level, Step
-from companion.link import named_value_float_message
-from companion.operator import Say
-from companion.runlog import RunLog
+from companion.mavlink.encode import named_value_float_message
+from companion.run.engage import Follower, Level, Step
+from companion.run.operator import Say
+from companion.run.runlog import RunLog
 
 #: Vehicle-time interval of the current estimate's NAMED_VALUE_FLOATs (s).
 CURRENT_REPORT_S: Final = 1.0

@@ -11,14 +11,14 @@ The loop owns the link, the clocks and the order of things; each job is a collab
 
 | part | job |
 |---|---|
-| `companion.connection` | the autopilot: discovery, heartbeats, loss, commands, the vehicle clock |
-| `companion.missionsync` | the origin, the mission download and re-download, the plan |
-| `companion.navigation` | navigation samples, staleness, the stream-rate check |
-| `companion.supervision` | the current estimate, leg feasibility, the GCS current report |
-| `companion.linkdelay` | TIMESYNC; how far forward a sample is moved for the link's delay |
-| `companion.engage` | the follower: which leg, whether to steer, the guidance step (pure) |
-| `companion.operator` | what is said: stderr, STATUSTEXT, events, status lines |
-| `companion.runlog` | the MCAP topics and what is written when; `RunStats` |
+| `companion.run.connection` | the autopilot: discovery, heartbeats, loss, commands, vehicle clock |
+| `companion.run.missionsync` | the origin, the mission download and re-download, the plan |
+| `companion.run.navigation` | navigation samples, staleness, the stream-rate check |
+| `companion.run.supervision` | the current estimate, leg feasibility, the GCS current report |
+| `companion.run.linkdelay` | TIMESYNC; how far forward a sample is moved for the link's delay |
+| `companion.run.engage` | the follower: which leg, whether to steer, the guidance step (pure) |
+| `companion.run.operator` | what is said: stderr, STATUSTEXT, events, status lines |
+| `companion.run.runlog` | the MCAP topics and what is written when; `RunStats` |
 
 Clock: the guidance's `t_s` is the vehicle's `time_boot_ms`, continued across autopilot
 restarts (an offset keeps it increasing, `connection.VehicleClock`), so logs stay
@@ -39,18 +39,18 @@ Recovery:
 | pilot takeover | HEARTBEAT: not GUIDED, or | setpoints stop at once; back in GUIDED: |
 | | disarmed | resume from where the vehicle is |
 
-Link delay (docs/MODEL.md §12, `companion.linkdelay`): the sample the follower steers from
+Link delay (docs/MODEL.md §12, `companion.run.linkdelay`): the sample the follower steers from
 is moved forward by the time from its measurement to its setpoint's arrival, measured with
 TIMESYNC (0 until an answer arrives, or with `link.max_lead_s: 0`).
 
-Currents (docs/MODEL.md §9, `companion.supervision`): every sample also feeds the current
+Currents (docs/MODEL.md §9, `companion.run.supervision`): every sample also feeds the current
 estimator (with VFR_HUD's airspeed, the speed through the water, when it is fresh); while
 a leg is steered the supervisor watches whether it can be made good and applies
 `currents.policy`; a change is said once (STATUSTEXT, `/guidance/event`). The estimate
 goes to the ground station once a second of vehicle time as NAMED_VALUE_FLOAT `CUR_SPD`,
 `CUR_DIR` and, on a leg, `SMG_LEG`.
 
-MCAP topics (ARCHITECTURE.md, plus the companion's own; `companion.runlog` says when each
+MCAP topics (ARCHITECTURE.md, plus the companion's own; `companion.run.runlog` says when each
 is written): `/run/info`, `/mission/path`, `/guidance/state`, `/guidance/event`,
 `/vehicle/pose`, `/vehicle/location`, `/vehicle/nav`, `/companion/setpoint`,
 `/companion/event`, `/companion/stats`, `/mavlink/raw`. All log times are the companion's
@@ -65,13 +65,14 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any, Final
 
-from companion.connection import VERTICAL_SPEED_PARAMS, Connection, Contact, VehicleClock
 from companion.core.guidance import GuidanceOutput
 from companion.core.latency import predict
-from companion.engage import Event, Follower, Level, Phase
 from companion.errors import LinkError
-from companion.link import (
-    Link,
+from companion.logs.writer import LogWriter
+from companion.mavlink.encode import mission_set_current_message, setpoint_message
+from companion.mavlink.enums import mode_name
+from companion.mavlink.link import Link
+from companion.mavlink.messages import (
     LocalPosition,
     PeerMessageError,
     decode_attitude,
@@ -83,18 +84,16 @@ from companion.link import (
     decode_param_value,
     decode_timesync,
     decode_vfr_hud_speeds,
-    mission_set_current_message,
-    mode_name,
-    setpoint_message,
 )
-from companion.linkdelay import LinkDelay
-from companion.mcaplog import LogWriter
-from companion.missionsync import MissionSync
-from companion.navigation import Navigation
-from companion.operator import Operator, Reporter, StatusSink, progress_fields
-from companion.runlog import RunLog, RunStats
+from companion.run.connection import VERTICAL_SPEED_PARAMS, Connection, Contact, VehicleClock
+from companion.run.engage import Event, Follower, Level, Phase
+from companion.run.linkdelay import LinkDelay
+from companion.run.missionsync import MissionSync
+from companion.run.navigation import Navigation
+from companion.run.operator import Operator, Reporter, StatusSink, progress_fields
+from companion.run.runlog import RunLog, RunStats
+from companion.run.supervision import CurrentWatch
 from companion.settings import CompanionConfig
-from companion.supervision import CurrentWatch
 
 #: Longest sleep between two passes of the timers (s, wall).
 TICK_S: Final = 0.02
@@ -326,7 +325,7 @@ class Runner:
         att = self.navigation.attitude
         assert ap is not None and att is not None
         # steer from where the vehicle will be when the setpoint takes effect (the link's
-        # delay, companion.linkdelay); estimate, supervise and log what was measured
+        # delay, companion.run.linkdelay); estimate, supervise and log what was measured
         lead_s = self.delay.lead_s(pos.time_boot_ms, now)
         step = self.follower.on_sample(
             predict(sample, att.yaw_rate_rad_s, lead_s),
@@ -411,7 +410,7 @@ class Runner:
 
     def _say(self, level: Level, text: str, *, send: bool = True, key: str | None = None) -> None:
         """Report an event on stderr, in the log and (unless `send` is False) as STATUSTEXT;
-        with a `key`, at most once per REPEAT_S (companion.operator)."""
+        with a `key`, at most once per REPEAT_S (companion.run.operator)."""
         self.operator.say(
             level,
             text,

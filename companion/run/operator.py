@@ -4,8 +4,8 @@ station, `/companion/event` in the log, and the `--status-json` lines.
 Every event is said the same way (`Operator.say`): the report line
 `[    12.35 s] warning: TEXT` (the companion's vehicle time), the STATUSTEXT `selos: TEXT`
 (unless the event is for the companion's own log only, or no autopilot is known yet),
-chunked by `companion.link.statustext_messages` with a new id per text, the log record, and
-a status line with the progress fields. An event with a `key` is said at most once per
+chunked by `companion.mavlink.encode.statustext_messages` with a new id per text, the log
+record, and a status line with the progress fields. An event with a `key` is said at most once per
 `REPEAT_S` of wall time (`RepeatFilter`), so a fault that repeats every sample does not
 flood the link. Time arrives as an argument; nothing here reads a clock.
 """
@@ -17,9 +17,10 @@ from collections.abc import Callable
 from typing import Any, Final, Protocol
 
 from companion.core.guidance import GuidanceOutput
-from companion.engage import Follower, Level, Phase
-from companion.link import Severity, statustext_messages
-from companion.runlog import RunLog
+from companion.mavlink.encode import statustext_messages
+from companion.mavlink.enums import Severity
+from companion.run.engage import Follower, Level, Phase
+from companion.run.runlog import RunLog
 
 #: Same message from the same cause at most this often on stderr / STATUSTEXT (s, wall).
 REPEAT_S: Final = 5.0

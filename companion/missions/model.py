@@ -1,7 +1,7 @@
 """The wire-neutral mission: MISSION_ITEM_INT as a typed record (MAVLINK.md "Missions").
 
 A `MissionItem` holds exactly what MISSION_ITEM_INT carries, so that the link, the bridge's
-mission store and the file readers (`companion.missionfile`) translate to and from it without
+mission store and the file readers (`companion.missions.files`) translate to and from it without
 losing anything. It is plumbing: no pymavlink, no I/O.
 
 | field | type | unit / meaning |
@@ -53,6 +53,8 @@ MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: Final = 11
 MAV_FRAME_BODY_FRD: Final = 12
 MAV_FRAME_LOCAL_FRD: Final = 20
 MAV_FRAME_LOCAL_FLU: Final = 21
+#: One past the largest MAV_FRAME value: a mission item's frame is below it.
+MAV_FRAME_ENUM_END: Final = 22
 
 #: Frames whose x/y are latitude/longitude (the `_INT` variants are the same frames; the suffix
 #: only said "x/y are integers" in the days of MISSION_ITEM).

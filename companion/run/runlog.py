@@ -8,7 +8,7 @@ start and at the end, and what the run measured about itself (`RunStats`).
 | `/vehicle/nav` | each sample | the sample used (`COMPANION_TOPICS`) |
 | `/vehicle/pose`, `/vehicle/location` | each sample | ENU pose; the fix about the origin |
 | `/guidance/state` | each sample while following | guidance, current, feasibility, depth |
-| `/guidance/event` | a leg infeasible or feasible again | `mcaplog.guidance_event_message` |
+| `/guidance/event` | a leg infeasible or feasible again | `logs.messages.guidance_event_message` |
 | `/companion/setpoint` | each setpoint sent | what was sent and its latency |
 | `/companion/event` | each event said | level, phase, text |
 | `/companion/stats` | at the end | counters (`RunStats`) |
@@ -28,17 +28,17 @@ from typing import Any, Final
 from companion.core.depth import DepthOutput
 from companion.core.feasibility import CurrentEvent, Supervision
 from companion.core.guidance import GuidanceOutput, NavSample
-from companion.engage import Level, Phase, Route, Setpoint
-from companion.geodesy import geodetic_from_ned
-from companion.link import GeoOrigin
-from companion.mcaplog import (
-    LogWriter,
+from companion.logs.messages import (
     guidance_event_message,
     guidance_message,
     location_message,
     path_message,
     pose_message,
 )
+from companion.logs.writer import LogWriter
+from companion.mavlink.messages import GeoOrigin
+from companion.missions.geodesy import geodetic_from_ned
+from companion.run.engage import Level, Phase, Route, Setpoint
 from companion.settings import CompanionConfig
 
 #: Latencies kept for the statistics: the last 100,000 setpoints (83 min at 20 Hz).
@@ -151,7 +151,7 @@ class RunStats:
     setpoints: int = 0
     #: the most recent setpoints' latencies (bounded: a long dive must not grow memory)
     latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
-    #: the same setpoints' link-delay leads (autopilot s; companion.linkdelay)
+    #: the same setpoints' link-delay leads (autopilot s; companion.run.linkdelay)
     leads_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
     cpu_s: float = 0.0
     wall_s: float = 0.0

@@ -20,7 +20,7 @@ from collections.abc import Callable
 from typing import Any, Final
 
 from companion.core.latency import ClockSync
-from companion.link import timesync_request
+from companion.mavlink.encode import timesync_request
 
 #: Wall time between two TIMESYNC requests (s).
 PERIOD_S: Final = 1.0

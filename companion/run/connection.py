@@ -11,7 +11,7 @@ and the vehicle clock.
 
 Wall time (`time.monotonic`, STYLE.md practice 9) arrives as `now` and drives only link
 timeouts; nothing here reads a clock or owns a socket: messages go out through `send`,
-words through `say` (`companion.operator.Say`).
+words through `say` (`companion.run.operator.Say`).
 """
 
 from __future__ import annotations
@@ -21,30 +21,28 @@ import math
 from dataclasses import replace
 from typing import Any, Final
 
-from companion.engage import EndAction, Level
-from companion.link import (
+from companion.mavlink.commands import Command, CommandTracker, arm, set_message_interval, set_mode
+from companion.mavlink.encode import heartbeat_message, param_request_read_message
+from companion.mavlink.enums import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    SubMode,
+    mode_name,
+)
+from companion.mavlink.link import PeerWatch
+from companion.mavlink.messages import (
     COMPANION_COMPONENT_ID,
     MSG_ID_ATTITUDE,
     MSG_ID_LOCAL_POSITION_NED,
     MSG_ID_VFR_HUD,
-    Command,
     CommandAck,
-    CommandTracker,
     Heartbeat,
-    PeerWatch,
-    SubMode,
     addressed_to,
-    arm,
-    heartbeat_message,
-    mode_name,
-    param_request_read_message,
-    set_message_interval,
-    set_mode,
     source_of,
 )
-from companion.mavenums import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE
-from companion.operator import Say, Send
-from companion.settings import EndConfig, EndMode, LinkConfig
+from companion.run.engage import Level
+from companion.run.operator import Say, Send
+from companion.settings import EndAction, EndConfig, EndMode, LinkConfig
 
 #: MISSION_CURRENT is asked for at this rate (Hz).
 MISSION_CURRENT_RATE_HZ = 1.0

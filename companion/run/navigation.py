@@ -20,9 +20,10 @@ import math
 from typing import Final
 
 from companion.core.guidance import NavSample
-from companion.engage import Level
-from companion.link import Attitude, LocalPosition, TelemetryWatchdog
-from companion.operator import Say
+from companion.mavlink.link import TelemetryWatchdog
+from companion.mavlink.messages import Attitude, LocalPosition
+from companion.run.engage import Level
+from companion.run.operator import Say
 from companion.settings import LinkConfig
 
 #: Wall time between two checks that telemetry arrives at the rate asked for (s).

@@ -20,9 +20,6 @@ MAV_CMD_REQUEST_MESSAGE: Final = 512
 MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: Final = 520
 MAV_CMD_DO_SET_MODE: Final = 176
 
-#: One past the largest MAV_FRAME value: a mission item's frame is below it.
-MAV_FRAME_ENUM_END: Final = 22
-
 # MAV_MODE_FLAG bits of HEARTBEAT.base_mode.
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: Final = 1
 MAV_MODE_FLAG_GUIDED_ENABLED: Final = 8

@@ -60,23 +60,24 @@ from dataclasses import dataclass
 from typing import Any, Final
 
 from companion.errors import LinkError, MissionError, SelosError
-from companion.link import (
-    Link,
-    MissionResult,
-    addressed_to,
+from companion.mavlink.encode import (
     heartbeat_message,
     mission_ack_message,
-    mission_ack_opaque_id,
     mission_count_message,
-    mission_count_opaque_id,
-    mission_item_from_message,
     mission_item_int_message,
     mission_request_int_message,
     mission_request_list_message,
-    mission_result_name,
+)
+from companion.mavlink.enums import MissionResult, mission_result_name
+from companion.mavlink.link import Link
+from companion.mavlink.messages import (
+    addressed_to,
+    mission_ack_opaque_id,
+    mission_count_opaque_id,
+    mission_item_from_message,
     source_of,
 )
-from companion.mission import MAV_MISSION_TYPE_MISSION, Mission, MissionItem
+from companion.missions.model import MAV_MISSION_TYPE_MISSION, Mission, MissionItem
 
 #: Results that say the mission's content is wrong for the vehicle (bad input, exit 2).
 _CONTENT_RESULTS: Final = frozenset(

@@ -10,7 +10,7 @@ download again when the autopilot's mission changes, and the plan handed to the 
 | a download fails | again after `DOWNLOAD_RETRY_FIRST_S`, doubling to `DOWNLOAD_RETRY_MAX_S` |
 | the id changed again during a download | downloaded again |
 
-The transfer itself is `companion.mission_client.MissionDownload` (MAVLINK.md "Mission
+The transfer itself is `companion.mavlink.mission_client.MissionDownload` (MAVLINK.md "Mission
 protocol"); each new download starts from the last one's measured round trip. Wall time
 arrives as `now`; messages go out through `send`, words through `say`.
 """
@@ -21,20 +21,20 @@ import math
 from collections.abc import Callable
 from typing import Any, Final
 
-from companion.connection import Connection
-from companion.engage import Event, Follower, Level, MissionPlan
 from companion.errors import MissionError
-from companion.link import (
+from companion.mavlink.commands import request_message
+from companion.mavlink.messages import (
     COMPANION_COMPONENT_ID,
     MSG_ID_GPS_GLOBAL_ORIGIN,
     MSG_ID_HOME_POSITION,
     GeoOrigin,
     MissionCurrent,
-    request_message,
 )
-from companion.mission import Mission
-from companion.mission_client import MissionDownload
-from companion.operator import Say, Send
+from companion.mavlink.mission_client import MissionDownload
+from companion.missions.model import Mission
+from companion.run.connection import Connection
+from companion.run.engage import Event, Follower, Level, MissionPlan
+from companion.run.operator import Say, Send
 from companion.settings import MissionConfig
 
 #: MISSION_CURRENT.total when the autopilot has no mission (MAVLink: UINT16_MAX).

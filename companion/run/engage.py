@@ -44,8 +44,9 @@ from companion.core.guidance import (
     build_path,
 )
 from companion.errors import MissionError
-from companion.mission import MAV_CMD_NAV_WAYPOINT, Mission
-from companion.missionfile import NedWaypoint, waypoint_depths, waypoints_ned_from_mission
+from companion.missions.model import MAV_CMD_NAV_WAYPOINT, Mission
+from companion.missions.waypoints import NedWaypoint, waypoint_depths, waypoints_ned_from_mission
+from companion.settings import EndAction
 
 
 class Phase(enum.Enum):
@@ -54,13 +55,6 @@ class Phase(enum.Enum):
     ENGAGED = "engaged"
     SUSPENDED = "suspended"
     COMPLETE = "complete"
-
-
-class EndAction(enum.Enum):
-    """What the companion does once the final waypoint is reached."""
-
-    HOLD = "hold"  # stream zero velocity and the heading held at arrival
-    RELEASE = "release"  # stop streaming: the autopilot's 3 s timeout zeroes the velocity
 
 
 class Level(enum.IntEnum):

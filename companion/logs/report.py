@@ -3,7 +3,7 @@
 Works on offline (`selos-bridge simulate --log`), bridge (`serve --log`) and companion
 (`run --log`) logs, and on a bridge log together with the companion's log of the same run:
 the logs are merged by topic, and their times are the vehicle's clock in all three.
-The metrics are `companion.metrics.metrics_from_messages`, the function `simulate --json`
+The metrics are `companion.logs.metrics.metrics_from_messages`, the function `simulate --json`
 uses, so every kind of run is measured alike.
 
 | source | used for |
@@ -39,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from companion.mcaplog import LoggedRun, read_log
-from companion.metrics import distances_to_polyline, metrics_from_messages
+from companion.logs.metrics import distances_to_polyline, metrics_from_messages
+from companion.logs.reader import LoggedRun, read_log
 
 JsonDict = dict[str, Any]
 
