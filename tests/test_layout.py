@@ -1,6 +1,11 @@
-"""The simulator's three subpackages depend one way (docs/ARCHITECTURE.md): `sim` imports
-neither `mavlink` nor `lab`, `mavlink` does not import `lab`. A module that breaks this
-belongs in another folder."""
+"""Both packages are rooms that depend one way (docs/ARCHITECTURE.md "Layout").
+
+sim_bridge/: `sim` imports neither `mavlink` nor `lab`, `mavlink` does not import `lab`.
+companion/: `core` imports no other room; `missions` only `core`; `mavlink` `missions`;
+`logs` `core`; the top-level `settings` those three; `run` everything below it; the command
+line (`cli`) sits on top. `errors` and `typed_yaml` are the base every room may import.
+A module that breaks this belongs in another room. At most 8 modules at companion/'s top.
+"""
 
 from __future__ import annotations
 
@@ -52,3 +57,79 @@ def test_the_checker_sees_an_import_that_breaks_the_rule(tmp_path: Path) -> None
 def test_no_module_is_left_at_the_top_but_the_command_line() -> None:
     top = {p.name for p in (ROOT / "sim_bridge").glob("*.py")}
     assert top == {"__init__.py", "cli.py"}
+
+
+# --- companion/ -------------------------------------------------------------------------------
+
+#: room -> the rooms and top-level modules it may import (besides itself, `errors`,
+#: `typed_yaml` and the package's `__version__`).
+COMPANION_ALLOWED: dict[str, set[str]] = {
+    "core": set(),
+    "missions": {"core"},
+    "mavlink": {"missions"},
+    "logs": {"core"},
+    "settings": {"core", "mavlink", "missions"},
+    "run": {"core", "missions", "mavlink", "logs", "settings"},
+}
+COMPANION_BASE = {"errors", "typed_yaml", "companion"}
+COMPANION_ROOMS = {"core", "missions", "mavlink", "logs", "run"}
+COMPANION_TOP = {"__init__.py", "cli.py", "cliutil.py", "errors.py", "settings.py", "typed_yaml.py"}
+
+
+def _companion_imports(path: Path) -> set[str]:
+    """The companion rooms and top-level modules `path` imports (`companion.run.runner` ->
+    `run`, `from companion import __version__` -> `companion`)."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    parts = (n.split(".") for n in names if n == "companion" or n.startswith("companion."))
+    return {p[1] if len(p) > 1 else "companion" for p in parts}
+
+
+def _room(path: Path) -> str:
+    rel = path.relative_to(ROOT / "companion")
+    return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+
+
+COMPANION_CASES = [
+    p
+    for p in sorted((ROOT / "companion").rglob("*.py"))
+    if _room(p) in COMPANION_ALLOWED
+]
+
+
+@pytest.mark.parametrize("path", COMPANION_CASES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_companion_rooms_depend_one_way(path: Path) -> None:
+    room = _room(path)
+    wrong = _companion_imports(path) - COMPANION_ALLOWED[room] - COMPANION_BASE - {room}
+    assert not wrong, f"{path.relative_to(ROOT)} ({room}) imports {sorted(wrong)}"
+
+
+def test_the_companion_checker_sees_an_import_that_breaks_the_rule(tmp_path: Path) -> None:
+    bad = tmp_path / "x.py"
+    bad.write_text("from companion.run.runner import Runner\nimport companion.logs.writer\n")
+    assert _companion_imports(bad) == {"run", "logs"}
+
+
+def test_the_base_modules_import_only_the_base() -> None:
+    for name in ("errors", "typed_yaml"):
+        path = ROOT / "companion" / f"{name}.py"
+        assert _companion_imports(path) <= COMPANION_BASE, path
+
+
+def test_companion_top_holds_the_command_line_settings_and_errors_and_the_rooms() -> None:
+    top = {p.name for p in (ROOT / "companion").glob("*.py")}
+    assert top == COMPANION_TOP and len(top) <= 8
+    rooms = {p.name for p in (ROOT / "companion").iterdir() if (p / "__init__.py").is_file()}
+    assert rooms == COMPANION_ROOMS
+
+
+@pytest.mark.parametrize(
+    "path", sorted((ROOT / "sim_bridge").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT))
+)
+def test_the_simulator_imports_no_companion_run_loop(path: Path) -> None:
+    # the bridge shares the core and the plumbing; the run loop is the companion's alone
+    assert not _companion_imports(path) & {"run", "cli"}, path.relative_to(ROOT)
