@@ -45,7 +45,7 @@ from pathlib import Path
 
 from companion.core.depth import DepthConfig
 from companion.core.feasibility import CurrentsParams
-from companion.core.guidance import GuidanceParams
+from companion.core.guidance_params import GuidanceParams
 from companion.errors import ConfigError
 from companion.mavlink.mission_client import (
     DEFAULT_DEADLINE_S,

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.cliutil import Parser, run_main
-from companion.core.guidance import Law
+from companion.core.guidance_params import Law
 
 PROG = "selos-bridge"
 

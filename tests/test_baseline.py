@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from companion.core.guidance import GuidanceParams, GuidanceState, NavSample, Path, guidance_step
+from companion.core.guidance import GuidanceState, NavSample, Path, guidance_step
+from companion.core.guidance_params import GuidanceParams
 from sim_bridge.lab.baseline import guidance_step_numpy, plant_step_numpy
 from sim_bridge.sim.autopilot import AutopilotGains
 from sim_bridge.sim.plant import Setpoint, plant_step

@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.core.angles import ssa
-from companion.core.guidance import Law, NavSample
+from companion.core.guidance import NavSample
+from companion.core.guidance_params import Law
 from companion.missions.files import read_mission
 from companion.missions.geodesy import geodetic_from_ned
 from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.core.angles import ssa
-from companion.core.guidance import Law
+from companion.core.guidance_params import Law
 from sim_bridge.sim.autopilot import YawMode
 from sim_bridge.sim.current import CurrentModel
 from sim_bridge.sim.offline import OfflineRun, simulate

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.core.guidance import GuidanceParams, Law
+from companion.core.guidance_params import GuidanceParams, Law
 from companion.errors import ConfigError
 from companion.settings import CompanionConfig, EndAction, EndMode, load_companion_config
 

@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from companion.core.guidance import FirstLeg, GuidanceParams, NavSample
+from companion.core.guidance import NavSample
+from companion.core.guidance_params import FirstLeg, GuidanceParams
 from companion.errors import MissionError
 from companion.missions.geodesy import geodetic_from_ned
 from companion.missions.model import (

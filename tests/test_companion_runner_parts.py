@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from companion.core.guidance import GuidanceParams
+from companion.core.guidance_params import GuidanceParams
 from companion.mavlink.messages import Attitude, Heartbeat, LocalPosition
 from companion.run.connection import Connection, Contact, VehicleClock
 from companion.run.engage import Follower, Level, Phase

@@ -34,7 +34,8 @@ from companion.core.feasibility import (
     monitor_step,
     top_speed_m_s,
 )
-from companion.core.guidance import FirstLeg, Guidance, GuidanceParams, NavSample, build_path
+from companion.core.guidance import Guidance, NavSample, build_path
+from companion.core.guidance_params import FirstLeg, GuidanceParams
 from companion.errors import ConfigError
 from companion.settings import load_companion_config
 from sim_bridge.cli import main as bridge_main

@@ -382,7 +382,8 @@ def test_the_command_never_leaves_the_legs_depths(d0: float, d1: float, s: float
 
 
 def test_the_follower_streams_vz_for_a_mission_with_depths() -> None:
-    from companion.core.guidance import GuidanceParams, NavSample
+    from companion.core.guidance import NavSample
+    from companion.core.guidance_params import GuidanceParams
 
     mission = read_mission(ROOT / "missions" / "paper_depths.waypoints")
     plan = MissionPlan.from_mission(mission, 41.9794, 2.8214)
@@ -438,7 +439,8 @@ def test_the_depth_target_is_never_above_the_surface(
 
 
 def test_a_resumed_route_starts_its_depth_profile_at_the_vehicle() -> None:
-    from companion.core.guidance import GuidanceParams, NavSample
+    from companion.core.guidance import NavSample
+    from companion.core.guidance_params import GuidanceParams
 
     plan = MissionPlan.from_mission(
         read_mission(ROOT / "missions" / "paper_depths.waypoints"), 41.9794, 2.8214
@@ -456,7 +458,8 @@ def test_a_resumed_route_starts_its_depth_profile_at_the_vehicle() -> None:
 
 
 def test_a_mission_whose_depths_change_is_a_new_mission() -> None:
-    from companion.core.guidance import GuidanceParams, NavSample
+    from companion.core.guidance import NavSample
+    from companion.core.guidance_params import GuidanceParams
 
     mission = read_mission(ROOT / "missions" / "paper_depths.waypoints")
     plan = MissionPlan.from_mission(mission, 41.9794, 2.8214)

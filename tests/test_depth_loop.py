@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from companion.core.current_estimate import CurrentEstimator
-from companion.core.guidance import GuidanceParams
+from companion.core.guidance_params import GuidanceParams
 from companion.logs.metrics import distances_to_polyline
 from companion.logs.reader import read_log
 from companion.logs.report import load_runs

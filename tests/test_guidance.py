@@ -10,16 +10,14 @@ from hypothesis import strategies as st
 
 from companion.core.angles import ssa
 from companion.core.guidance import (
-    FirstLeg,
     Guidance,
-    GuidanceParams,
     GuidanceState,
-    Law,
     NavSample,
     Path,
     build_path,
     guidance_step,
 )
+from companion.core.guidance_params import FirstLeg, GuidanceParams, Law
 
 
 def sample(t: float, n: float, e: float, yaw: float = 0.0, vn: float = 0.0, ve: float = 0.0):
@@ -309,7 +307,7 @@ def test_one_step_is_invariant_under_rotation_and_translation(law, theta, shift,
 
 def test_course_velocity_setpoint_is_the_speed_along_the_course() -> None:
     # MAVLINK.md's recommendation for a fully actuated vehicle: U_d at chi_d
-    from companion.core.guidance import VelocitySetpoint
+    from companion.core.guidance_params import VelocitySetpoint
 
     p = GuidanceParams(velocity_setpoint=VelocitySetpoint.COURSE, speed_m_s=0.5)
     _, out = step(p, NORTH_LEG, sample(0, 10, 0.3, 0.4, 0.2, 0.9))

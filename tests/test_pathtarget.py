@@ -9,14 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.core.geometry import Leg
-from companion.core.guidance import (
-    GuidanceParams,
-    GuidanceState,
-    NavSample,
-    Path,
-    VelocitySetpoint,
-    guidance_step,
-)
+from companion.core.guidance import GuidanceState, NavSample, Path, guidance_step
+from companion.core.guidance_params import GuidanceParams, VelocitySetpoint
 from companion.core.pathtarget import corner_speed, path_target
 from companion.missions.geodesy import geodetic_from_ned
 from companion.missions.model import Mission, MissionItem

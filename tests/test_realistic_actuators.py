@@ -15,17 +15,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.core.angles import ssa
-from companion.core.guidance import (
-    CrabSource,
-    FirstLeg,
-    GuidanceParams,
-    GuidanceState,
-    NavSample,
-    crab_for_course,
-    current_triangle,
-    guidance_step,
-)
+from companion.core.crab import crab_for_course, current_triangle
+from companion.core.guidance import GuidanceState, NavSample, guidance_step
 from companion.core.guidance import Path as GuidancePath
+from companion.core.guidance_params import CrabSource, FirstLeg, GuidanceParams
 from companion.core.radius import radius_selos_continuous
 from companion.logs.metrics import torque_reversals
 from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions

@@ -45,7 +45,8 @@ from pathlib import Path
 import pytest
 
 from companion.core.feasibility import CurrentsParams, CurrentSupervisor
-from companion.core.guidance import Guidance, GuidanceParams, NavSample
+from companion.core.guidance import Guidance, NavSample
+from companion.core.guidance_params import GuidanceParams
 from companion.core.latency import predict
 from companion.logs.messages import guidance_message
 from companion.logs.reader import read_log

@@ -33,16 +33,8 @@ import math
 from dataclasses import dataclass
 
 from companion.core.depth import DepthOutput, DepthParams, DepthProfile, along_speed, depth_step
-from companion.core.guidance import (
-    FirstLeg,
-    Guidance,
-    GuidanceOutput,
-    GuidanceParams,
-    NavSample,
-    Path,
-    VelocitySetpoint,
-    build_path,
-)
+from companion.core.guidance import Guidance, GuidanceOutput, NavSample, Path, build_path
+from companion.core.guidance_params import FirstLeg, GuidanceParams, VelocitySetpoint
 from companion.errors import MissionError
 from companion.missions.model import MAV_CMD_NAV_WAYPOINT, Mission
 from companion.missions.waypoints import NedWaypoint, waypoint_depths, waypoints_ned_from_mission

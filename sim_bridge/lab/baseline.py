@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from companion.core.guidance import GuidanceParams
+from companion.core.guidance_params import GuidanceParams
 from sim_bridge.sim.autopilot import AutopilotGains, sqrt_controller
 from sim_bridge.sim.vehicle import VehicleParams
 

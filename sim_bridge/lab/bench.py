@@ -57,13 +57,8 @@ def _median_call_s(fn: Callable[[], object], number: int, repeat: int = 7) -> fl
 def compute_figures() -> list[dict[str, Any]]:
     """Step timings of the product against the numpy baselines, and the offline real-time
     factors with the numpy steps' estimate as their baselines."""
-    from companion.core.guidance import (
-        FirstLeg,
-        GuidanceState,
-        NavSample,
-        build_path,
-        guidance_step,
-    )
+    from companion.core.guidance import GuidanceState, NavSample, build_path, guidance_step
+    from companion.core.guidance_params import FirstLeg
     from sim_bridge.lab.baseline import guidance_step_numpy, plant_step_numpy
     from sim_bridge.sim.plant import Plant, Setpoint
     from sim_bridge.sim.scenario import load_scenario

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.core.guidance import CrabSource, Law
+from companion.core.guidance_params import CrabSource, Law
 from companion.core.radius import (
     course_offset_rad,
     lookahead_from_radius,

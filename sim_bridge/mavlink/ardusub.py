@@ -49,7 +49,8 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Final
 
-from companion.core.guidance import GuidanceOutput, GuidanceParams, NavSample
+from companion.core.guidance import GuidanceOutput, NavSample
+from companion.core.guidance_params import GuidanceParams
 from companion.mavlink.enums import MAV_CMD_COMPONENT_ARM_DISARM as CMD_COMPONENT_ARM_DISARM
 from companion.mavlink.enums import MAV_CMD_DO_SET_MISSION_CURRENT as CMD_DO_SET_MISSION_CURRENT
 from companion.mavlink.enums import MAV_CMD_DO_SET_MODE as CMD_DO_SET_MODE

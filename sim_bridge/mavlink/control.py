@@ -63,15 +63,8 @@ from companion.core.depth import (
     DepthProfile,
     along_speed,
 )
-from companion.core.guidance import (
-    FirstLeg,
-    Guidance,
-    GuidanceOutput,
-    GuidanceParams,
-    Law,
-    NavSample,
-    build_path,
-)
+from companion.core.guidance import Guidance, GuidanceOutput, NavSample, build_path
+from companion.core.guidance_params import FirstLeg, GuidanceParams, Law
 from companion.missions.geodesy import ned_from_geodetic
 from companion.missions.model import (
     GLOBAL_FRAMES,

@@ -31,9 +31,7 @@ from companion.core.feasibility import (
     top_speed_m_s,
 )
 from companion.core.guidance import (
-    FirstLeg,
     GuidanceOutput,
-    GuidanceParams,
     GuidanceState,
     NavSample,
     Path,
@@ -41,6 +39,7 @@ from companion.core.guidance import (
     guidance_step,
     skip_leg,
 )
+from companion.core.guidance_params import FirstLeg, GuidanceParams
 from sim_bridge.sim.autopilot import AutopilotGains
 from sim_bridge.sim.current import CurrentModel
 from sim_bridge.sim.heave import DepthTarget

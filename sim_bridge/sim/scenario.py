@@ -11,7 +11,7 @@
 | waypoints_ned_m | [[north, east], ...] or [[north, east, down], ...] | the mission, or: |
 | mission | string | a QGC WPL 110 / `.plan` file, relative to the scenario (depths from |
 | | | the items' altitudes, docs/MODEL.md §10) |
-| guidance | mapping | `companion.core.guidance.GuidanceParams` fields |
+| guidance | mapping | `companion.core.guidance_params.GuidanceParams` fields |
 | limits | {tau_x_n, tau_n_nm} | input saturation |
 | autopilot | mapping | `sim_bridge.sim.autopilot.AutopilotGains` fields |
 | sim | {step_s, guidance_rate_hz, stop_at_completion, noise_seed} | integration, sensor noise |
@@ -31,7 +31,8 @@ from typing import Any
 
 from companion.core.depth import DepthConfig
 from companion.core.feasibility import CurrentsParams, top_speed_m_s
-from companion.core.guidance import GuidanceParams, build_path
+from companion.core.guidance import build_path
+from companion.core.guidance_params import GuidanceParams
 from companion.errors import ConfigError, MissionError
 from companion.typed_yaml import build, load_yaml
 from sim_bridge.sim.autopilot import AutopilotGains
