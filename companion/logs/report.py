@@ -187,154 +187,187 @@ def _track(data: RunData) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
     return arr[:, 0], arr[:, 1], arr[:, 2], "reported"
 
 
+@dataclass(frozen=True, slots=True)
+class _Series:
+    """What several figures share: the last mission, the track and the guidance's times."""
+
+    t0: float  # the last mission's start (-inf: the log's only mission)
+    path: list[list[float]] | None
+    t: np.ndarray
+    north: np.ndarray
+    east: np.ndarray
+    label: str  # where the track comes from
+    tg: np.ndarray  # /guidance/state times
+
+
 def write_figures(data: RunData, out: Path) -> list[Path]:
-    """The PNGs of the module docstring that the data allow."""
+    """The PNGs of the module docstring that the data allow, in its order."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    written: list[Path] = []
-
-    def save(fig: Any, name: str) -> None:
-        path = out / name
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
-
     t0, path, _ = last_mission(data)
     t, north, east, label = _track(data)
-    g = data.guidance
-    tg = _column(g, "t_s")
-
-    if len(t) or path is not None:
-        fig, ax = plt.subplots(figsize=(6.5, 6.0))
-        if path is not None:
-            p = np.asarray(path, dtype=float)
-            ax.plot(p[:, 1], p[:, 0], "k--", lw=1.0, label="path")
-            ax.plot(p[1:, 1], p[1:, 0], "ko", ms=5)
-            ax.plot(p[0, 1], p[0, 0], "ks", ms=6, label="engagement")
-        for _, other in data.paths[1:]:
-            q = np.asarray(other, dtype=float)
-            ax.plot(q[:, 1], q[:, 0], ":", color="0.6", lw=0.8)
-        if len(t):
-            ax.plot(east, north, "C0", lw=1.3, label=f"track ({label})")
-        ax.set_xlabel("east [m]")
-        ax.set_ylabel("north [m]")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        ax.set_title("Track against path")
-        save(fig, "track.png")
-
-    if len(g) or (path is not None and len(t)):
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        if len(g):
-            ax.plot(
-                tg, _column(g, "cross_track_m"), "C0", lw=1.0, label="cross-track y_e (guidance)"
-            )
-        if path is not None and len(t):
-            # from engagement to the last guidance sample: the metrics' window, roughly
-            first = max(t0, float(tg[0])) if len(g) else t0
-            keep = (t >= first) & (t <= (float(tg[-1]) if len(g) else math.inf))
-            d = distances_to_polyline(north[keep], east[keep], path)
-            ax.plot(t[keep], d, "C1", lw=1.0, label=f"distance to path ({label})")
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("[m]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        ax.set_title("Cross-track error")
-        save(fig, "cross_track.png")
-
-    yaw_t, yaw = _yaw(data)
-    if len(g) or len(yaw_t):
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        if len(yaw_t):
-            ax.plot(yaw_t, np.degrees(np.unwrap(yaw)), "C0", lw=1.0, label="heading psi")
-        if len(g):
-            ax.plot(
-                tg,
-                np.degrees(np.unwrap(_column(g, "heading_cmd_rad"))),
-                "C1",
-                lw=1.0,
-                label="heading command",
-            )
-            ax.plot(
-                tg,
-                np.degrees(np.unwrap(_column(g, "course_cmd_rad"))),
-                "C2--",
-                lw=0.8,
-                label="course command chi_d",
-            )
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("[deg]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        ax.set_title("Heading against command")
-        save(fig, "heading.png")
-
-    sp_t, ground, surge, sway = _speeds(data)
-    if len(sp_t) or len(g):
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        if len(sp_t):
-            ax.plot(sp_t, ground, "C0", lw=1.0, label="ground speed U")
-            ax.plot(sp_t, surge, "C1", lw=1.0, label="surge u (ground)")
-            ax.plot(sp_t, sway, "C2", lw=1.0, label="sway v (ground)")
-        if len(g):
-            ax.plot(tg, _column(g, "surge_cmd_m_s"), "C3--", lw=1.0, label="surge command u_d")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("[m/s]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        ax.set_title("Speeds")
-        save(fig, "speeds.png")
-
-    if len(g) and any(m.get("current_speed_m_s") is not None for m in g):
-        save(_current_figure(plt, data), "current.png")
-    depth_cmd = _column(g, "depth_cmd_m") if len(g) else np.zeros(0)
-    if np.isfinite(depth_cmd).any():
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        if data.sim_states:
-            ax.plot(
-                _column(data.sim_states, "t_s"),
-                _column(data.sim_states, "down_m"),
-                "C0",
-                lw=1.0,
-                label="depth (ground truth)",
-            )
-        else:
-            ax.plot(tg, _column(g, "depth_m"), "C0", lw=1.0, label="depth (measured)")
-        ax.plot(tg, depth_cmd, "C1--", lw=1.0, label="depth command")
-        ax.invert_yaxis()
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("depth [m]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        ax.set_title("Depth against command")
-        save(fig, "depth.png")
-
-    if data.sim_states:
-        s = data.sim_states
-        ts = _column(s, "t_s")
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
-        ax1.plot(ts, _column(s, "tau_x_n"), "C0", lw=0.8)
-        ax1.set_ylabel("tau_X [N]")
-        ax2.plot(ts, _column(s, "tau_n_nm"), "C1", lw=0.8)
-        ax2.set_ylabel("tau_N [N m]")
-        ax2.set_xlabel("t [s]")
-        for ax in (ax1, ax2):
-            ax.grid(True, alpha=0.3)
-        ax1.set_title("Inputs")
-        save(fig, "inputs.png")
+    series = _Series(t0, path, t, north, east, label, _column(data.guidance, "t_s"))
+    written: list[Path] = []
+    for name, figure in (
+        ("track.png", _track_figure),
+        ("cross_track.png", _cross_track_figure),
+        ("heading.png", _heading_figure),
+        ("speeds.png", _speeds_figure),
+        ("current.png", _current_figure),
+        ("depth.png", _depth_figure),
+        ("inputs.png", _inputs_figure),
+    ):
+        fig = figure(plt, data, series)
+        if fig is None:
+            continue
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        written.append(out / name)
     return written
 
 
-def _current_figure(plt: Any, data: RunData) -> Any:
-    """Estimated current (speed, direction towards) against the simulator's (docs/MODEL.md §9)."""
+def _track_figure(plt: Any, data: RunData, s: _Series) -> Any:
+    """The track against the path, the other routes dotted (None without either)."""
+    if not len(s.t) and s.path is None:
+        return None
+    fig, ax = plt.subplots(figsize=(6.5, 6.0))
+    if s.path is not None:
+        p = np.asarray(s.path, dtype=float)
+        ax.plot(p[:, 1], p[:, 0], "k--", lw=1.0, label="path")
+        ax.plot(p[1:, 1], p[1:, 0], "ko", ms=5)
+        ax.plot(p[0, 1], p[0, 0], "ks", ms=6, label="engagement")
+    for _, other in data.paths[1:]:
+        q = np.asarray(other, dtype=float)
+        ax.plot(q[:, 1], q[:, 0], ":", color="0.6", lw=0.8)
+    if len(s.t):
+        ax.plot(s.east, s.north, "C0", lw=1.3, label=f"track ({s.label})")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Track against path")
+    return fig
+
+
+def _cross_track_figure(plt: Any, data: RunData, s: _Series) -> Any:
+    """The guidance's cross-track error and the track's distance to the path."""
     g = data.guidance
-    tg = _column(g, "t_s")
+    if not len(g) and (s.path is None or not len(s.t)):
+        return None
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    tg = s.tg
+    if len(g):
+        ax.plot(tg, _column(g, "cross_track_m"), "C0", lw=1.0, label="cross-track y_e (guidance)")
+    if s.path is not None and len(s.t):
+        # from engagement to the last guidance sample: the metrics' window, roughly
+        first = max(s.t0, float(tg[0])) if len(g) else s.t0
+        keep = (s.t >= first) & (s.t <= (float(tg[-1]) if len(g) else math.inf))
+        d = distances_to_polyline(s.north[keep], s.east[keep], s.path)
+        ax.plot(s.t[keep], d, "C1", lw=1.0, label=f"distance to path ({s.label})")
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Cross-track error")
+    return fig
+
+
+def _heading_figure(plt: Any, data: RunData, s: _Series) -> Any:
+    """The heading against the heading and course commands."""
+    g = data.guidance
+    yaw_t, yaw = _yaw(data)
+    if not len(g) and not len(yaw_t):
+        return None
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    if len(yaw_t):
+        ax.plot(yaw_t, np.degrees(np.unwrap(yaw)), "C0", lw=1.0, label="heading psi")
+    if len(g):
+        heading_cmd = np.degrees(np.unwrap(_column(g, "heading_cmd_rad")))
+        ax.plot(s.tg, heading_cmd, "C1", lw=1.0, label="heading command")
+        course_cmd = np.degrees(np.unwrap(_column(g, "course_cmd_rad")))
+        ax.plot(s.tg, course_cmd, "C2--", lw=0.8, label="course command chi_d")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[deg]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Heading against command")
+    return fig
+
+
+def _speeds_figure(plt: Any, data: RunData, s: _Series) -> Any:
+    """Ground speed, surge and sway against the surge command."""
+    g = data.guidance
+    sp_t, ground, surge, sway = _speeds(data)
+    if not len(sp_t) and not len(g):
+        return None
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    if len(sp_t):
+        ax.plot(sp_t, ground, "C0", lw=1.0, label="ground speed U")
+        ax.plot(sp_t, surge, "C1", lw=1.0, label="surge u (ground)")
+        ax.plot(sp_t, sway, "C2", lw=1.0, label="sway v (ground)")
+    if len(g):
+        ax.plot(s.tg, _column(g, "surge_cmd_m_s"), "C3--", lw=1.0, label="surge command u_d")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[m/s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Speeds")
+    return fig
+
+
+def _depth_figure(plt: Any, data: RunData, s: _Series) -> Any:
+    """The depth against the depth command (None for a mission without depths)."""
+    g = data.guidance
+    depth_cmd = _column(g, "depth_cmd_m") if len(g) else np.zeros(0)
+    if not np.isfinite(depth_cmd).any():
+        return None
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    if data.sim_states:
+        down = _column(data.sim_states, "down_m")
+        ax.plot(_column(data.sim_states, "t_s"), down, "C0", lw=1.0, label="depth (ground truth)")
+    else:
+        ax.plot(s.tg, _column(g, "depth_m"), "C0", lw=1.0, label="depth (measured)")
+    ax.plot(s.tg, depth_cmd, "C1--", lw=1.0, label="depth command")
+    ax.invert_yaxis()
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("depth [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Depth against command")
+    return fig
+
+
+def _inputs_figure(plt: Any, data: RunData, s: _Series) -> Any:
+    """tau_X and tau_N (None without /sim/state)."""
+    if not data.sim_states:
+        return None
+    states = data.sim_states
+    ts = _column(states, "t_s")
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
+    ax1.plot(ts, _column(states, "tau_x_n"), "C0", lw=0.8)
+    ax1.set_ylabel("tau_X [N]")
+    ax2.plot(ts, _column(states, "tau_n_nm"), "C1", lw=0.8)
+    ax2.set_ylabel("tau_N [N m]")
+    ax2.set_xlabel("t [s]")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+    ax1.set_title("Inputs")
+    return fig
+
+
+def _current_figure(plt: Any, data: RunData, s: _Series) -> Any:
+    """Estimated current (speed, direction towards) against the simulator's (docs/MODEL.md §9);
+    None when `/guidance/state` carries no estimate."""
+    g = data.guidance
+    if not any(m.get("current_speed_m_s") is not None for m in g):
+        return None
+    tg = s.tg
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
     valid = np.asarray([bool(m.get("current_valid")) for m in g])
     speed = np.where(valid, _column(g, "current_speed_m_s"), math.nan)
@@ -344,9 +377,9 @@ def _current_figure(plt: Any, data: RunData) -> Any:
     ax1.plot(tg, speed, "C0", lw=1.0, label="estimate")
     ax2.plot(tg, direction, "C0", lw=1.0, label="estimate")
     if data.sim_states:
-        s = data.sim_states
-        ts = _column(s, "t_s")
-        cn, ce = _column(s, "current_north_m_s"), _column(s, "current_east_m_s")
+        states = data.sim_states
+        ts = _column(states, "t_s")
+        cn, ce = _column(states, "current_north_m_s"), _column(states, "current_east_m_s")
         ax1.plot(ts, np.hypot(cn, ce), "k--", lw=0.8, label="simulator")
         truth = np.degrees(np.unwrap(np.arctan2(ce, cn)))
         if valid.any():  # the same turn as the estimate's first valid value
