@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from companion.missions.files import read_mission
 from companion.missions.model import Mission, MissionItem
-from sim_bridge.mavlink.ardusub import home_item
+from sim_bridge.mavlink.ardusub_state import home_item
 from sim_bridge.mavlink.mission import MissionServer, mission_checksum
 from sim_bridge.mavlink.types import (
     MissionAckIn,

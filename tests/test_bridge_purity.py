@@ -11,7 +11,18 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PURE = [
-    f"mavlink.{name}" for name in ("types", "mission", "params", "telemetry", "control", "ardusub")
+    f"mavlink.{name}"
+    for name in (
+        "types",
+        "mission",
+        "params",
+        "telemetry",
+        "control",
+        "ardusub_state",
+        "ardusub_mission",
+        "ardusub_modes",
+        "ardusub",
+    )
 ]
 FORBIDDEN = {
     "socket", "time", "datetime", "logging", "pymavlink", "os", "sys", "subprocess",

@@ -15,7 +15,8 @@ from companion.core.guidance import NavSample
 from companion.core.guidance_params import Law
 from companion.missions.files import read_mission
 from companion.missions.geodesy import geodetic_from_ned
-from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.mavlink.ardusub import VehicleCore
+from sim_bridge.mavlink.ardusub_state import VehicleOptions
 from sim_bridge.mavlink.control import (
     POSITION_GAIN_1_S,
     DropReason,

@@ -38,7 +38,8 @@ from companion.missions.model import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionI
 from companion.run.engage import Phase
 from companion.run.runner import Runner
 from companion.settings import CompanionConfig
-from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.mavlink.ardusub import VehicleCore
+from sim_bridge.mavlink.ardusub_state import VehicleOptions
 from sim_bridge.mavlink.loopback import LoopbackLink
 from sim_bridge.mavlink.types import SubMode
 from sim_bridge.sim.scenario import Scenario, load_scenario

@@ -39,7 +39,8 @@ from companion.core.guidance_params import FirstLeg, GuidanceParams
 from companion.errors import ConfigError
 from companion.settings import load_companion_config
 from sim_bridge.cli import main as bridge_main
-from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.mavlink.ardusub import VehicleCore
+from sim_bridge.mavlink.ardusub_state import VehicleOptions
 from sim_bridge.mavlink.types import Peer, PositionTarget, SubMode
 from sim_bridge.sim.closedloop import run_closed_loop
 from sim_bridge.sim.navnoise import NoiseModel

@@ -203,7 +203,7 @@ def test_the_cli_deadline_default_is_the_protocol_default_and_bad_values_are_one
 
 
 def server() -> MissionServer:
-    from sim_bridge.mavlink.ardusub import home_item
+    from sim_bridge.mavlink.ardusub_state import home_item
 
     return MissionServer(home_item(41.9794, 2.8214))
 

@@ -21,7 +21,8 @@ from companion.core.guidance import Path as GuidancePath
 from companion.core.guidance_params import CrabSource, FirstLeg, GuidanceParams
 from companion.core.radius import radius_selos_continuous
 from companion.logs.metrics import torque_reversals
-from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.mavlink.ardusub import VehicleCore
+from sim_bridge.mavlink.ardusub_state import VehicleOptions
 from sim_bridge.sim.navnoise import NavNoise, NoiseModel
 from sim_bridge.sim.offline import simulate
 from sim_bridge.sim.scenario import load_scenario

@@ -51,7 +51,8 @@ from companion.logs.writer import LogWriter
 from companion.mavlink.signing import SignatureChecker
 from companion.missions.geodesy import geodetic_from_ned
 from companion.typed_yaml import signing_key_from_text
-from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.mavlink.ardusub import VehicleCore
+from sim_bridge.mavlink.ardusub_state import VehicleOptions
 from sim_bridge.mavlink.codec import (
     Decoded,
     FrameDecoder,
