@@ -19,14 +19,12 @@ from companion.missions.files import read_mission
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.codec import (
     FrameDecoder,
-    Outgoing,
-    encode_reply,
-    encode_telemetry,
     mission_current_ids,
     new_mavlink,
     targets,
     to_event,
 )
+from sim_bridge.mavlink.encode import Outgoing, encode_reply, encode_telemetry
 from sim_bridge.mavlink.link import LinkKind, LinkSpec, Router, parse_link_url
 from sim_bridge.mavlink.telemetry import Msg
 from sim_bridge.mavlink.types import (
@@ -288,6 +286,15 @@ def test_telemetry_units_and_mission_ids() -> None:
     assert mission_current_ids(mc) == (0, 0, 0)
     home = roundtrip(encode_telemetry(Msg.HOME_POSITION, tel))
     assert (home.latitude, home.longitude) == (419794000, 28214000)
+
+
+@pytest.mark.parametrize("msg", list(Msg), ids=lambda m: m.name)
+def test_every_telemetry_message_encodes_as_itself(msg: Msg) -> None:
+    # every id the vehicle may be asked for (REQUEST_MESSAGE, SET_MESSAGE_INTERVAL) has an
+    # encoder, and it builds that message
+    v = VehicleCore(load_scenario(ROOT / "missions" / "paper.yaml"))
+    v.advance(250)
+    assert roundtrip(encode_telemetry(msg, v.telemetry())).get_msgId() == int(msg)
 
 
 def test_command_ack_goes_to_the_sender() -> None:

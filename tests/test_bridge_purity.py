@@ -1,6 +1,6 @@
 """The bridge's MAVLink cores are pure (STYLE.md practice 1): neither they nor anything they
 import from the project touches sockets, clocks, files or pymavlink. Only `mavlink.codec`,
-`mavlink.link` and `mavlink.serve` (the shell) may."""
+`mavlink.encode`, `mavlink.link` and `mavlink.serve` (the shell) may."""
 
 from __future__ import annotations
 
@@ -67,4 +67,5 @@ def _closure(module: str) -> set[str]:
 def test_bridge_cores_reach_no_io(module: str) -> None:
     reached = _closure(f"sim_bridge.{module}")
     assert not {name.split(".")[0] for name in reached} & FORBIDDEN, sorted(reached)
-    assert "sim_bridge.mavlink.codec" not in reached and "sim_bridge.mavlink.link" not in reached
+    shell = {"sim_bridge.mavlink.codec", "sim_bridge.mavlink.encode", "sim_bridge.mavlink.link"}
+    assert not reached & shell, sorted(reached & shell)

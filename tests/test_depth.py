@@ -28,7 +28,7 @@ from companion.missions.model import (
 from companion.missions.waypoints import mission_from_waypoints_ned, waypoint_depths
 from companion.run.engage import Follower, MissionPlan
 from sim_bridge.mavlink.ardusub import VehicleCore
-from sim_bridge.mavlink.codec import encode_telemetry
+from sim_bridge.mavlink.encode import encode_telemetry
 from sim_bridge.mavlink.telemetry import Msg
 from sim_bridge.mavlink.types import (
     AttitudeTarget,

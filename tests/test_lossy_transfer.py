@@ -30,7 +30,8 @@ from companion.mavlink.mission_client import (
     TransferConfig,
 )
 from companion.missions.model import Mission, MissionItem
-from sim_bridge.mavlink.codec import FrameDecoder, encode_reply, new_mavlink, to_event
+from sim_bridge.mavlink.codec import FrameDecoder, new_mavlink, to_event
+from sim_bridge.mavlink.encode import encode_reply
 from sim_bridge.mavlink.impair import Impairment, ImpairSpec
 from sim_bridge.mavlink.mission import REREQUEST_INTERVAL_S, MissionServer
 from sim_bridge.mavlink.types import (

@@ -25,14 +25,8 @@ from typing import Any, Final
 
 from companion.missions.model import Mission
 from sim_bridge.mavlink.ardusub import VehicleCore
-from sim_bridge.mavlink.codec import (
-    FrameDecoder,
-    encode_reply,
-    encode_telemetry,
-    new_mavlink,
-    targets,
-    to_event,
-)
+from sim_bridge.mavlink.codec import FrameDecoder, new_mavlink, targets, to_event
+from sim_bridge.mavlink.encode import encode_reply, encode_telemetry
 from sim_bridge.mavlink.telemetry import Msg, Telemetry
 from sim_bridge.mavlink.types import (
     MissionAckOut,

@@ -53,16 +53,8 @@ from companion.missions.geodesy import geodetic_from_ned
 from companion.typed_yaml import signing_key_from_text
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.ardusub_state import VehicleOptions
-from sim_bridge.mavlink.codec import (
-    Decoded,
-    FrameDecoder,
-    Outgoing,
-    encode_reply,
-    encode_telemetry,
-    new_mavlink,
-    targets,
-    to_event,
-)
+from sim_bridge.mavlink.codec import Decoded, FrameDecoder, new_mavlink, targets, to_event
+from sim_bridge.mavlink.encode import Outgoing, encode_reply, encode_telemetry
 from sim_bridge.mavlink.link import LinkKind, LinkSpec, Router, UdpLink, parse_link_url
 from sim_bridge.mavlink.telemetry import Msg, Telemetry
 from sim_bridge.mavlink.types import VEHICLE_COMPID, VEHICLE_SYSID, Peer, Reply, SendMessage
