@@ -24,6 +24,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -109,13 +110,25 @@ def write_figures(out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
 
-    def save(fig: object, name: str) -> None:
+    def save(fig: Any, name: str) -> None:
         path = out_dir / name
-        fig.savefig(path, dpi=110, bbox_inches="tight")  # type: ignore[attr-defined]
-        plt.close(fig)  # type: ignore[arg-type]
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
         written.append(path)
 
-    # Fig. 2
+    save(_fig2_radius(plt), "fig2_radius.png")
+    base = paper_scenario()
+    with_current = simulate(base)
+    save(_fig3_paths(plt, base, with_current), "fig3_paths.png")
+    save(_fig5_speeds(plt, with_current, base.guidance.speed_m_s), "fig5_speeds.png")
+    save(_fig6_heading_xte(plt, with_current), "fig6_heading_xte.png")
+    save(_laws_paper(plt, base, np.array(with_current.path_ne_m)), "laws_paper.png")
+    save(_realistic_yaw(plt), "realistic_yaw.png")
+    return written
+
+
+def _fig2_radius(plt: Any) -> Any:
+    """Fig. 2: R and the approach angle against |y_e|, every scheme, the paper's gains."""
     y = np.linspace(0.0, 20.0, 801)
     curves = fig2_curves(y)
     fig, (ax_r, ax_a) = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -130,14 +143,13 @@ def write_figures(out_dir: Path) -> list[Path]:
     ax_a.grid(True, alpha=0.3)
     ax_r.grid(True, alpha=0.3)
     fig.suptitle("Fig. 2: R_min = 3 m, a = 1, d = 0.05 1/m, c = 0.01 m")
-    save(fig, "fig2_radius.png")
+    return fig
 
-    base = paper_scenario()
-    with_current = simulate(base)
+
+def _fig3_paths(plt: Any, base: Scenario, with_current: OfflineRun) -> Any:
+    """Fig. 3: the paths without current, with it and sideslip feedback, without the feedback."""
     no_current = simulate(dataclasses.replace(base, current=CurrentModel(0.0, 0.0)))
     no_sideslip = simulate(base.with_guidance(sideslip=False))
-
-    # Fig. 3
     fig, ax = plt.subplots(figsize=(6.5, 6))
     path = np.array(with_current.path_ne_m)
     ax.plot(path[:, 1], path[:, 0], "k--o", lw=1, ms=4, label="path")
@@ -158,10 +170,11 @@ def write_figures(out_dir: Path) -> list[Path]:
     ax.set_aspect("equal")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    save(fig, "fig3_paths.png")
+    return fig
 
-    # Fig. 5: speeds of the run with current and sideslip feedback.
-    run = with_current
+
+def _fig5_speeds(plt: Any, run: OfflineRun, speed_d: float) -> Any:
+    """Fig. 5: speeds of the run with current and sideslip feedback."""
     t = _series(run, "t_s")
     u = _series(run, "u_m_s")
     v = _series(run, "v_m_s")
@@ -171,7 +184,6 @@ def write_figures(out_dir: Path) -> list[Path]:
     v_c = -cn * np.sin(yaw) + ce * np.cos(yaw)
     tg = np.array([g["t_s"] for g in run.guidance])
     u_d = np.array([g["surge_cmd_m_s"] for g in run.guidance])
-    speed_d = base.guidance.speed_m_s
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     axes[0].plot(t, np.hypot(u, v), label="U (ground)")
     axes[0].axhline(speed_d, color="k", ls="--", lw=1, label="U_d")
@@ -185,9 +197,14 @@ def write_figures(out_dir: Path) -> list[Path]:
         ax.legend(fontsize=8, loc="lower right")
     axes[-1].set_xlabel("t [s]")
     fig.suptitle("Fig. 5: velocity tracking (surge saturates on the 4th leg)")
-    save(fig, "fig5_speeds.png")
+    return fig
 
-    # Fig. 6: heading and cross-track error.
+
+def _fig6_heading_xte(plt: Any, run: OfflineRun) -> Any:
+    """Fig. 6: heading and cross-track error of the same run."""
+    t = _series(run, "t_s")
+    yaw = _series(run, "yaw_rad")
+    tg = np.array([g["t_s"] for g in run.guidance])
     psi_cmd = np.unwrap(np.array([g["heading_cmd_rad"] for g in run.guidance]))
     xte = np.array([g["cross_track_m"] for g in run.guidance])
     fig, (ax_h, ax_y) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
@@ -200,9 +217,11 @@ def write_figures(out_dir: Path) -> list[Path]:
     for ax in (ax_h, ax_y):
         ax.grid(True, alpha=0.3)
     fig.suptitle("Fig. 6: heading tracking and cross-track error of the active leg")
-    save(fig, "fig6_heading_xte.png")
+    return fig
 
-    # Every law on the paper scenario.
+
+def _laws_paper(plt: Any, base: Scenario, path: np.ndarray) -> Any:
+    """Every law on the paper scenario: paths and distance-to-path RMS."""
     laws = [
         (law, sideslip)
         for law in Law
@@ -226,9 +245,11 @@ def write_figures(out_dir: Path) -> list[Path]:
     ax_b.set(xlabel="distance-to-path RMS [m]", title="paper scenario (* = not completed)")
     ax_b.grid(True, axis="x", alpha=0.3)
     fig.tight_layout()
-    save(fig, "laws_paper.png")
+    return fig
 
-    # The paper's crab feedback and the default law with 100 N m of yaw torque.
+
+def _realistic_yaw(plt: Any) -> Any:
+    """The paper's crab feedback and the default law with 100 N m of yaw torque."""
     before, after = realistic_yaw_runs()
     fig, axes = plt.subplots(4, 2, figsize=(13, 10), sharex=True, sharey="row")
     for col, (r, title) in enumerate(
@@ -271,5 +292,4 @@ def write_figures(out_dir: Path) -> list[Path]:
         f"{REALISTIC_CURRENT_DEG:.0f} deg (the 3rd leg heads into it)"
     )
     fig.tight_layout()
-    save(fig, "realistic_yaw.png")
-    return written
+    return fig
