@@ -141,63 +141,25 @@ def _list(data: Mapping[str, Any], key: str, source: str, default: list[Any]) ->
     return value
 
 
+#: The keys of a grid file.
+_GRID_KEYS = frozenset(
+    {"name", "scenarios", "variants", "current_directions_deg", "parameters", "seeds", "repeats"}
+)
+
+
 def load_grid(path: str | Path) -> Grid:
     """Read a grid file and expand it into run specs (validated; ConfigError on bad input)."""
-    from sim_bridge.sim.scenario import load_scenario
-
     p = Path(path)
     source = str(p)
     data = load_yaml(p)
-    known = {
-        "name",
-        "scenarios",
-        "variants",
-        "current_directions_deg",
-        "parameters",
-        "seeds",
-        "repeats",
-    }
     for key in data:
-        if key not in known:
+        if key not in _GRID_KEYS:
             raise ConfigError(
-                f"{source}: {key}: unknown key (expected one of {', '.join(sorted(known))})"
+                f"{source}: {key}: unknown key (expected one of {', '.join(sorted(_GRID_KEYS))})"
             )
     name = data.get("name", p.stem)
     scenarios = _list(data, "scenarios", source, [])
-    variants_raw = data.get("variants")
-    variants: list[Variant | None]
-    if variants_raw is None:
-        variants = [None]
-    else:
-        if not isinstance(variants_raw, list) or not variants_raw:
-            raise ConfigError(f"{source}: variants: expected a non-empty list")
-        variants = []
-        for i, v in enumerate(variants_raw):
-            keys = {"law", "sideslip", "label", "guidance"}
-            if not isinstance(v, dict) or "law" not in v or set(v) - keys:
-                raise ConfigError(
-                    f"{source}: variants[{i}]: expected {{law, sideslip?, label?, guidance?}}, "
-                    f"got {v!r}"
-                )
-            sideslip, label = v.get("sideslip"), v.get("label")
-            if not isinstance(v["law"], str) or not isinstance(sideslip, bool | None) or not (
-                label is None or isinstance(label, str)
-            ):
-                raise ConfigError(
-                    f"{source}: variants[{i}]: expected law: a name, sideslip: true or false, "
-                    f"label: a string, got {v!r}"
-                )
-            fields = v.get("guidance") or {}
-            if not isinstance(fields, dict):
-                raise ConfigError(f"{source}: variants[{i}].guidance: expected a mapping")
-            variants.append(
-                Variant(
-                    v["law"],
-                    sideslip,
-                    label,
-                    tuple(sorted((f"guidance.{k}", val) for k, val in fields.items())),
-                )
-            )
+    variants = _variants(data.get("variants"), source)
     directions: list[float | None] = [None]
     if "current_directions_deg" in data:
         directions = list(_list(data, "current_directions_deg", source, []))
@@ -215,43 +177,121 @@ def load_grid(path: str | Path) -> Grid:
     repeats = data.get("repeats", 1)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise ConfigError(f"{source}: repeats: expected an integer >= 1, got {repeats!r}")
-    params = data.get("parameters") or {}
-    if not isinstance(params, dict):
-        raise ConfigError(f"{source}: parameters: expected a mapping of dotted keys to lists")
-    for key, values in params.items():
-        if not isinstance(values, list) or not values:
-            raise ConfigError(f"{source}: parameters.{key}: expected a non-empty list of values")
-    param_keys = sorted(params)
-    param_combos = list(itertools.product(*(params[k] for k in param_keys))) or [()]
+    param_keys, param_combos = _parameter_combos(data.get("parameters") or {}, source)
 
     specs: list[RunSpec] = []
     for scenario_file in scenarios:
         if not isinstance(scenario_file, str):
             raise ConfigError(f"{source}: scenarios: expected file names, got {scenario_file!r}")
         # absolute, so that workers started elsewhere (a Dask cluster) find the file
-        scenario_path = (p.parent / scenario_file).resolve()
-        base = load_scenario(scenario_path)  # fail early, once per file
-        has_current = base.current.speed_m_s > 0.0
-        has_variation = base.current.varies
-        for variant, direction, seed, combo, rep in itertools.product(
-            variants, directions if has_current else [None], seeds if has_variation else [None],
-            param_combos, range(repeats),
-        ):  # fmt: skip
-            spec = RunSpec(
-                scenario_path=str(scenario_path),
-                scenario=base.name,
-                variant=variant.name if variant else base.guidance.law.value,
-                law=variant.law if variant else None,
-                sideslip=variant.sideslip if variant else None,
-                current_direction_deg=None if direction is None else float(direction),
-                seed=seed,
-                repeat=rep,
-                overrides=(variant.guidance if variant else ()) + tuple(zip(param_keys, combo)),
-            )
-            specs.append(spec)
+        specs += _scenario_specs(
+            (p.parent / scenario_file).resolve(),
+            variants,
+            directions,
+            seeds,
+            param_keys,
+            param_combos,
+            repeats,
+        )
     if not specs:
         raise ConfigError(f"{source}: the grid expands to no runs")
-    # validate every distinct override set once, so a bad value fails before any run
+    _check_overrides(specs, source)
+    ids = [s.run_id for s in specs]
+    if len(set(ids)) != len(ids):
+        raise ConfigError(f"{source}: the grid names the same run twice")
+    return Grid(name=str(name), specs=tuple(specs))
+
+
+def _variants(variants_raw: Any, source: str) -> list[Variant | None]:
+    """The grid's `variants` (None: one run per spec with the scenario's own law)."""
+    if variants_raw is None:
+        return [None]
+    if not isinstance(variants_raw, list) or not variants_raw:
+        raise ConfigError(f"{source}: variants: expected a non-empty list")
+    variants: list[Variant | None] = []
+    for i, v in enumerate(variants_raw):
+        keys = {"law", "sideslip", "label", "guidance"}
+        if not isinstance(v, dict) or "law" not in v or set(v) - keys:
+            raise ConfigError(
+                f"{source}: variants[{i}]: expected {{law, sideslip?, label?, guidance?}}, "
+                f"got {v!r}"
+            )
+        sideslip, label = v.get("sideslip"), v.get("label")
+        if not isinstance(v["law"], str) or not isinstance(sideslip, bool | None) or not (
+            label is None or isinstance(label, str)
+        ):
+            raise ConfigError(
+                f"{source}: variants[{i}]: expected law: a name, sideslip: true or false, "
+                f"label: a string, got {v!r}"
+            )
+        fields = v.get("guidance") or {}
+        if not isinstance(fields, dict):
+            raise ConfigError(f"{source}: variants[{i}].guidance: expected a mapping")
+        variants.append(
+            Variant(
+                v["law"],
+                sideslip,
+                label,
+                tuple(sorted((f"guidance.{k}", val) for k, val in fields.items())),
+            )
+        )
+    return variants
+
+
+def _parameter_combos(params: Any, source: str) -> tuple[list[str], list[tuple[Any, ...]]]:
+    """The grid's `parameters`: (their keys, sorted; every combination of their values)."""
+    if not isinstance(params, dict):
+        raise ConfigError(f"{source}: parameters: expected a mapping of dotted keys to lists")
+    for key, values in params.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{source}: parameters.{key}: expected a non-empty list of values")
+    keys = sorted(params)
+    return keys, list(itertools.product(*(params[k] for k in keys))) or [()]
+
+
+def _scenario_specs(
+    scenario_path: Path,
+    variants: list[Variant | None],
+    directions: list[float | None],
+    seeds: list[int | None],
+    param_keys: list[str],
+    param_combos: list[tuple[Any, ...]],
+    repeats: int,
+) -> list[RunSpec]:
+    """The runs of one scenario file: current directions only with a current, seeds only
+    with a varying one."""
+    from sim_bridge.sim.scenario import load_scenario
+
+    base = load_scenario(scenario_path)  # fail early, once per file
+    has_current = base.current.speed_m_s > 0.0
+    has_variation = base.current.varies
+    runs = itertools.product(
+        variants,
+        directions if has_current else [None],
+        seeds if has_variation else [None],
+        param_combos,
+        range(repeats),
+    )
+    return [
+        RunSpec(
+            scenario_path=str(scenario_path),
+            scenario=base.name,
+            variant=variant.name if variant else base.guidance.law.value,
+            law=variant.law if variant else None,
+            sideslip=variant.sideslip if variant else None,
+            current_direction_deg=None if direction is None else float(direction),
+            seed=seed,
+            repeat=rep,
+            overrides=(variant.guidance if variant else ()) + tuple(zip(param_keys, combo)),
+        )
+        for variant, direction, seed, combo, rep in runs
+    ]
+
+
+def _check_overrides(specs: list[RunSpec], source: str) -> None:
+    """Validate every distinct override set once, so a bad value fails before any run."""
+    from sim_bridge.sim.scenario import load_scenario
+
     checked: set[str] = set()
     for spec in specs:
         signature = json.dumps([spec.scenario_path, spec.all_overrides()], sort_keys=True)
@@ -263,10 +303,6 @@ def load_grid(path: str | Path) -> Grid:
                 # the value is the grid's: say so, and which run set it
                 given = ", ".join(f"{k}={v!r}" for k, v in spec.all_overrides().items())
                 raise ConfigError(f"{source}: the run with {given}: {exc}") from None
-    ids = [s.run_id for s in specs]
-    if len(set(ids)) != len(ids):
-        raise ConfigError(f"{source}: the grid names the same run twice")
-    return Grid(name=str(name), specs=tuple(specs))
 
 
 def run_spec(spec: RunSpec) -> dict[str, Any]:
