@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -86,14 +87,16 @@ def torque_reversals(
         return 0
     level = fraction * limit_nm
     sign = np.where(tau >= level, 1, np.where(tau <= -level, -1, 0))
-    episodes: list[tuple[int, float, float]] = []  # (sign, start, end)
-    start = 0
-    for i in range(1, len(t) + 1):
-        if i == len(t) or sign[i] != sign[start]:
-            end = t[i] if i < len(t) else t[-1]
-            if sign[start] != 0 and end - t[start] >= dwell_s - 1e-9:
-                episodes.append((int(sign[start]), float(t[start]), float(end)))
-            start = i
+    # runs of one sign: [starts[k], ends[k]), each ending at the next run's first record
+    # (the last at the last record)
+    change = np.flatnonzero(sign[1:] != sign[:-1]) + 1
+    starts = np.concatenate(([0], change))
+    end_t = t[np.minimum(np.concatenate((change, [len(t)])), len(t) - 1)]
+    keep = (sign[starts] != 0) & (end_t - t[starts] >= dwell_s - 1e-9)
+    episodes = [  # (sign, start, end)
+        (int(sign[k]), float(t[k]), float(end))
+        for k, end in zip(starts[keep], end_t[keep], strict=True)
+    ]
     return sum(
         1
         for a, b in itertools.pairwise(episodes)
@@ -130,7 +133,7 @@ def compute_metrics(
     law: str | None = None,
     sideslip: bool | None = None,
 ) -> dict[str, Any]:
-    """Metrics from the messages of one run.
+    """Metrics from the messages of one run: their columns, through `metrics_from_columns`.
 
     `guidance`: `/guidance/state` messages (t_s, finished, ...); `sim_states`: `/sim/state`
     messages (ground truth, with inputs); `positions`: (t_s, north_m, east_m) when there
@@ -138,22 +141,88 @@ def compute_metrics(
     """
     if not guidance:
         raise ValueError("the run has no /guidance/state messages: no engagement to measure from")
-    t_engage = float(guidance[0]["t_s"])
-    t_complete = next((float(g["t_s"]) for g in guidance if g.get("finished")), None)
-    t_end = t_complete if t_complete is not None else float(guidance[-1]["t_s"])
-
+    inputs: RunInputs | None = None
     if sim_states:
         t = _column(sim_states, "t_s")
         north = _column(sim_states, "north_m")
         east = _column(sim_states, "east_m")
+        inputs = RunInputs(
+            tau_x_n=_column(sim_states, "tau_x_n"),
+            tau_n_nm=_column(sim_states, "tau_n_nm"),
+            u_r_m_s=_column(sim_states, "u_r_m_s"),
+            r_rad_s=_column(sim_states, "r_rad_s"),
+        )
     elif positions:
         arr = np.asarray(positions, dtype=float)
         t, north, east = arr[:, 0], arr[:, 1], arr[:, 2]
     else:
         raise ValueError("the run has neither /sim/state nor /vehicle/pose messages")
+    return metrics_from_columns(
+        path_ne_m=path_ne_m,
+        guidance_t_s=_column(guidance, "t_s"),
+        t_complete_s=next((float(g["t_s"]) for g in guidance if g.get("finished")), None),
+        depth_error_m=_column(guidance, "depth_error_m"),
+        t_s=t,
+        north_m=north,
+        east_m=east,
+        inputs=inputs,
+        tau_x_max_n=tau_x_max_n,
+        tau_n_max_nm=tau_n_max_nm,
+        law=law,
+        sideslip=sideslip,
+    )
+
+
+Column = Sequence[float] | np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class RunInputs:
+    """The inputs applied at each position sample (ground truth only), for the energy,
+    saturation and torque-reversal metrics."""
+
+    tau_x_n: Column
+    tau_n_nm: Column
+    u_r_m_s: Column
+    r_rad_s: Column
+
+
+def metrics_from_columns(
+    *,
+    path_ne_m: Sequence[Sequence[float]],
+    guidance_t_s: Column,
+    t_complete_s: float | None,
+    depth_error_m: Column,
+    t_s: Column,
+    north_m: Column,
+    east_m: Column,
+    inputs: RunInputs | None = None,
+    tau_x_max_n: float | None = None,
+    tau_n_max_nm: float | None = None,
+    law: str | None = None,
+    sideslip: bool | None = None,
+) -> dict[str, Any]:
+    """The metrics of the module docstring from a run's columns, computed once.
+
+    `guidance_t_s`, `depth_error_m`: one value per guidance sample (NaN: no depth error);
+    `t_complete_s`: the first finished sample's time (None: not completed); `t_s`,
+    `north_m`, `east_m`: the positions measured against the path, with the `inputs` applied
+    at each when they are ground truth. An offline run passes its arrays as they are; a
+    log's messages pass through `compute_metrics`.
+    """
+    tg = _floats(guidance_t_s)
+    if not len(tg):
+        raise ValueError("the run has no /guidance/state messages: no engagement to measure from")
+    t_engage = float(tg[0])
+    t_complete = t_complete_s
+    t_end = t_complete if t_complete is not None else float(tg[-1])
+
+    t = _floats(t_s)
     window = (t >= t_engage - 1e-9) & (t <= t_end + 1e-9)
     if not window.any():
         raise ValueError("no position samples between engagement and the end of the run")
+    north = _floats(north_m)
+    east = _floats(east_m)
     dist = distances_to_polyline(north[window], east[window], path_ne_m)
     weights = _trapezoid_weights(t[window])
     metrics: dict[str, Any] = {
@@ -169,32 +238,50 @@ def compute_metrics(
         "depth_rms_m": None,
         "depth_max_m": None,
     }
-    tg = _column(guidance, "t_s")
-    depth_error = _column(guidance, "depth_error_m")
+    depth_error = _floats(depth_error_m)
     in_run = (tg >= t_engage - 1e-9) & (tg <= t_end + 1e-9) & np.isfinite(depth_error)
     if in_run.any():
         e = depth_error[in_run]
         w = _trapezoid_weights(tg[in_run])
         metrics["depth_rms_m"] = float(math.sqrt(float(np.sum(w * e * e) / np.sum(w))))
         metrics["depth_max_m"] = float(np.max(np.abs(e)))
-    if sim_states:
-        tw = t[window]
-        tau_x = _column(sim_states, "tau_x_n")[window]
-        tau_n = _column(sim_states, "tau_n_nm")[window]
-        u_r = _column(sim_states, "u_r_m_s")[window]
-        r = _column(sim_states, "r_rad_s")[window]
-        # Each record holds the inputs applied from its time to the next record's.
-        dt = np.diff(tw, append=tw[-1]) if len(tw) > 1 else np.zeros(1)
-        power_w = np.abs(tau_x * u_r) + np.abs(tau_n * r)
-        metrics["energy_kj"] = float(np.nansum(power_w * dt) / 1000.0)
-        if tau_x_max_n is not None and tau_n_max_nm is not None and dt.sum() > 0:
-            at_limit = (np.abs(tau_x) >= tau_x_max_n * (1 - _SATURATION_RTOL)) | (
-                np.abs(tau_n) >= tau_n_max_nm * (1 - _SATURATION_RTOL)
-            )
-            metrics["saturation_fraction"] = float(np.sum(dt[at_limit]) / np.sum(dt))
-        if tau_n_max_nm is not None:
-            metrics["torque_reversals"] = torque_reversals(tw, tau_n, tau_n_max_nm)
+    if inputs is not None:
+        metrics.update(_input_metrics(t[window], inputs, window, tau_x_max_n, tau_n_max_nm))
     return metrics
+
+
+def _floats(column: Column) -> np.ndarray:
+    """A column as a float array (PERFORMANCE_NOTE: from a list of floats, `np.fromiter`
+    takes two thirds of `np.asarray`'s time on an offline run's 100,000-step trace)."""
+    if isinstance(column, np.ndarray):
+        return column.astype(float, copy=False)
+    return np.fromiter(column, dtype=float, count=len(column))
+
+
+def _input_metrics(
+    tw: np.ndarray,
+    inputs: RunInputs,
+    window: np.ndarray,
+    tau_x_max_n: float | None,
+    tau_n_max_nm: float | None,
+) -> dict[str, Any]:
+    """Energy, saturation and torque reversals over the window (times `tw`)."""
+    tau_x = _floats(inputs.tau_x_n)[window]
+    tau_n = _floats(inputs.tau_n_nm)[window]
+    u_r = _floats(inputs.u_r_m_s)[window]
+    r = _floats(inputs.r_rad_s)[window]
+    # Each record holds the inputs applied from its time to the next record's.
+    dt = np.diff(tw, append=tw[-1]) if len(tw) > 1 else np.zeros(1)
+    power_w = np.abs(tau_x * u_r) + np.abs(tau_n * r)
+    out: dict[str, Any] = {"energy_kj": float(np.nansum(power_w * dt) / 1000.0)}
+    if tau_x_max_n is not None and tau_n_max_nm is not None and dt.sum() > 0:
+        at_limit = (np.abs(tau_x) >= tau_x_max_n * (1 - _SATURATION_RTOL)) | (
+            np.abs(tau_n) >= tau_n_max_nm * (1 - _SATURATION_RTOL)
+        )
+        out["saturation_fraction"] = float(np.sum(dt[at_limit]) / np.sum(dt))
+    if tau_n_max_nm is not None:
+        out["torque_reversals"] = torque_reversals(tw, tau_n, tau_n_max_nm)
+    return out
 
 
 def metrics_from_messages(
@@ -232,19 +319,32 @@ def convergence_time_s(
     `band_m` and stays inside it until that leg ends (None if it never does).
 
     This is the path-convergence time the paper's §4 argues about: how fast a law brings a
-    vehicle that starts off the path onto it.
+    vehicle that starts off the path onto it. From `/guidance/state` messages; the samples
+    themselves go to `convergence_time_of`.
     """
-    if not guidance:
-        return None
-    t0 = float(guidance[0]["t_s"])
-    first_leg = guidance[0]["leg"]
+    return convergence_time_of(
+        ((g["t_s"], g["leg"], bool(g.get("finished")), g["cross_track_m"]) for g in guidance),
+        band_m,
+    )
+
+
+def convergence_time_of(
+    samples: Iterable[tuple[float, int, bool, float]], band_m: float = CONVERGENCE_BAND_M
+) -> float | None:
+    """`convergence_time_s` of the guidance samples (t_s, leg, finished, cross_track_m), in
+    order; read only up to the end of the first leg."""
+    t0: float | None = None
+    first_leg = 0
     entered: float | None = None
-    for g in guidance:
-        if g["leg"] != first_leg or g.get("finished"):
+    for t_s, leg, finished, cross_track_m in samples:
+        if t0 is None:
+            t0 = float(t_s)
+            first_leg = leg
+        if leg != first_leg or finished:
             break
-        if abs(g["cross_track_m"]) <= band_m:
+        if abs(cross_track_m) <= band_m:
             if entered is None:
-                entered = float(g["t_s"])
+                entered = float(t_s)
         else:
             entered = None
-    return None if entered is None else entered - t0
+    return None if entered is None or t0 is None else entered - t0

@@ -307,7 +307,6 @@ def _check_overrides(specs: list[RunSpec], source: str) -> None:
 
 def run_spec(spec: RunSpec) -> dict[str, Any]:
     """Run one spec and return its CSV row (errors are recorded, not raised)."""
-    from companion.logs.metrics import convergence_time_s
     from sim_bridge.sim.offline import simulate
     from sim_bridge.sim.scenario import load_scenario
 
@@ -327,7 +326,7 @@ def run_spec(spec: RunSpec) -> dict[str, Any]:
         scenario = load_scenario(spec.scenario_path, spec.all_overrides())
         run = simulate(scenario)
         metrics = run.metrics()
-        metrics["convergence_time_s"] = convergence_time_s(run.guidance)
+        metrics["convergence_time_s"] = run.convergence_time_s()
         row["law"] = metrics["law"]
         row["sideslip"] = metrics["sideslip"]
         row.update({k: metrics[k] for k in METRIC_COLUMNS})

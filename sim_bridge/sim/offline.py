@@ -1,8 +1,10 @@
 """`selos-bridge simulate`: one offline closed-loop run, its log messages and metrics.
 
 The run itself is `closedloop.run_closed_loop` (pure); this shell turns its result into
-the messages of the MCAP contract (ARCHITECTURE.md), writes them when asked, and computes
-the metrics from those same messages with `companion.logs.metrics.compute_metrics`.
+the messages of the MCAP contract (ARCHITECTURE.md) when they are asked for (a log, a
+figure) and writes them. The metrics come from the run's columns at once
+(`companion.logs.metrics.metrics_from_columns`, the function a log's messages go through
+too), not from per-step messages: building those would cost a quarter of the loop.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Any
 
 from companion.core.feasibility import Supervision
 from companion.logs.messages import guidance_event_message, guidance_message
-from companion.logs.metrics import metrics_from_messages
+from companion.logs.metrics import RunInputs, convergence_time_of, metrics_from_columns
 from sim_bridge.sim.closedloop import ClosedLoopResult, run_closed_loop
 from sim_bridge.sim.scenario import Scenario
 
@@ -45,41 +47,91 @@ def run_info(scenario: Scenario) -> dict[str, Any]:
 
 @dataclass(slots=True)
 class OfflineRun:
+    """One offline run: its result, and its messages built on first use."""
+
     scenario: Scenario
     result: ClosedLoopResult
-    sim_states: list[dict[str, Any]]
-    guidance: list[dict[str, Any]]
     info: dict[str, Any]
     events: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    _sim_states: list[dict[str, Any]] | None = None
+    _guidance: list[dict[str, Any]] | None = None
 
     @property
     def path_ne_m(self) -> list[list[float]]:
         return [[n, e] for n, e in self.result.path.waypoints_ne_m]
 
+    @property
+    def sim_states(self) -> list[dict[str, Any]]:
+        """The `/sim/state` messages, one per physics step."""
+        if self._sim_states is None:
+            trace = self.result.trace
+            self._sim_states = [trace.row(i) for i in range(len(trace))]
+        return self._sim_states
+
+    @property
+    def guidance(self) -> list[dict[str, Any]]:
+        """The `/guidance/state` messages, one per guidance step."""
+        if self._guidance is None:
+            result = self.result
+            law = self.scenario.guidance.law.value
+            supervision: list[Supervision | None] = list(result.supervision) or [None] * len(
+                result.guidance
+            )
+            self._guidance = [
+                guidance_message(g, law, sup, depth_m=d[0], depth_cmd_m=d[1])
+                for g, sup, d in zip(result.guidance, supervision, self._depths(), strict=True)
+            ]
+        return self._guidance
+
+    def _depths(self) -> list[tuple[float, float]]:
+        """The depth law's (measured, commanded) depth per guidance step; at the surface
+        without depths."""
+        result = self.result
+        return [(d.depth_m, d.depth_cmd_m) for d in result.depth] or [(0.0, math.nan)] * len(
+            result.guidance
+        )
+
     def metrics(self) -> dict[str, Any]:
-        return metrics_from_messages(self.info, self.path_ne_m, self.guidance, self.sim_states)
+        """The metrics of `companion.logs.metrics`, from the run's columns: the same as from
+        its messages (`metrics_from_messages(info, path_ne_m, guidance, sim_states)`)."""
+        result = self.result
+        trace = result.trace
+        outputs = result.guidance
+        depths = self._depths()
+        info = self.info
+        return metrics_from_columns(
+            path_ne_m=self.path_ne_m,
+            guidance_t_s=[g.t_s for g in outputs],
+            t_complete_s=next((g.t_s for g in outputs if g.finished), None),
+            depth_error_m=[measured - commanded for measured, commanded in depths],
+            t_s=trace.t_s,
+            north_m=trace.north_m,
+            east_m=trace.east_m,
+            inputs=RunInputs(
+                tau_x_n=trace.tau_x_n,
+                tau_n_nm=trace.tau_n_nm,
+                u_r_m_s=trace.u_r_m_s,
+                r_rad_s=trace.r_rad_s,
+            ),
+            tau_x_max_n=info.get("tau_x_max_n"),
+            tau_n_max_nm=info.get("tau_n_max_nm"),
+            law=info.get("law"),
+            sideslip=info.get("sideslip"),
+        )
+
+    def convergence_time_s(self) -> float | None:
+        """`companion.logs.metrics.convergence_time_s` of the run's guidance samples."""
+        return convergence_time_of(
+            (g.t_s, g.leg, g.finished, g.cross_track_m) for g in self.result.guidance
+        )
 
 
 def simulate(scenario: Scenario) -> OfflineRun:
-    """Run the scenario offline and collect its messages."""
+    """Run the scenario offline (its messages are built when first asked for)."""
     result = run_closed_loop(scenario.closed_loop_config())
-    law = scenario.guidance.law.value
-    trace = result.trace
-    supervision: list[Supervision | None] = list(result.supervision) or [None] * len(
-        result.guidance
-    )
-    # the depth law's (measured, commanded) depth per step; at the surface without depths
-    depths = [(d.depth_m, d.depth_cmd_m) for d in result.depth] or [(0.0, math.nan)] * len(
-        result.guidance
-    )
     return OfflineRun(
         scenario=scenario,
         result=result,
-        sim_states=[trace.row(i) for i in range(len(trace))],
-        guidance=[
-            guidance_message(g, law, sup, depth_m=d[0], depth_cmd_m=d[1])
-            for g, sup, d in zip(result.guidance, supervision, depths, strict=True)
-        ],
         info=run_info(scenario),
         events=[guidance_event_message(e) for e in result.events],
     )
