@@ -7,7 +7,8 @@ Writes into `--out` (default runs/bench): REPORT.md (tables), PNG charts, and CS
 2. Sweep throughput: `missions/grids/paper_1000.yaml` (1,000 paper-mission runs).
 3. Compute: guidance step and plant step (medians over many calls) against numpy
    baselines (`sim_bridge.lab.baseline`) measured in the same run; the offline real-time factor
-   of the paper mission and of a straight 1 km line (`missions/straight_1km.yaml`).
+   of the paper mission and of a straight 1 km line (`missions/straight_1km.yaml`), of the
+   closed loop and of the `selos-bridge simulate` command around it.
    `--only compute` runs this section alone (about a minute).
 4. Over UDP, when the companion is installed: telemetry-in to setpoint-out latency and CPU
    at 20 Hz in real time (`sim_bridge.lab.bench_udp`).
@@ -18,9 +19,11 @@ Timings are medians of repeated measurements; ratios are against the stated base
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import importlib
 import importlib.util
+import io
 import json
 import math
 import os
@@ -31,9 +34,12 @@ import timeit
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from sim_bridge.lab.sweep import Executor
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -109,24 +115,37 @@ def compute_figures() -> list[dict[str, Any]]:
             "baseline": t_plant_np * 1e6,
             "ratio": t_plant_np / t_plant,
         },
-        _real_time_factor("offline paper mission", "paper.yaml", 7, t_plant_np, t_guid_np),
-        _real_time_factor(
-            "offline straight 1 km line", "straight_1km.yaml", 3, t_plant_np, t_guid_np
+        *_real_time_factors("paper mission", "paper.yaml", 7, t_plant_np, t_guid_np),
+        *_real_time_factors(
+            "straight 1 km line",
+            "straight_1km.yaml",
+            3,
+            t_plant_np,
+            t_guid_np,
+            command_target="<= 1.15 x the loop's time",
         ),
     ]
 
 
-def _real_time_factor(
-    figure: str, scenario: str, repeat: int, t_plant_np_s: float, t_guid_np_s: float
-) -> dict[str, Any]:
-    """The scenario's offline run (`run_closed_loop`, median wall time of `repeat` runs)
-    against the same run with the numpy steps: its physics and guidance steps at the numpy
-    baselines' per-step times."""
+def _real_time_factors(
+    figure: str,
+    scenario: str,
+    repeat: int,
+    t_plant_np_s: float,
+    t_guid_np_s: float,
+    command_target: str = "",
+) -> list[dict[str, Any]]:
+    """Two rows: the scenario's offline closed loop (`run_closed_loop`, median wall time of
+    `repeat` runs) against the same run with the numpy steps (its physics and guidance steps
+    at the numpy baselines' per-step times); and the `selos-bridge simulate` command on it
+    (scenario loaded, run, metrics, summary printed: what each sweep run does too) against
+    that loop, the two measured in turn."""
     from sim_bridge.sim.closedloop import run_closed_loop
     from sim_bridge.sim.scenario import load_scenario
 
-    cfg = load_scenario(MISSIONS / scenario).closed_loop_config()
-    walls = []
+    path = MISSIONS / scenario
+    cfg = load_scenario(path).closed_loop_config()
+    walls, command_walls = [], []
     sim_s = 0.0
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -137,17 +156,47 @@ def _real_time_factor(
         # 1,000 s run's result holds over a million objects; kept alive, it made the next
         # run about 6 % slower)
         del res
+        command_walls.append(_simulate_command_wall_s(path))
     wall = statistics.median(walls)
+    command_wall = statistics.median(command_walls)
     steps = round(sim_s / cfg.step_s)
     numpy_wall = steps * t_plant_np_s + (steps / cfg.steps_per_guidance) * t_guid_np_s
-    return {
-        "figure": f"{figure}, real-time factor",
-        "value": sim_s / wall,
-        "unit": f"x real time ({sim_s:.1f} s in {wall * 1e3:.0f} ms, median of {repeat})",
-        "target": ">= 1000x",
-        "baseline": sim_s / numpy_wall,
-        "ratio": numpy_wall / wall,
-    }
+    return [
+        {
+            "figure": f"offline {figure}, real-time factor",
+            "value": sim_s / wall,
+            "unit": f"x real time ({sim_s:.1f} s in {wall * 1e3:.0f} ms, median of {repeat})",
+            "target": ">= 1000x",
+            "baseline": sim_s / numpy_wall,
+            "ratio": numpy_wall / wall,
+        },
+        {
+            "figure": f"`selos-bridge simulate` on the {figure}, real-time factor",
+            "value": sim_s / command_wall,
+            "unit": (
+                f"x real time ({command_wall * 1e3:.0f} ms, median of {repeat}, in process:"
+                " the interpreter's start-up not counted)"
+            ),
+            "target": command_target,
+            "baseline": sim_s / wall,
+            "ratio": command_wall / wall,
+        },
+    ]
+
+
+def _simulate_command_wall_s(scenario: Path) -> float:
+    """Wall time of `selos-bridge simulate SCENARIO` in this process, its output discarded."""
+    from sim_bridge import cli
+
+    cli.build_parser()  # its subcommands' modules imported before the clock starts
+    out = io.StringIO()
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(out):
+        code = cli.main(["simulate", str(scenario)])
+    wall = time.perf_counter() - t0
+    if code != 0:
+        raise RuntimeError(f"selos-bridge simulate {scenario} exited {code}")
+    return wall
 
 
 def _num(row: dict[str, str], key: str) -> float | None:
@@ -321,6 +370,8 @@ def _compute_section(figures: list[dict[str, Any]], out: Path) -> list[str]:
         "",
         "Each figure against its baseline, measured in the same run: numpy versions of the",
         "same steps (`sim_bridge/lab/baseline.py`, checked equal by `tests/test_baseline.py`);",
+        "for `selos-bridge simulate`, its own closed loop, the two run in turn (the command",
+        "loads the scenario, runs it, computes the metrics and prints them, in this process);",
         "for the sweep, the sum of its runs' own wall times (one process, no parallelism);",
         "for the mission round trip over a bad radio (`sim_bridge/lab/bench_transfer.py`), the",
         "same client with mavlink.io's fixed timeouts (no measured round-trip time).",
@@ -351,7 +402,7 @@ def _compute_section(figures: list[dict[str, Any]], out: Path) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from sim_bridge.lab.sweep import ProcessExecutor, load_grid, read_results, run_sweep
+    from sim_bridge.lab.sweep import ProcessExecutor
 
     parser = argparse.ArgumentParser(prog="python -m sim_bridge.lab.bench", description=__doc__)
     parser.add_argument("--out", default="runs/bench")
@@ -378,34 +429,52 @@ def main(argv: Sequence[str] | None = None) -> int:
     figures = compute_figures()
     if args.only == "compute":
         report += _compute_section(figures, out)
-        (out / "REPORT.md").write_text("\n".join(report) + "\n")
-        (out / "compute.json").write_text(json.dumps(figures, indent=2) + "\n")
-        print(f"report: {out / 'REPORT.md'}")
+        _write_report(out, report, figures)
         return 0
-
-    print("sweep throughput: 1,000 paper-mission runs ...", flush=True)
-    sweep_dir = out / "paper_1000"
     # A report must describe the code as it is: start every sweep afresh (a sweep's resume
     # would keep rows computed by an older version under the same run ids).
     for name in ("paper_1000", "laws", "rmin_realistic_yaw", "realistic_actuators"):
         (out / name / "results.csv").unlink(missing_ok=True)
+    figures += _sweep_figures(out, executor, args.workers)
+    if not args.skip_udp:
+        figures += _link_figures(out)
+    report += _compute_section(figures, out)
+    report += _comparison_section(out, executor)
+    report += _realistic_section(out, executor)
+    report += _tuning_section(out, executor)
+    _write_report(out, report, figures)
+    return 0
+
+
+def _write_report(out: Path, report: list[str], figures: list[dict[str, Any]]) -> None:
+    (out / "REPORT.md").write_text("\n".join(report) + "\n")
+    (out / "compute.json").write_text(json.dumps(figures, indent=2) + "\n")
+    print(f"report: {out / 'REPORT.md'}")
+
+
+def _sweep_figures(out: Path, executor: Executor, workers: int) -> list[dict[str, Any]]:
+    """The 1,000-run paper sweep on the process pool, and on a local Dask cluster when
+    Dask's `distributed` is installed."""
+    from sim_bridge.lab.sweep import load_grid, read_results, run_sweep
+
+    print("sweep throughput: 1,000 paper-mission runs ...", flush=True)
+    sweep_dir = out / "paper_1000"
     grid = load_grid(MISSIONS / "grids" / "paper_1000.yaml")
     t0 = time.perf_counter()
     ran, _ = run_sweep(grid, sweep_dir, executor)
     sweep_wall = time.perf_counter() - t0
     walls = [float(r["wall_s"]) for r in read_results(sweep_dir / "results.csv")]
     serial_estimate = sum(walls)
-    figures.append(
+    figures = [
         {
             "figure": f"sweep of {ran} paper missions",
             "value": sweep_wall,
-            "unit": f"s wall with {args.workers} workers",
+            "unit": f"s wall with {workers} workers",
             "target": "< 180 s on 2 cores",
             "baseline": serial_estimate,
             "ratio": serial_estimate / sweep_wall,
         }
-    )
-
+    ]
     if importlib.util.find_spec("distributed") is not None:
         from sim_bridge.lab.sweep_dask import DaskExecutor
 
@@ -414,12 +483,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         (dask_dir / "results.csv").unlink(missing_ok=True)
         # the cluster's start-up (about 3 s) is part of what a user waits for
         t0 = time.perf_counter()
-        with DaskExecutor(local_workers=args.workers) as dask:
+        with DaskExecutor(local_workers=workers) as dask:
             run_sweep(grid, dask_dir, dask)
         dask_wall = time.perf_counter() - t0
         figures.append(
             {
-                "figure": f"the same sweep on a Dask LocalCluster ({args.workers} processes)",
+                "figure": f"the same sweep on a Dask LocalCluster ({workers} processes)",
                 "value": dask_wall,
                 "unit": "s wall, cluster start included",
                 "target": "<= 1.10 x the process pool",
@@ -427,25 +496,32 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "ratio": sweep_wall / dask_wall,
             }
         )
+    return figures
 
-    udp_rows: list[dict[str, Any]] = []
-    if not args.skip_udp and importlib.util.find_spec("sim_bridge.lab.bench_udp") is not None:
+
+def _link_figures(out: Path) -> list[dict[str, Any]]:
+    """Over UDP, when the companion is installed: its latency and CPU at 20 Hz, and the
+    mission round trip over a bad radio."""
+    figures: list[dict[str, Any]] = []
+    if importlib.util.find_spec("sim_bridge.lab.bench_udp") is not None:
         print("UDP loop: companion latency and CPU at 20 Hz, real time ...", flush=True)
         udp = importlib.import_module("sim_bridge.lab.bench_udp")
-        udp_rows = udp.udp_figures(out / "udp")
-        figures.extend(udp_rows)
-    if not args.skip_udp and importlib.util.find_spec("sim_bridge.lab.bench_transfer") is not None:
+        figures.extend(udp.udp_figures(out / "udp"))
+    if importlib.util.find_spec("sim_bridge.lab.bench_transfer") is not None:
         print("mission transfer over a bad radio: 10 + 5 round trips ...", flush=True)
         transfer = importlib.import_module("sim_bridge.lab.bench_transfer")
         figures.extend(transfer.transfer_figures())
+    return figures
 
-    report += _compute_section(figures, out)
+
+def _comparison_section(out: Path, executor: Executor) -> list[str]:
+    from sim_bridge.lab.sweep import load_grid, read_results, run_sweep
 
     print("comparison suite: every law x current direction x scenario ...", flush=True)
     laws_dir = out / "laws"
     run_sweep(load_grid(MISSIONS / "grids" / "laws.yaml"), laws_dir, executor)
     rows = read_results(laws_dir / "results.csv")
-    report += [
+    return [
         "## Path following: every law, current directions in 45 degree steps",
         "",
         "Ranked by runs completed, then mean distance-to-path RMS. Convergence: time until",
@@ -456,12 +532,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
         comparison_tables(rows, out),
     ]
+
+
+def _realistic_section(out: Path, executor: Executor) -> list[str]:
+    from sim_bridge.lab.sweep import load_grid, read_results, run_sweep
+
     print("realistic actuators: laws x directions x yaw limits x noise ...", flush=True)
     realistic_dir = out / "realistic_actuators"
     t0 = time.perf_counter()
     run_sweep(load_grid(MISSIONS / "grids" / "realistic_actuators.yaml"), realistic_dir, executor)
     realistic_wall = time.perf_counter() - t0
-    report += [
+    return [
         "## Realistic actuators: yaw authority 350 / 100 / 70 N m, with and without noise",
         "",
         "`missions/grids/realistic_actuators.yaml` (docs/MODEL.md §8): the paper,",
@@ -475,10 +556,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         realistic_table(read_results(realistic_dir / "results.csv")),
         "",
     ]
+
+
+def _tuning_section(out: Path, executor: Executor) -> list[str]:
+    from sim_bridge.lab.sweep import load_grid, read_results, run_sweep
+
     print("tuning: R_min at realistic yaw authority ...", flush=True)
     tuning_dir = out / "rmin_realistic_yaw"
     run_sweep(load_grid(MISSIONS / "grids" / "rmin_realistic_yaw.yaml"), tuning_dir, executor)
-    report += [
+    return [
         "## Tuning R_min for a realistic yaw authority (100 N m)",
         "",
         "The paper's law (SELOS (30), crab angle measured, no (A1)) on the paper mission with",
@@ -488,10 +574,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         tuning_table(read_results(tuning_dir / "results.csv")),
         "",
     ]
-    (out / "REPORT.md").write_text("\n".join(report) + "\n")
-    (out / "compute.json").write_text(json.dumps(figures, indent=2) + "\n")
-    print(f"report: {out / 'REPORT.md'}")
-    return 0
 
 
 if __name__ == "__main__":
