@@ -5,6 +5,9 @@ companion/: `core` imports no other room; `missions` only `core`; `mavlink` `mis
 `logs` `core`; the top-level `settings` those three; `run` everything below it; the command
 line (`cli`) sits on top. `errors` and `typed_yaml` are the base every room may import.
 A module that breaks this belongs in another room. At most 8 modules at companion/'s top.
+
+Sizes (docs/STYLE.md "The house"): no module over 700 lines, no class over 400, no function
+over 120 in companion/ and sim_bridge/; in tests/, no class or function over those limits.
 """
 
 from __future__ import annotations
@@ -133,3 +136,62 @@ def test_companion_top_holds_the_command_line_settings_and_errors_and_the_rooms(
 def test_the_simulator_imports_no_companion_run_loop(path: Path) -> None:
     # the bridge shares the core and the plumbing; the run loop is the companion's alone
     assert not _companion_imports(path) & {"run", "cli"}, path.relative_to(ROOT)
+
+
+# --- sizes (docs/STYLE.md "The house") --------------------------------------------------------
+
+#: No module, class or function longer than this many lines (ast: end_lineno - lineno + 1).
+MAX_LINES = {"module": 700, "class": 400, "function": 120}
+#: Being rewritten with the real firmware's harness (issue 15); held to the limits once it lands.
+SIZE_EXEMPT = {"sim_bridge/lab/sitl_ardusub.py"}
+
+
+def _oversized(path: Path) -> list[str]:
+    """What in `path` is longer than MAX_LINES allows, each as "kind name: lines"."""
+    source = path.read_text()
+    found = []
+    lines = len(source.splitlines())
+    if lines > MAX_LINES["module"]:
+        found.append(f"module: {lines} lines")
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ClassDef):
+            kind = "class"
+        elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            kind = "function"
+        else:
+            continue
+        length = (node.end_lineno or node.lineno) - node.lineno + 1
+        if length > MAX_LINES[kind]:
+            found.append(f"{kind} {node.name}: {length} lines")
+    return found
+
+
+SIZED = [
+    p
+    for package in ("companion", "sim_bridge")
+    for p in sorted((ROOT / package).rglob("*.py"))
+    if str(p.relative_to(ROOT)) not in SIZE_EXEMPT
+]
+
+
+@pytest.mark.parametrize("path", SIZED, ids=lambda p: str(p.relative_to(ROOT)))
+def test_nothing_is_too_long_to_read(path: Path) -> None:
+    assert not _oversized(path), f"{path.relative_to(ROOT)}: {_oversized(path)} (docs/STYLE.md)"
+
+
+@pytest.mark.parametrize(
+    "path", sorted((ROOT / "tests").glob("*.py")), ids=lambda p: str(p.relative_to(ROOT))
+)
+def test_no_test_function_or_class_is_too_long_to_read(path: Path) -> None:
+    # the modules themselves are not held yet: tests/test_bridge_integration.py and
+    # tests/test_bridge_vehicle.py are over 700 lines
+    too_long = [f for f in _oversized(path) if not f.startswith("module")]
+    assert not too_long, f"{path.relative_to(ROOT)}: {too_long}"
+
+
+def test_the_size_checker_measures_with_ast(tmp_path: Path) -> None:
+    body = "".join(f"    x{i} = {i}\n" for i in range(120))
+    bad = tmp_path / "x.py"
+    bad.write_text(f"def long():\n{body}\n\ndef short():\n    return 1\n")
+    assert _oversized(bad) == ["function long: 121 lines"]
+    assert all((ROOT / p).is_file() for p in SIZE_EXEMPT)
