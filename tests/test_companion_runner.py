@@ -40,8 +40,8 @@ from companion.run.runner import Runner
 from companion.settings import CompanionConfig
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.ardusub_state import VehicleOptions
-from sim_bridge.mavlink.loopback import LoopbackLink
-from sim_bridge.mavlink.types import SubMode
+from sim_bridge.mavlink.loopback import GCS, LoopbackLink
+from sim_bridge.mavlink.types import MissionCount, MissionItemIn, SubMode
 from sim_bridge.sim.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -371,6 +371,26 @@ def test_a_new_mission_is_noticed_downloaded_and_followed_from_the_vehicle(
     assert w.set_current()[-1] == 1
     w.run(80.0, until=lambda: w.phase is Phase.COMPLETE)
     assert w.phase is Phase.COMPLETE
+
+
+def test_a_download_while_a_ground_station_uploads_waits_for_the_upload(paper_scenario) -> None:
+    # GIVEN the ground station halfway through uploading a new mission when the companion
+    # starts: the vehicle denies every download until the upload ends, as ArduPilot does
+    w = World(paper_scenario)
+    upload = make_mission(PAPER_NE[:3]).all_items()
+    w.vehicle.handle(MissionCount(len(upload), 0), GCS, w.clock())
+    w.vehicle.handle(MissionItemIn(0, 0, upload[0], True), GCS, w.clock())
+    w.run(1.0)
+    # THEN the companion says it waits, without an error, and has no mission yet
+    assert w.saw("mission download waits: the autopilot is receiving a mission upload")
+    assert not w.saw("DENIED") and w.runner.follower.route is None
+    assert w.vehicle.mission.counters["downloads_denied"] >= 1
+    # WHEN the upload ends THEN it downloads that mission and follows it
+    for item in upload[1:]:
+        w.link.deliver(w.vehicle.handle(MissionItemIn(item.seq, 0, item, True), GCS, w.clock()))
+    w.run(3.0)
+    route = w.runner.follower.route
+    assert route is not None and len(route.path.legs) == 3 and w.phase is Phase.ENGAGED
 
 
 def test_a_changed_ekf_origin_keeps_the_progress(paper_scenario) -> None:

@@ -266,7 +266,12 @@ class _Transfer:
 
 class MissionDownload(_Transfer):
     """Download the vehicle's mission. `mission` is the result (None: the vehicle has no
-    items at all, count 0), `opaque_id` the MISSION_COUNT's id (0: not supported)."""
+    items at all, count 0), `opaque_id` the MISSION_COUNT's id (0: not supported).
+
+    `upload_in_progress`: the download ended because the vehicle answered DENIED to the
+    MISSION_REQUEST_LIST, which ArduPilot does only while it receives an upload, from any
+    ground station (GCS_MAVLink/MissionItemProtocol.cpp, `handle_mission_request_list`):
+    asked again once that upload is over, it answers."""
 
     kind = "download"
 
@@ -274,6 +279,7 @@ class MissionDownload(_Transfer):
         super().__init__(**kwargs)
         self.count: int | None = None
         self.mission: Mission | None = None
+        self.upload_in_progress = False
         self._items: list[MissionItem] = []
 
     def start(self, now_s: float) -> list[Any]:
@@ -358,6 +364,9 @@ class MissionDownload(_Transfer):
                 "to MISSION_REQUEST_LIST"
                 if self.count is None
                 else f"while sending item {len(self._items)} of {self.count}"
+            )
+            self.upload_in_progress = (
+                self.count is None and int(msg.type) == MissionResult.DENIED
             )
             self._finish(self._refused(int(msg.type), during))
         return []

@@ -8,6 +8,7 @@ download again when the autopilot's mission changes, and the plan handed to the 
 | MISSION_CURRENT.mission_id changes | download, steering on the old one; then follow it |
 | MISSION_CURRENT.total = UINT16_MAX | cleared on the autopilot: download (empty) |
 | a download fails | again after `DOWNLOAD_RETRY_FIRST_S`, doubling to `DOWNLOAD_RETRY_MAX_S` |
+| ... denied: the autopilot receives an upload | the same, said as the wait it is (no warning) |
 | the id changed again during a download | downloaded again |
 
 The transfer itself is `companion.mavlink.mission_client.MissionDownload` (MAVLINK.md "Mission
@@ -158,8 +159,17 @@ class MissionSync:
         assert download is not None
         self.download = None
         self._download_srtt_s = download.srtt_s or self._download_srtt_s
-        if download.error is not None:
+        if download.upload_in_progress:
+            # not an error: a ground station is uploading (the demo's does at start-up)
+            self.say(
+                Level.INFO,
+                "mission download waits: the autopilot is receiving a mission upload",
+                send=False,
+                key="download_waits",
+            )
+        elif download.error is not None:
             self.say(Level.WARNING, f"{download.error}; trying again", key="download")
+        if download.error is not None:
             self._download_after_s = now + self._download_backoff_s
             self._download_backoff_s = min(2.0 * self._download_backoff_s, DOWNLOAD_RETRY_MAX_S)
             return
