@@ -10,10 +10,15 @@ from hypothesis import settings
 
 os.environ.setdefault("MAVLINK20", "1")
 
-# CI runs the property tests on a fixed seed, so a run is reproducible; locally they explore.
-settings.register_profile("ci", derandomize=True, print_blob=True)
-if os.environ.get("CI"):
-    settings.load_profile("ci")
+# Property tests. No deadline in either profile: an example's wall time says nothing about
+# its result, and a loaded machine stretches it tenfold. `dev` (the default) explores new
+# examples on every run and keeps the failing ones in .hypothesis/; `ci`, which .ci/run
+# selects (`make test PYTEST_ARGS=--hypothesis-profile=ci`), draws each test's examples
+# from a seed fixed by the test itself (derandomize), so every run checks the same cases,
+# keeps no example database, and prints the blob that reproduces a failure.
+settings.register_profile("dev", deadline=None)
+settings.register_profile("ci", deadline=None, derandomize=True, database=None, print_blob=True)
+settings.load_profile("dev")
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from companion.core.angles import ssa
@@ -298,8 +298,7 @@ def test_one_step_is_invariant_under_rotation_and_translation(law, theta, shift,
     rvn, rve = c * vn - s * ve, s * vn + c * ve
     _, b = guidance_step(p, path_b, GuidanceState(), NavSample(0, rn, re, yaw + theta, rvn, rve))
     tol = 1e-6 * (1 + abs(n) + abs(e) + abs(shift[0]) + abs(shift[1]))
-    if a.leg != b.leg:  # only possible exactly on a switching boundary
-        return
+    assume(a.leg == b.leg)  # they differ only exactly on a switching boundary
     assert b.cross_track_m == pytest.approx(a.cross_track_m, abs=tol)
     assert ssa(b.heading_cmd_rad - a.heading_cmd_rad - theta) == pytest.approx(0.0, abs=1e-6)
     assert b.surge_cmd_m_s == pytest.approx(a.surge_cmd_m_s, abs=1e-9)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from companion.core.guidance import NavSample
@@ -74,13 +74,13 @@ def test_a_reboot_forgets_the_old_clock_and_impossible_trips_are_refused() -> No
 def test_symmetric_delays_give_the_true_lead(
     offset_s: float, delay_s: float, age_s: float, start_s: float
 ) -> None:
+    # the remote clock would read before its boot: not a clock a vehicle has
+    assume(start_s + delay_s + offset_s >= 0.0)
     # GIVEN a link `delay_s` each way and clocks `offset_s` apart (remote = local + offset)
     sync = ClockSync()
     for k in range(4):
         sent = start_s + k * PERIOD_S
-        sync.add(sent, sent + 2 * delay_s, max(sent + delay_s + offset_s, 0.0))
-    if start_s + delay_s + offset_s < 0.0:
-        return  # the remote clock would read before its boot: not a clock a vehicle has
+        sync.add(sent, sent + 2 * delay_s, sent + delay_s + offset_s)
     # WHEN a sample measured `age_s` ago (remote time) is in hand now
     now = start_s + 10.0
     stamp = now + offset_s - age_s

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from companion.core.geometry import Leg
@@ -159,8 +159,7 @@ def test_the_target_is_on_the_path_and_moves_along_it_within_the_speed(
 ) -> None:
     state = GuidanceState(leg=leg, t_prev_s=0.0)
     _, out = guidance_step(PATH, LANES, state, nav(0.1, n, e))
-    if out.finished:
-        return
+    assume(not out.finished)  # past the last waypoint there is no target on the path
     active = LANES.legs[out.leg]
     along, cross = active.track_errors(out.target_north_m, out.target_east_m)
     assert cross == pytest.approx(0.0, abs=1e-9)

@@ -105,7 +105,5 @@ def test_continuous_selos_radius_at_least_abs_y_for_admissible_gains(
 @given(abs_y, r_min, st.floats(min_value=1e-3, max_value=2.0))
 @settings(max_examples=200)
 def test_linear_and_exponential_radius_at_least_abs_y(y: float, r: float, d: float) -> None:
-    if d * r > 100:
-        return
     assert radius_linear(y, r) >= y
     assert radius_exponential(y, r, d) >= y * (1 - 1e-12)
