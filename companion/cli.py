@@ -126,6 +126,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             status=status if args.status_json else None,
         )
         link.set_raw_sink(runner.log_raw)
+        if link.url != args.connect:  # udpin:HOST:0: say which port the system chose
+            _err(f"listening on {link.url}")
         stats = runner.run(lambda: stop["requested"])
     finally:
         link.set_raw_sink(None)
@@ -180,7 +182,7 @@ def _open_gcs_link(args: argparse.Namespace) -> tuple[Any, Any]:
         source_component=GCS_COMPONENT_ID,
         signing_key=_signing_key(args),
     )
-    _err(f"waiting for an autopilot on {args.connect} (up to {args.timeout:g} s)")
+    _err(f"waiting for an autopilot on {link.url} (up to {args.timeout:g} s)")
     try:
         beat = wait_for_autopilot(link, timeout_s=args.timeout, system_id=args.system_id)
     except BaseException:

@@ -1,8 +1,10 @@
-"""Shared fixtures: the paper scenario and the Girona 500 parameters."""
+"""Shared fixtures: the paper scenario and the Girona 500 parameters, and a silent port."""
 
 from __future__ import annotations
 
 import os
+import socket
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -22,6 +24,15 @@ settings.load_profile("dev")
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"
+
+
+@pytest.fixture
+def silent_port() -> Iterator[int]:
+    """A loopback UDP port held open for the test and never read: an autopilot that does not
+    answer (a port that was merely free could be bound by another process meanwhile)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        yield int(sock.getsockname()[1])
 
 
 @pytest.fixture(scope="session")

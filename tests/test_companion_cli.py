@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main
-from sim_bridge.lab.demo import free_udp_ports
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -45,14 +44,16 @@ def test_a_file_that_is_not_a_mission(tmp_path, capsys) -> None:
     assert "m.waypoints:2: wrong field count" in one_line(capsys)
 
 
-def test_download_from_nobody_exits_1_after_the_timeout(tmp_path, capsys) -> None:
-    (port,) = free_udp_ports(1)
+def test_download_from_nobody_exits_1_after_the_timeout(tmp_path, capsys, silent_port) -> None:
+    port = silent_port
     started = time.monotonic()
     code = main(["download", str(tmp_path / "m.plan"), "--connect", f"udpout:127.0.0.1:{port}",
                  "--timeout", "0.5"])  # fmt: skip
     waited_s = time.monotonic() - started
     # the option, not the 10 s default: a wait never ends early, and only a timeout of 10 s
-    # (the bug this guards against) would reach the upper bound, however loaded the machine
+    # (the bug this guards against) would reach the upper bound: past the 0.5 s, the wait
+    # overruns by one 0.1 s poll, so 10 s is a margin of 16 for a machine that runs this
+    # process at a sixteenth of its speed
     assert code == 1 and 0.5 <= waited_s < 10.0
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1] == (
@@ -62,8 +63,8 @@ def test_download_from_nobody_exits_1_after_the_timeout(tmp_path, capsys) -> Non
     assert not (tmp_path / "m.plan").exists()
 
 
-def test_run_against_an_unreachable_autopilot_exits_1_without_a_traceback() -> None:
-    (port,) = free_udp_ports(1)
+def test_run_against_an_unreachable_autopilot_exits_1_without_a_traceback(silent_port) -> None:
+    port = silent_port
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run(
         [sys.executable, "-m", "companion.cli", "run", "--connect", f"udpout:127.0.0.1:{port}",
@@ -78,7 +79,9 @@ def test_run_against_an_unreachable_autopilot_exits_1_without_a_traceback() -> N
     assert "Traceback" not in proc.stderr and proc.stdout == ""
 
 
-def test_upload_warns_about_a_mission_the_companion_will_refuse(tmp_path, capsys) -> None:
+def test_upload_warns_about_a_mission_the_companion_will_refuse(
+    tmp_path, capsys, silent_port
+) -> None:
     from companion.missions.files import read_mission, write_mission
     from companion.missions.model import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
 
@@ -88,7 +91,7 @@ def test_upload_warns_about_a_mission_the_companion_will_refuse(tmp_path, capsys
                             "command": MAV_CMD_NAV_LOITER_UNLIM})  # fmt: skip
     path = tmp_path / "loiter.plan"
     write_mission(path, Mission(home=mission.home, items=(mission.items[0], loiter)))
-    (port,) = free_udp_ports(1)
+    port = silent_port
     assert (
         main(["upload", str(path), "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "0.3"])
         == 1
@@ -102,11 +105,10 @@ def test_upload_warns_about_a_mission_the_companion_will_refuse(tmp_path, capsys
 
 def test_an_unwritable_log_path_is_bad_input_naming_the_path(tmp_path, capsys) -> None:
     # a folder is made when missing; a path under a plain file cannot be
-    (port,) = free_udp_ports(1)
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     code = main(
-        ["run", "--connect", f"udpin:127.0.0.1:{port}", "--log", str(blocker / "x.mcap"),
+        ["run", "--connect", "udpin:127.0.0.1:0", "--log", str(blocker / "x.mcap"),
          "--connect-timeout", "0.5"]
     )  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()

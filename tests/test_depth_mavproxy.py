@@ -9,6 +9,7 @@ relative_alt, SCALED_PRESSURE2) on the vehicle's clock (time_boot_ms).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import subprocess
@@ -21,7 +22,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from sim_bridge.lab.demo import Proc, bridge_command, free_udp_ports
+from sim_bridge.lab.demo import START_TIMEOUT_S, Proc, bridge_command, bridge_ready
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_YAML = ROOT / "missions" / "paper.yaml"
@@ -45,12 +46,11 @@ def test_mavproxy_position_3_0_1_ends_one_metre_deeper(tmp_path: Path) -> None:
     listener = mavutil.mavlink_connection(
         "udpin:127.0.0.1:0", source_system=254, source_component=190, dialect="ardupilotmega"
     )
-    (gcs_port,) = free_udp_ports(1)
     listen_port = int(listener.port.getsockname()[1])
     bridge = Proc(
         "bridge",
         bridge_command(
-            "serve", str(PAPER_YAML), "--link", f"udpin:127.0.0.1:{gcs_port}",
+            "serve", str(PAPER_YAML), "--link", "udpin:127.0.0.1:0",
             "--link", f"udpout:127.0.0.1:{listen_port}", "--speedup", "5",
         ),
         tmp_path / "bridge.log",
@@ -59,7 +59,9 @@ def test_mavproxy_position_3_0_1_ends_one_metre_deeper(tmp_path: Path) -> None:
     lines: queue.Queue[str] = queue.Queue()
     reader = None
     try:
-        assert bridge.wait_line(lambda line: "ready" in line, 20.0), bridge.last_error()
+        ports = bridge_ready(bridge, START_TIMEOUT_S)
+        assert ports is not None, bridge.last_error()
+        gcs_port = ports[0]  # the port the bridge bound for MAVProxy
         mavproxy = subprocess.Popen(
             [
                 sys.executable, str(script), f"--master=udpout:127.0.0.1:{gcs_port}",
@@ -87,11 +89,14 @@ def test_mavproxy_position_3_0_1_ends_one_metre_deeper(tmp_path: Path) -> None:
             mavproxy.stdin.write(line + "\n")
             mavproxy.stdin.flush()
 
-        deadline = time.monotonic() + 20.0
-        while "Detected vehicle 1:1" not in lines.get(
-            timeout=max(0.1, deadline - time.monotonic())
-        ):
-            pass
+        deadline = time.monotonic() + 30.0  # against a hang: MAVProxy starts in seconds
+        seen: list[str] = []
+        while not seen or "Detected vehicle 1:1" not in seen[-1]:
+            assert time.monotonic() < deadline, f"MAVProxy saw no vehicle: {seen[-20:]}"
+            with contextlib.suppress(queue.Empty):
+                seen.append(lines.get(timeout=0.1))
+            while listener.recv_msg() is not None:  # read as it comes, so none pile up
+                pass
         assert listener.wait_heartbeat(timeout=10) is not None  # its replies need an address
         listener.mav.param_set_send(1, 1, b"SIM_CURRENT_SPD", 0.0, 9)  # still water
         wait_for(listener, "PARAM_VALUE", 5.0, lambda m: m.param_id == "SIM_CURRENT_SPD")
@@ -104,7 +109,9 @@ def test_mavproxy_position_3_0_1_ends_one_metre_deeper(tmp_path: Path) -> None:
         deepest = 0.0
         shallowest = 0.0
         last = start
+        hang_guard = time.monotonic() + 120.0  # 6 s of wall time at 5x; a deadline, no bound
         while last.time_boot_ms < start.time_boot_ms + 30_000:  # 30 s of vehicle time
+            assert time.monotonic() < hang_guard, "the vehicle clock stopped"
             last = wait_for(listener, "LOCAL_POSITION_NED", 10.0)
             deepest = max(deepest, last.z)
             shallowest = min(shallowest, last.z)

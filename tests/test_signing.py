@@ -4,11 +4,8 @@ summary line and /companion/stats), over real UDP."""
 
 from __future__ import annotations
 
-import re
 import select
 import socket
-import subprocess
-import sys
 import time
 
 import pytest
@@ -19,13 +16,12 @@ from companion.mavlink.enums import MAV_CMD_DO_SET_MODE, MAV_CMD_REQUEST_MESSAGE
 from companion.mavlink.link import Link
 from companion.run.runlog import RunStats
 from companion.typed_yaml import signing_key_from_text
-from sim_bridge.lab.demo import ROOT, child_env, free_udp_ports
+from sim_bridge.lab.demo import ROOT, START_TIMEOUT_S, Proc, bridge_command, bridge_ready
 from sim_bridge.mavlink.serve import SIGNING_EPOCH_S, SIGNING_UNITS_PER_S
 
 KEY_TEXT = "a test passphrase"
 KEY = signing_key_from_text(KEY_TEXT)
 OTHER_KEY = signing_key_from_text("not the key")
-_BOUND = re.compile(r"link 0 \S+ \(bound 127\.0\.0\.1:(\d+)\)")
 
 
 def codec(key: bytes | None, sysid: int = 255, compid: int = 190) -> mavlink.MAVLink:
@@ -75,15 +71,14 @@ class Gcs:
 def test_the_bridge_refuses_unsigned_and_wrongly_signed_commands_and_counts_them(tmp_path):
     # GIVEN a bridge with a signing key (boots in MANUAL) and a ground station that has it
     log = tmp_path / "bridge.mcap"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sim_bridge.cli", "serve", str(ROOT / "missions" / "paper.yaml"),
-         "--link", "udpin:127.0.0.1:0", "--signing-key", KEY_TEXT, "--log", str(log)],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=child_env(),
-    )  # fmt: skip
+    proc = Proc("bridge", bridge_command(
+        "serve", str(ROOT / "missions" / "paper.yaml"), "--link", "udpin:127.0.0.1:0",
+        "--signing-key", KEY_TEXT, "--log", str(log),
+    ), tmp_path / "bridge.log")  # fmt: skip
     try:
-        assert proc.stdout is not None
-        port = next(int(m.group(1)) for line in proc.stdout if (m := _BOUND.search(line)))
-        gcs = Gcs(port)
+        ports = bridge_ready(proc, START_TIMEOUT_S)
+        assert ports is not None, proc.last_error()
+        gcs = Gcs(ports[0])
         good, wrong, unsigned = codec(KEY), codec(OTHER_KEY), codec(None)
         gcs.send(good, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
         gcs.wait_for(lambda m: m.get_type() == "HEARTBEAT")
@@ -112,10 +107,9 @@ def test_the_bridge_refuses_unsigned_and_wrongly_signed_commands_and_counts_them
         )[-1]
         gcs.sock.close()
     finally:
-        proc.terminate()
-        out, _ = proc.communicate(timeout=15)
+        assert proc.stop() == 0, proc.last_error()
     # ... and the bridge reports exactly the six refused frames, in its summary and its log
-    summary = out.strip().splitlines()[-1]
+    summary = proc.queued_lines()[-1]
     assert summary.endswith(
         "0 bad frames ignored, 6 frames refused by signing (3 unsigned, 3 bad signature, "
         "0 replayed)"
@@ -128,8 +122,9 @@ def test_the_bridge_refuses_unsigned_and_wrongly_signed_commands_and_counts_them
 
 def test_the_companion_link_refuses_and_counts_unsigned_and_wrongly_signed_frames() -> None:
     # GIVEN the companion's link with a signing key, listening on a loopback port
-    (port,) = free_udp_ports(1)
-    link = Link(f"udpin:127.0.0.1:{port}", source_system=1, source_component=191, signing_key=KEY)
+    link = Link("udpin:127.0.0.1:0", source_system=1, source_component=191, signing_key=KEY)
+    assert link.local_address is not None
+    port = link.local_address[1]
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         beat = mavlink.MAVLink_heartbeat_message(12, 3, 0, 19, 3, 3)
@@ -153,8 +148,9 @@ def test_the_companion_link_refuses_and_counts_unsigned_and_wrongly_signed_frame
 
 def test_a_forged_frame_from_the_future_does_not_lock_the_autopilot_out() -> None:
     # GIVEN the companion's link with a signing key, and the genuine autopilot's stream
-    (port,) = free_udp_ports(1)
-    link = Link(f"udpin:127.0.0.1:{port}", source_system=1, source_component=191, signing_key=KEY)
+    link = Link("udpin:127.0.0.1:0", source_system=1, source_component=191, signing_key=KEY)
+    assert link.local_address is not None
+    port = link.local_address[1]
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     genuine = codec(KEY, 1, 1)
     forger = codec(OTHER_KEY, 1, 1)

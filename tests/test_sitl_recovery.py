@@ -30,7 +30,14 @@ from companion.mavlink.mission_client import MissionUpload, run_transfer
 from companion.missions.files import read_mission
 from companion.missions.geodesy import geodetic_from_ned
 from companion.missions.model import MAV_CMD_NAV_LOITER_UNLIM, Mission, MissionItem
-from sim_bridge.lab.demo import Proc, bridge_command, companion_command, free_udp_ports
+from sim_bridge.lab.demo import (
+    START_TIMEOUT_S,
+    Proc,
+    bridge_command,
+    bridge_ready,
+    companion_command,
+    companion_port,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -39,7 +46,9 @@ PAPER_YAML = ROOT / "missions" / "paper.yaml"
 PAPER_WPL = ROOT / "missions" / "paper.waypoints"
 LAT0, LON0 = 41.9794, 2.8214
 SPEEDUP = 20.0
-WALL_LIMIT_S = 30.0
+#: A deadline against a hang, not a bound: a test here takes 5-15 s of wall time on an idle
+#: machine, and was seen to take 57 s with other jobs on both cores (load average 9).
+WALL_LIMIT_S = 300.0
 
 
 def status(line: str) -> dict[str, Any] | None:
@@ -101,20 +110,27 @@ class Sitl:
         self.tmp = tmp
         self.procs: list[Proc] = []
         self.bridges = 0
-        gcs_port, self.companion_port = free_udp_ports(2)
-        self.gcs_port = gcs_port
-        self.gcs = Link(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
+        # every port is one the system chose, held by its owner for the whole test (the
+        # bridge restarts, sending to the same two)
+        self.gcs = Link("udpin:127.0.0.1:0", source_system=255, source_component=190)
+        assert self.gcs.local_address is not None
+        self.gcs_port = self.gcs.local_address[1]
         self.vehicle_s = 0.0  # the bridge's clock, as last heard on the ground station's link
         self.acks: list[Any] = []
-        self.relay = Relay(self.companion_port) if relay else None
+        self.relay: Relay | None = None
         self.companion = self._spawn(
             "companion",
             companion_command(
-                "run", "--connect", f"udpin:127.0.0.1:{self.companion_port}", "--engage",
-                "--log", str(tmp / "companion.mcap"), "--status-json", "--connect-timeout", "20",
+                "run", "--connect", "udpin:127.0.0.1:0", "--engage",
+                "--log", str(tmp / "companion.mcap"), "--status-json",
+                "--connect-timeout", f"{START_TIMEOUT_S:g}",
             ),
         )  # fmt: skip
-        assert self.companion.wait_line(lambda s: status(s) is not None, 20.0), "no companion"
+        port = companion_port(self.companion, START_TIMEOUT_S)
+        assert port is not None, self.companion.last_error()
+        self.companion_port = port
+        if relay:
+            self.relay = Relay(self.companion_port)
         self.start_bridge()
         self.deadline = time.monotonic() + WALL_LIMIT_S
 
@@ -134,7 +150,7 @@ class Sitl:
                 "--log", str(self.tmp / f"bridge{self.bridges}.mcap"),
             ),
         )  # fmt: skip
-        assert self.bridge.wait_line(lambda s: "ready" in s, 20.0), self.bridge.last_error()
+        assert bridge_ready(self.bridge, START_TIMEOUT_S) is not None, self.bridge.last_error()
 
     def stop_bridge(self) -> None:
         assert self.bridge.stop() == 0
@@ -179,7 +195,7 @@ class Sitl:
 
     def upload(self, mission: Mission) -> None:
         # a udpin link answers whoever spoke last: hear the bridge first
-        wait_for_autopilot(self.gcs, timeout_s=5.0)
+        wait_for_autopilot(self.gcs, timeout_s=START_TIMEOUT_S)
         run_transfer(self.gcs, MissionUpload(mission, own=(255, 190), target=(1, 1)))
 
     def command(self, command: Command) -> int:
@@ -187,7 +203,7 @@ class Sitl:
         ground station does); the COMMAND_ACK's result."""
         self.drain()
         self.acks.clear()
-        end = time.monotonic() + 5.0
+        end = time.monotonic() + 20.0  # against a hang: answered within a resend or two
         while time.monotonic() < end:
             self.gcs.send(command.message(1, 1, 0))
             resend = time.monotonic() + 1.0
@@ -404,22 +420,23 @@ def test_a_mission_with_an_unsupported_navigation_command_is_refused(sitl) -> No
 
 
 def run_tool(args: list[str], log: Path) -> int | None:
-    """Run a command-line tool to its end (killed after 20 s); its exit code."""
+    """Run a command-line tool to its end (killed after 60 s, against a hang); its exit
+    code."""
     tool = Proc(Path(log).stem, args, log)
     try:
-        return tool.popen.wait(timeout=20)
+        return tool.popen.wait(timeout=60)
     finally:
         tool.stop(timeout_s=1.0)
 
 
 def test_upload_then_download_through_the_command_line(tmp_path) -> None:
-    (port,) = free_udp_ports(1)
     bridge = Proc("bridge", bridge_command(
-        "serve", str(PAPER_YAML), "--link", f"udpin:127.0.0.1:{port}", "--speedup", "20",
+        "serve", str(PAPER_YAML), "--link", "udpin:127.0.0.1:0", "--speedup", "20",
     ), tmp_path / "bridge.log")  # fmt: skip
     try:
-        assert bridge.wait_line(lambda s: "ready" in s, 20.0), bridge.last_error()
-        url = f"udpout:127.0.0.1:{port}"
+        ports = bridge_ready(bridge, START_TIMEOUT_S)
+        assert ports is not None, bridge.last_error()
+        url = f"udpout:127.0.0.1:{ports[0]}"
         for args in (
             ["upload", str(PAPER_WPL), "--connect", url],
             ["download", str(tmp_path / "back.plan"), "--connect", url],
@@ -441,18 +458,21 @@ def test_upload_then_download_through_the_command_line(tmp_path) -> None:
 
 
 def test_signed_links_need_the_same_key(tmp_path) -> None:
-    (port,) = free_udp_ports(1)
     bridge = Proc("bridge", bridge_command(
-        "serve", str(PAPER_YAML), "--link", f"udpin:127.0.0.1:{port}", "--speedup", "20",
+        "serve", str(PAPER_YAML), "--link", "udpin:127.0.0.1:0", "--speedup", "20",
         "--signing-key", "correct horse battery staple",
     ), tmp_path / "bridge.log")  # fmt: skip
     try:
-        assert bridge.wait_line(lambda s: "ready" in s, 20.0), bridge.last_error()
-        url = f"udpout:127.0.0.1:{port}"
+        ports = bridge_ready(bridge, START_TIMEOUT_S)
+        assert ports is not None, bridge.last_error()
+        url = f"udpout:127.0.0.1:{ports[0]}"
         codes = {}
-        for key in ("correct horse battery staple", "wrong"):
+        # the right key is answered at once (20 s: a deadline against a hang); the wrong
+        # one is never answered and waits its whole 1 s
+        for key, wait_s in (("correct horse battery staple", "20"), ("wrong", "1")):
             codes[key] = run_tool(companion_command(
-                "upload", str(PAPER_WPL), "--connect", url, "--timeout", "1", "--signing-key", key,
+                "upload", str(PAPER_WPL), "--connect", url, "--timeout", wait_s,
+                "--signing-key", key,
             ), tmp_path / "upload.log")  # fmt: skip
             if key == "wrong":
                 assert "no autopilot heartbeat" in (tmp_path / "upload.log").read_text()

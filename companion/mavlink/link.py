@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import select
+import socket
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -33,20 +34,25 @@ _IFLAG_SIGNED: Final = 0x01
 
 #: URL schemes the companion accepts (pymavlink connection strings, MAVLINK.md).
 _NETWORK_SCHEMES: Final = ("udpin", "udpout", "udp", "tcp", "tcpin")
+#: The schemes that bind a UDP port of their own (pymavlink's `udp:` is `udpin:`): port 0
+#: asks the system for a free one.
+_LISTENING_UDP_SCHEMES: Final = ("udpin", "udp")
 
 RawSink = Callable[[bytes, str], None]
 
 
 def check_url(url: str) -> str:
     """Validate a connection string: `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcp:HOST:PORT`,
-    `tcpin:HOST:PORT`, or a serial device (`/dev/ttyACM0[,BAUD]`). ConfigError otherwise."""
+    `tcpin:HOST:PORT`, or a serial device (`/dev/ttyACM0[,BAUD]`). ConfigError otherwise.
+    `udpin:HOST:0` (and `udp:HOST:0`) binds a port the system chooses (`Link.url` names it)."""
     scheme, _, rest = url.partition(":")
     if scheme in _NETWORK_SCHEMES:
         host, _, port = rest.rpartition(":")
         good_host = bool(host) and all(c.isalnum() or c in ".-" for c in host)
-        if not good_host or not port.isdigit() or not 0 < int(port) < 65536:
+        lowest = 0 if scheme in _LISTENING_UDP_SCHEMES else 1
+        if not good_host or not port.isdigit() or not lowest <= int(port) < 65536:
             raise ConfigError(
-                f"--connect: {url!r}: expected {scheme}:HOST:PORT with PORT in 1..65535"
+                f"--connect: {url!r}: expected {scheme}:HOST:PORT with PORT in {lowest}..65535"
             )
         return url
     if url.startswith("/dev/") or url.upper().startswith("COM"):
@@ -68,7 +74,7 @@ class Link:
     counted in `bad_frames`; with a `signing_key`, frames refused for their signature in
     `unsigned_frames` (no signature) and `bad_signature_frames` (another key, or a replayed
     timestamp; checked by `companion.mavlink.signing`, not pymavlink). None of them reaches the
-    caller.
+    caller. `url` is the URL given, with the port the system chose for `udpin:HOST:0`.
     """
 
     def __init__(
@@ -113,6 +119,20 @@ class Link:
         if port is not None and hasattr(port, "fileno"):
             fd = port.fileno()
         self._fd: int | None = fd if isinstance(fd, int) and fd >= 0 else None
+        scheme, _, rest = url.partition(":")
+        address = self.local_address
+        if scheme in _LISTENING_UDP_SCHEMES and address is not None:
+            # `udpin:HOST:0`: the URL names the port the system chose
+            self.url = f"{scheme}:{rest.rpartition(':')[0]}:{address[1]}"
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """The (host, port) this link's UDP socket is bound to (None: not a UDP link)."""
+        port = getattr(self._conn, "port", None)
+        if not isinstance(port, socket.socket) or port.type != socket.SOCK_DGRAM:
+            return None
+        host, number = port.getsockname()[:2]
+        return str(host), int(number)
 
     def set_raw_sink(self, on_raw: RawSink | None) -> None:
         """Where whole frames go (both directions); None: nowhere."""

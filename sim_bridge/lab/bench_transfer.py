@@ -15,9 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import statistics
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -28,13 +26,13 @@ os.environ.setdefault("MAVLINK20", "1")
 from companion.errors import SelosError
 from companion.mavlink.mission_client import TransferConfig
 from companion.missions.model import Mission, MissionItem
+from sim_bridge.lab.demo import MISSIONS, START_TIMEOUT_S, Proc, bridge_command, bridge_ready
 from sim_bridge.mavlink.impair import ImpairSpec
 from sim_bridge.mavlink.udp_proxy import UdpProxy
 
 #: Issue 10's radio.
 BAD_RADIO: Final = ImpairSpec(loss=0.3, dup=0.05, reorder=0.05, seed=1)
 WAYPOINTS: Final = 24
-_BOUND = re.compile(r"link 0 \S+ \(bound 127\.0\.0\.1:(\d+)\)")
 
 
 def waypoint_mission(waypoints: int = WAYPOINTS) -> Mission:
@@ -64,29 +62,23 @@ class RoundTrip:
         return self.upload_s + self.download_s
 
 
-def start_bridge(link_url: str = "udpin:127.0.0.1:0") -> tuple[subprocess.Popen[str], int]:
-    """`selos-bridge serve missions/paper.yaml --link URL` and the port it bound."""
-    from sim_bridge.lab.demo import ROOT, child_env
-
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sim_bridge.cli", "serve", str(ROOT / "missions" / "paper.yaml"),
-         "--link", link_url],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=child_env(),
-    )  # fmt: skip
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        found = _BOUND.search(line)
-        if found:
-            return proc, int(found.group(1))
-    proc.wait(timeout=10)
-    raise RuntimeError(f"the bridge exited ({proc.returncode}) before binding its link")
+def start_bridge(link_url: str = "udpin:127.0.0.1:0") -> tuple[Proc, int]:
+    """`selos-bridge serve missions/paper.yaml --link URL` (a `udpin` URL; port 0: one the
+    system chooses) and the port it bound."""
+    proc = Proc(
+        "bridge", bridge_command("serve", str(MISSIONS / "paper.yaml"), "--link", link_url), None
+    )
+    ports = bridge_ready(proc, START_TIMEOUT_S)
+    if ports is None:
+        proc.stop()
+        raise RuntimeError(f"the bridge did not start: {proc.last_error()}")
+    return proc, ports[0]
 
 
-def stop_bridge(proc: subprocess.Popen[str]) -> str:
-    """SIGTERM, and the bridge's closing summary line."""
-    proc.terminate()
-    out, _ = proc.communicate(timeout=10)
-    lines = [line for line in out.splitlines() if line.strip()]
+def stop_bridge(proc: Proc) -> str:
+    """SIGINT, and the bridge's closing summary line."""
+    proc.stop()
+    lines = [line for line in proc.queued_lines() if line.strip()]
     return lines[-1] if lines else ""
 
 

@@ -68,59 +68,67 @@ def bridge_speedup(requested: float = 20.0, wall_s: float = 6.0, setpoint_hz: fl
     With `setpoint_hz` > 0 the client also puts the vehicle in GUIDED, arms it and streams
     velocity setpoints at that wall rate (what `tests/test_bridge_integration.py` checks
     for correctness under load; the rate it achieves is measured here, not there)."""
-    import subprocess
-    import sys
-
     from pymavlink import mavutil
 
-    from sim_bridge.lab.demo import ROOT, child_env, free_udp_ports
+    from sim_bridge.lab.demo import MISSIONS, START_TIMEOUT_S, Proc, bridge_command, bridge_ready
 
-    (port,) = free_udp_ports(1)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sim_bridge.cli", "serve", str(ROOT / "missions" / "paper.yaml"),
-         "--link", f"udpin:127.0.0.1:{port}", "--speedup", f"{requested:g}"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=child_env(),
+    proc = Proc(
+        "bridge",
+        bridge_command(
+            "serve", str(MISSIONS / "paper.yaml"), "--link", "udpin:127.0.0.1:0",
+            "--speedup", f"{requested:g}",
+        ),
+        None,
     )  # fmt: skip
-    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
     try:
-        deadline = time.monotonic() + 20.0
-        first = None
-        while first is None and time.monotonic() < deadline:
-            gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
-            first = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
-        if first is None:
-            raise RuntimeError("the bridge did not answer")
-        if setpoint_hz > 0:
-            gcs.mav.command_long_send(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0)  # GUIDED
-            gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # arm
-            first = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=5.0) or first
-        t0 = time.monotonic()
-        last = first
-        beat = t0
-        n = 0
-        while time.monotonic() - t0 < wall_s:
-            if setpoint_hz > 0:
-                gcs.mav.set_position_target_local_ned_send(
-                    0, 1, 1, 1, 2503, 0, 0, 0, 0.8, 0, 0, 0, 0, 0, 0.3, 0
-                )
-                n += 1
-                while (msg := gcs.recv_match(blocking=False)) is not None:
-                    if msg.get_type() == "ATTITUDE":
-                        last = msg
-                time.sleep(max(0.0, t0 + n / setpoint_hz - time.monotonic()))
-            else:
-                msg = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
-                if msg is not None:
-                    last = msg
-            if time.monotonic() - beat >= 0.5:
-                gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
-                beat = time.monotonic()
-        wall = time.monotonic() - t0
-        return float((last.time_boot_ms - first.time_boot_ms) / 1000.0 / wall)
+        ports = bridge_ready(proc, START_TIMEOUT_S)
+        if ports is None:
+            raise RuntimeError(f"the bridge did not start: {proc.last_error()}")
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{ports[0]}", source_system=255)
+        try:
+            return _speedup_seen(gcs, wall_s, setpoint_hz)
+        finally:
+            gcs.close()
     finally:
-        gcs.close()
-        proc.terminate()
-        proc.wait(timeout=10)
+        proc.stop()
+
+
+def _speedup_seen(gcs: Any, wall_s: float, setpoint_hz: float) -> float:
+    """`bridge_speedup`'s measurement, through the ground station connection `gcs`."""
+    deadline = time.monotonic() + 20.0
+    first = None
+    while first is None and time.monotonic() < deadline:
+        gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
+        first = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
+    if first is None:
+        raise RuntimeError("the bridge did not answer")
+    if setpoint_hz > 0:
+        gcs.mav.command_long_send(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0)  # GUIDED
+        gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # arm
+        first = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=5.0) or first
+    t0 = time.monotonic()
+    last = first
+    beat = t0
+    n = 0
+    while time.monotonic() - t0 < wall_s:
+        if setpoint_hz > 0:
+            gcs.mav.set_position_target_local_ned_send(
+                0, 1, 1, 1, 2503, 0, 0, 0, 0.8, 0, 0, 0, 0, 0, 0.3, 0
+            )
+            n += 1
+            while (msg := gcs.recv_match(blocking=False)) is not None:
+                if msg.get_type() == "ATTITUDE":
+                    last = msg
+            time.sleep(max(0.0, t0 + n / setpoint_hz - time.monotonic()))
+        else:
+            msg = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
+            if msg is not None:
+                last = msg
+        if time.monotonic() - beat >= 0.5:
+            gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
+            beat = time.monotonic()
+    wall = time.monotonic() - t0
+    return float((last.time_boot_ms - first.time_boot_ms) / 1000.0 / wall)
 
 
 def udp_figures(out_dir: Path) -> list[dict[str, Any]]:

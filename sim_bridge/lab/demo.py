@@ -3,11 +3,12 @@
     python -m sim_bridge.lab.demo [--out runs/demo] [--speedup 20] [--scenario F] [--mission F]
 
 1. `selos-companion upload MISSION` (the "ground station") and `selos-companion run
-   --engage --log` (the companion) start first and bind their UDP ports;
-2. `selos-bridge serve SCENARIO --speedup X --log` starts with one link to each (the
-   bridge sends to them: its telemetry flows from its first step, so the vehicle, which
-   drifts with the current until it is engaged, is engaged within a few seconds of vehicle
-   time);
+   --engage --log` (the companion) start first, each on a UDP port the system chooses
+   (`udpin:127.0.0.1:0`), which it names on stderr;
+2. `selos-bridge serve SCENARIO --speedup X --log` starts with one link to each of those
+   ports (the bridge sends to them: its telemetry flows from its first step, so the
+   vehicle, which drifts with the current until it is engaged, is engaged within a few
+   seconds of vehicle time);
 3. the upload completes, the companion downloads the mission, asks for GUIDED and arming,
    and follows the mission; a progress line shows the vehicle time, the waypoint and the
    cross-track error;
@@ -16,7 +17,7 @@
 
 Everything lands in the run folder: `bridge.mcap`, `companion.mcap`, `*.log` (the
 processes' output), `metrics.json` and the PNGs. Any failure (a process that does not
-start, a port in use, no completion within `--timeout`) is one line on stderr and exit 1.
+start, no completion within `--timeout`) is one line on stderr and exit 1.
 `run_demo` is the same as a function, for the integration test.
 """
 
@@ -26,8 +27,8 @@ import argparse
 import json
 import os
 import queue
+import re
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -42,28 +43,15 @@ from companion.errors import SelosError
 ROOT: Final = Path(__file__).resolve().parents[2]
 MISSIONS: Final = ROOT / "missions"
 PROG: Final = "demo"
-#: Wall time allowed for a process to start and bind its port (s).
-START_TIMEOUT_S: Final = 20.0
+#: Wall time allowed for a process to start and bind its port (s): a deadline against a
+#: hang, generous because a loaded machine starts Python several times slower.
+START_TIMEOUT_S: Final = 30.0
 #: Wall time allowed for a process to exit after SIGINT before it is killed (s).
 STOP_TIMEOUT_S: Final = 10.0
 
 
 class DemoError(SelosError, RuntimeError):
     """The demo could not run to completion (the message says which step and why)."""
-
-
-def free_udp_ports(count: int) -> list[int]:
-    """`count` distinct loopback UDP ports that were free a moment ago."""
-    sockets = []
-    try:
-        for _ in range(count):
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.bind(("127.0.0.1", 0))
-            sockets.append(s)
-        return [s.getsockname()[1] for s in sockets]
-    finally:
-        for s in sockets:
-            s.close()
 
 
 def child_env() -> dict[str, str]:
@@ -76,15 +64,18 @@ def child_env() -> dict[str, str]:
 
 
 class Proc:
-    """A child process whose stdout lines are queued and whose stderr goes to a file
-    (threads read both, so no pipe ever fills)."""
+    """A child process whose stdout lines are queued and whose stderr is kept for
+    `wait_stderr` (threads read both, so no pipe ever fills). With a `log_path`, stderr and
+    the stdout lines that are not JSON status lines also go to that file."""
 
-    def __init__(self, name: str, args: Sequence[str], log_path: Path) -> None:
+    def __init__(self, name: str, args: Sequence[str], log_path: Path | None) -> None:
         self.name = name
         self.log_path = log_path
         self.lines: queue.Queue[str] = queue.Queue()
-        self._log = log_path.open("w", encoding="utf-8")
+        self._log = None if log_path is None else log_path.open("w", encoding="utf-8")
         self._lock = threading.Lock()
+        self._stderr: list[str] = []
+        self._stderr_changed = threading.Condition(self._lock)
         self.popen = subprocess.Popen(
             list(args),
             stdout=subprocess.PIPE,
@@ -110,8 +101,15 @@ class Proc:
                 if _json(line) is not None:
                     continue  # the companion's status stream: followed, not kept
             with self._lock:
-                self._log.write(line)
-                self._log.flush()
+                if self._log is not None:
+                    self._log.write(line)
+                    self._log.flush()
+                if not queued:
+                    self._stderr.append(line.rstrip("\n"))
+                    self._stderr_changed.notify_all()
+        if not queued:
+            with self._lock:
+                self._stderr_changed.notify_all()  # the pipe closed: nothing more will come
 
     def wait_line(self, predicate: Any, timeout_s: float) -> str | None:
         """The first stdout line for which `predicate(line)` holds, or None (timeout/exit)."""
@@ -129,9 +127,40 @@ class Proc:
             if predicate(line):
                 return line
 
-    def last_error(self) -> str:
-        """The last non-empty stderr line (what went wrong, usually)."""
+    def queued_lines(self) -> list[str]:
+        """The stdout lines queued and not yet taken (after `stop`: all the rest)."""
+        lines: list[str] = []
+        while True:
+            try:
+                lines.append(self.lines.get_nowait())
+            except queue.Empty:
+                return lines
+
+    def wait_stderr(self, pattern: str, timeout_s: float) -> re.Match[str] | None:
+        """The first match of `pattern` in a stderr line, or None (timeout, or the process
+        closed its stderr without one)."""
+        compiled = re.compile(pattern)
+        deadline = time.monotonic() + timeout_s
+        seen = 0
         with self._lock:
+            while True:
+                for line in self._stderr[seen:]:
+                    found = compiled.search(line)
+                    if found:
+                        return found
+                seen = len(self._stderr)
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or not self._threads[1].is_alive():
+                    return None
+                self._stderr_changed.wait(min(remaining, 0.1))
+
+    def last_error(self) -> str:
+        """The last non-empty line of the log, or of stderr without one (what went wrong,
+        usually)."""
+        with self._lock:
+            if self._log is None or self.log_path is None:
+                lines = [line for line in self._stderr if line.strip()]
+                return lines[-1].strip() if lines else f"{self.name} said nothing"
             if not self._log.closed:
                 self._log.flush()
         text = self.log_path.read_text(encoding="utf-8", errors="replace").strip()
@@ -152,8 +181,38 @@ class Proc:
             if pipe is not None:
                 pipe.close()
         with self._lock:
-            self._log.close()
+            if self._log is not None:
+                self._log.close()
         return self.popen.returncode
+
+
+#: The bridge's line for each link (`selos-bridge serve`): its index, URL and bound port.
+_BRIDGE_LINK = re.compile(r"link (\d+) \S+ \((?:bound|from) [\d.]+:(\d+)\)")
+#: The companion's line naming the port it bound for `udpin:HOST:0` (`run`: "listening
+#: on", `upload` / `download`: "waiting for an autopilot on").
+_COMPANION_BOUND = r" on udpin:127\.0\.0\.1:(\d+)\b"
+
+
+def bridge_ready(bridge: Proc, timeout_s: float) -> dict[int, int] | None:
+    """Wait for the bridge's "ready" line; the local port of each link by index (the port a
+    `udpin:HOST:0` link bound, the one a `udpout` link sends from), or None if the bridge
+    was not ready within `timeout_s`."""
+    ports: dict[int, int] = {}
+
+    def ready(line: str) -> bool:
+        found = _BRIDGE_LINK.search(line)
+        if found:
+            ports[int(found.group(1))] = int(found.group(2))
+        return " ready" in line
+
+    return ports if bridge.wait_line(ready, timeout_s) is not None else None
+
+
+def companion_port(proc: Proc, timeout_s: float) -> int | None:
+    """The port a `selos-companion run|upload|download --connect udpin:127.0.0.1:0` bound
+    (its stderr says), or None if it did not say within `timeout_s`."""
+    found = proc.wait_stderr(_COMPANION_BOUND, timeout_s)
+    return None if found is None else int(found.group(1))
 
 
 def companion_command(*args: str) -> list[str]:
@@ -203,14 +262,15 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("bridge.mcap", "companion.mcap", "metrics.json"):
         (out / stale).unlink(missing_ok=True)
-    gcs_port, companion_port = free_udp_ports(2)
     procs: list[Proc] = []
     try:
+        # Both listen on a port the system chooses and say which on stderr; the bridge,
+        # started last, sends to those ports (no port is chosen here and bound later).
         uploader = Proc(
             "upload",
             companion_command(
-                "upload", str(mission), "--connect", f"udpin:127.0.0.1:{gcs_port}",
-                "--timeout", str(START_TIMEOUT_S),
+                "upload", str(mission), "--connect", "udpin:127.0.0.1:0",
+                "--timeout", f"{START_TIMEOUT_S:g}",
             ),
             out / "upload.log",
         )  # fmt: skip
@@ -218,30 +278,31 @@ def run_demo(
         companion = Proc(
             "companion",
             companion_command(
-                "run", "--connect", f"udpin:127.0.0.1:{companion_port}", "--engage",
+                "run", "--connect", "udpin:127.0.0.1:0", "--engage",
                 "--log", str(out / "companion.mcap"), "--status-json",
-                "--connect-timeout", str(START_TIMEOUT_S),
+                "--connect-timeout", f"{START_TIMEOUT_S:g}",
             ),
             out / "companion.log",
         )  # fmt: skip
         procs.append(companion)
-        # The companion's first status line comes once its port is bound; the uploader
-        # says so on stderr, which is only a file here: wait for its line there.
-        if companion.wait_line(lambda line: _json(line) is not None, START_TIMEOUT_S) is None:
+        to_companion = companion_port(companion, START_TIMEOUT_S)
+        if to_companion is None:
             raise DemoError(f"the companion did not start: {companion.last_error()}")
-        _wait_for_text(uploader, "waiting for an autopilot", START_TIMEOUT_S)
+        to_gcs = companion_port(uploader, START_TIMEOUT_S)
+        if to_gcs is None:
+            raise DemoError(f"the uploader did not start: {uploader.last_error()}")
         bridge = Proc(
             "bridge",
             bridge_command(
-                "serve", str(scenario), "--link", f"udpout:127.0.0.1:{gcs_port}",
-                "--link", f"udpout:127.0.0.1:{companion_port}"
+                "serve", str(scenario), "--link", f"udpout:127.0.0.1:{to_gcs}",
+                "--link", f"udpout:127.0.0.1:{to_companion}"
                 + (f"?{companion_radio}" if companion_radio else ""), "--speedup", f"{speedup:g}",
                 "--log", str(out / "bridge.mcap"),
             ),
             out / "bridge.log",
         )  # fmt: skip
         procs.append(bridge)
-        if bridge.wait_line(lambda line: "ready" in line, START_TIMEOUT_S) is None:
+        if bridge_ready(bridge, START_TIMEOUT_S) is None:
             raise DemoError(f"the bridge did not start: {bridge.last_error()}")
         try:
             code = uploader.popen.wait(timeout=START_TIMEOUT_S)
@@ -279,17 +340,6 @@ def run_demo(
         companion_summary=summary,
         figures=report.figures,
     )
-
-
-def _wait_for_text(proc: Proc, text: str, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if text in proc.log_path.read_text(encoding="utf-8", errors="replace"):
-            return
-        if proc.popen.poll() is not None:
-            break
-        time.sleep(0.02)
-    raise DemoError(f"the uploader did not start: {proc.last_error()}")
 
 
 def _follow(companion: Proc, bridge: Proc, deadline: float, progress: Any) -> float | None:
