@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import time
@@ -114,3 +115,21 @@ def test_an_unwritable_log_path_is_bad_input_naming_the_path(tmp_path, capsys) -
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert len(err) == 1 and err[0].startswith(f"selos-companion: error: {blocker}")
+
+
+def test_run_and_upload_on_port_0_name_the_port_they_bound(tmp_path, capsys) -> None:
+    # `run` says it on a line of its own, `upload` in its waiting line; the error names it too
+    assert main(["run", "--connect", "udpin:127.0.0.1:0", "--connect-timeout", "0.3"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2, err
+    found = re.fullmatch(r"selos-companion: listening on udpin:127\.0\.0\.1:(\d+)", err[0])
+    assert found is not None and int(found.group(1)) != 0, err
+    assert f"no autopilot heartbeat on udpin:127.0.0.1:{found.group(1)} within 0.3 s" in err[1]
+    path = ROOT / "missions" / "paper.waypoints"
+    assert main(["upload", str(path), "--connect", "udpin:127.0.0.1:0", "--timeout", "0.3"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    found = re.fullmatch(
+        r"selos-companion: waiting for an autopilot on udpin:127\.0\.0\.1:(\d+) \(up to 0\.3 s\)",
+        err[0],
+    )
+    assert found is not None and int(found.group(1)) != 0, err

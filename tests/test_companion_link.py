@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import socket
 import struct
+import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -18,7 +20,7 @@ from companion.mavlink.encode import (
     statustext_messages,
 )
 from companion.mavlink.enums import Severity, SubMode
-from companion.mavlink.link import PeerWatch, TelemetryWatchdog, check_url
+from companion.mavlink.link import Link, PeerWatch, TelemetryWatchdog, check_url
 from companion.mavlink.messages import (
     MAV_STATE_ACTIVE,
     VELOCITY_YAW_TYPE_MASK,
@@ -211,16 +213,41 @@ def test_statustext_filling_its_last_chunk_gets_a_terminator() -> None:
 
 
 @pytest.mark.parametrize(
-    "url", ["udpin:127.0.0.1:14550", "udpout:localhost:1", "tcp:10.0.0.2:5760", "/dev/ttyACM0"]
-)
+    "url",
+    [
+        "udpin:127.0.0.1:14550", "udpin:127.0.0.1:0", "udp:0.0.0.0:0", "udpout:localhost:1",
+        "tcp:10.0.0.2:5760", "/dev/ttyACM0",
+    ],
+)  # fmt: skip
 def test_good_urls(url: str) -> None:
     assert check_url(url) == url
 
 
-@pytest.mark.parametrize("url", ["udp://127.0.0.1:5", "udpin:127.0.0.1", "udpout:h:99999", "x"])
+@pytest.mark.parametrize(
+    "url", ["udp://127.0.0.1:5", "udpin:127.0.0.1", "udpout:h:99999", "udpout:h:0", "tcp:h:0", "x"]
+)
 def test_bad_urls_are_config_errors_naming_the_option(url: str) -> None:
     with pytest.raises(ConfigError, match="--connect"):
         check_url(url)
+
+
+def test_udpin_port_0_binds_a_port_the_system_chooses_and_the_url_names_it() -> None:
+    link = Link("udpin:127.0.0.1:0", source_system=1, source_component=191)
+    try:
+        address = link.local_address
+        assert address is not None and address[0] == "127.0.0.1" and address[1] != 0
+        assert link.url == f"udpin:127.0.0.1:{address[1]}"
+        # it is bound: a datagram sent to the named port arrives
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+            frame = heartbeat_message(active=False).pack(mavlink.MAVLink(None, 1, 1))
+            peer.sendto(frame, address)
+            got: list = []
+            deadline = time.monotonic() + 10.0  # loopback delivers at once; a deadline
+            while not got and time.monotonic() < deadline:
+                got += [m.get_type() for m, _ in link.poll(0.1)]
+        assert got == ["HEARTBEAT"]
+    finally:
+        link.close()
 
 
 # --- watchdogs --------------------------------------------------------------------------------
