@@ -8,6 +8,7 @@ by `make bench` (`sim_bridge.lab.bench_transfer`).
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -84,8 +85,16 @@ def test_a_hopeless_radio_gives_up_at_the_deadline_with_one_line(tmp_path) -> No
         )  # fmt: skip
     finally:
         stop_bridge(proc)
-    # THEN exit 1 and one line naming the item waited for and the time spent
+    # THEN exit 1 and one line naming the item waited for and the time spent: at least the
+    # 2 s deadline (a timer never fires early), more on a loaded machine, and far from the
+    # 60 s default deadline that a lost option would leave (10x the 2 s: a margin for a
+    # process starved of the processor, not a measurement)
     assert up.returncode == 1
     last = up.stderr.strip().splitlines()[-1]
-    assert last.startswith("selos-companion: error: mission upload: gave up after 2.0 s ")
-    assert "(deadline 2 s) waiting for " in last and " of 25" in last and "items sent" in last
+    gave_up = re.fullmatch(
+        r"selos-companion: error: mission upload: gave up after (\d+\.\d) s \(deadline 2 s\) "
+        r"waiting for .* of 25.*items sent.*",
+        last,
+    )
+    assert gave_up is not None, last
+    assert 2.0 <= float(gave_up.group(1)) < 20.0, last
