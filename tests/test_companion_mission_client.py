@@ -1,7 +1,11 @@
 """companion.mavlink.mission_client: the mission protocol's client side, driven without sockets.
 
-A small in-test vehicle answers the client's messages (packed and parsed as on the wire);
-the tests drop, duplicate and refuse messages and move the clock by hand.
+The vehicle is the bridge's own mission server (`sim_bridge.mavlink.mission.MissionServer`,
+what `selos-bridge serve` answers with) behind the bridge's codec: the client's messages are
+packed into frames and decoded into the server's events, its replies encoded and parsed
+again, as on the wire. The tests drop messages and move the clock by hand; answers the
+server never gives (refusals, out-of-sequence items, another system's items) are written
+into the tests that need them.
 """
 
 from __future__ import annotations
@@ -17,9 +21,11 @@ from companion.mavlink.encode import (
     mission_request_int_message,
 )
 from companion.mavlink.enums import MissionResult
-from companion.mavlink.messages import mission_item_from_message
 from companion.mavlink.mission_client import MissionDownload, MissionUpload, TransferConfig
 from companion.missions.model import Mission, MissionItem
+from sim_bridge.mavlink.codec import encode_reply, new_mavlink, to_event
+from sim_bridge.mavlink.mission import MissionServer
+from sim_bridge.mavlink.types import MissionCount, MissionItemIn, MissionRequestOut, Peer
 
 ME = (1, 191)
 AP = (1, 1)
@@ -42,33 +48,32 @@ def paper_mission() -> Mission:
 
 
 class Vehicle:
-    """Answers downloads from `mission` and records uploads, like ArduPilot (home counted)."""
+    """The bridge's `MissionServer`, with `mission` stored (home: its home), answering over
+    the bridge's codec (module docstring); `received` is what the client sent."""
 
     def __init__(self, mission: Mission | None = None) -> None:
-        self.mission = mission
+        self.server = MissionServer((mission or paper_mission()).home)
         self.received: list = []
-        self.uploaded: list[MissionItem] = []
-        self.upload_count = 0
+        if mission is not None:  # stored the way a ground station stores it
+            gcs = Peer(1, 255, 190)
+            items = mission.all_items()
+            replies = self.server.handle(MissionCount(len(items), 0), gcs, 0.0)
+            while isinstance(replies[-1].body, MissionRequestOut):
+                item = items[replies[-1].body.seq]
+                replies = self.server.handle(MissionItemIn(item.seq, 0, item, True), gcs, 0.0)
+            assert self.server.mission == mission
 
-    def answer(self, msg) -> list:
+    def answer(self, msg, now: float = 0.0) -> list:
         msg = wire(msg, ME)
         self.received.append(msg)
-        kind = msg.get_type()
-        items = self.mission.all_items() if self.mission else ()
-        if kind == "MISSION_REQUEST_LIST":
-            return [wire(mission_count_message(*ME, len(items), 0), AP)]
-        if kind == "MISSION_REQUEST_INT":
-            return [wire(mission_item_int_message(*ME, items[msg.seq]), AP)]
-        if kind == "MISSION_COUNT":
-            self.upload_count = msg.count
-            self.uploaded = []
-            return [wire(mission_request_int_message(*ME, 0, 0), AP)]
-        if kind == "MISSION_ITEM_INT":
-            self.uploaded.append(mission_item_from_message(msg))
-            if len(self.uploaded) < self.upload_count:
-                return [wire(mission_request_int_message(*ME, len(self.uploaded), 0), AP)]
-            return [wire(mission_ack_message(*ME, MissionResult.ACCEPTED, 0), AP)]
-        return []
+        event = to_event(msg)
+        if event is None:
+            return []
+        replies = self.server.handle(event, Peer(0, *ME), now)
+        return [
+            mavlink.MAVLink(None).parse_buffer(encode_reply(r, None).pack(new_mavlink(*AP)))[0]
+            for r in replies
+        ]
 
 
 def pump(transfer, vehicle: Vehicle, outgoing: list, now: float = 0.0, drop=lambda m: False):
@@ -77,7 +82,7 @@ def pump(transfer, vehicle: Vehicle, outgoing: list, now: float = 0.0, drop=lamb
         msg = outgoing.pop(0)
         if drop(msg):
             continue
-        for reply in vehicle.answer(msg):
+        for reply in vehicle.answer(msg, now):
             outgoing.extend(transfer.handle(reply, now))
 
 
@@ -184,7 +189,7 @@ def test_upload_answers_each_request_and_finishes_on_accept() -> None:
     up = MissionUpload(paper_mission(), own=ME, target=AP)
     pump(up, vehicle, up.start(0.0))
     assert up.ok
-    assert tuple(vehicle.uploaded) == paper_mission().all_items()
+    assert vehicle.server.mission == paper_mission()
 
 
 def test_upload_resends_the_count_then_the_last_item_on_timeouts() -> None:
