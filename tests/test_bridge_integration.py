@@ -1,8 +1,9 @@
 """`selos-bridge serve` as a process on loopback UDP, against real clients: a pymavlink ground
 station, a second (companion) link, MAVProxy driven on stdin, MAVSDK's MissionRaw, a fuzzer.
 
-Every test starts its own bridge (`python -m sim_bridge.cli serve ...`) on free ports, bounds
-every wait in wall time, and stops the process with a signal.
+Every test starts its own bridge (`python -m sim_bridge.cli serve ...`) on ports the system
+chooses (its `udpin:127.0.0.1:0` links, or a client's socket bound to port 0 that it sends
+to), bounds every wait in wall time, and stops the process with a signal.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from companion.logs.reader import read_log
 from companion.missions.files import read_mission
 from companion.missions.model import Mission, MissionItem
 from sim_bridge.mavlink.codec import mission_current_ids
+from sim_bridge.mavlink.serve import MAX_LAG_S, MAX_LAG_VEHICLE_S
 
 pytestmark = pytest.mark.integration
 
@@ -42,12 +44,6 @@ PAPER_WPL = ROOT / "missions" / "paper.waypoints"
 mavlink = mavutil.mavlink
 MASK_VELOCITY_YAW = 2503
 E7_TOLERANCE = 1  # 1e-7 degree
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class BridgeProcess:
@@ -78,8 +74,10 @@ class BridgeProcess:
         self._err_reader = threading.Thread(target=self._read_err, daemon=True)
         self._err_reader.start()
         self.ports: dict[int, int] = {}
-        deadline = time.monotonic() + 20.0
+        deadline = time.monotonic() + 30.0  # against a hang: it starts in a second or two
         while True:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"bridge did not get ready: {''.join(self.stdout)!r}")
             line = self._next_line(deadline)
             m = re.search(r"link (\d+) \S+ \((?:bound|from) [\d.]+:(\d+)\)", line)
             if m:
@@ -120,7 +118,7 @@ class BridgeProcess:
             self.proc.wait(timeout=15)
         except subprocess.TimeoutExpired:
             self.proc.kill()
-            self.proc.wait()
+            self.proc.wait(timeout=15)
         self._reader.join(timeout=5)
         self._err_reader.join(timeout=5)
         for pipe in (self.proc.stdout, self.proc.stderr):
@@ -308,8 +306,13 @@ def test_pymavlink_ground_station_upload_download_guided(start_bridge, connectio
             last_seen_ms = m.time_boot_ms
             if time.monotonic() > deadline:
                 break
+    # The last setpoint reached the vehicle at a vehicle time between the last sample seen
+    # before it was sent and the first sample after the answer to a command sent behind it
+    # (one socket each way: the vehicle reads them in order, and answers in order).
     t_last_setpoint_s = last_seen_ms / 1000.0
+    assert command(gcs, 512, 148) == mavlink.MAV_RESULT_ACCEPTED  # REQUEST_MESSAGE: harmless
     moving = wait(gcs, "LOCAL_POSITION_NED")
+    t_last_setpoint_latest_s = moving.time_boot_ms / 1000.0
     att = wait(gcs, "ATTITUDE")
     assert (moving.vx, moving.vy) == pytest.approx(vel, abs=0.05)
     assert att.yaw == pytest.approx(yaw, abs=math.radians(1.5))
@@ -320,13 +323,17 @@ def test_pymavlink_ground_station_upload_download_guided(start_bridge, connectio
     assert course == pytest.approx(yaw, abs=math.radians(6.0))
     assert math.hypot(moving.x - start.x, moving.y - start.y) > 10.0
 
-    # the setpoints stop: still moving 2.5 s later, stopped within 2 s of the 3 s timeout
+    # the setpoints stop: still moving 2.5 s after the earliest the last one can have
+    # arrived, stopped 2 s after the 3 s timeout counted from the latest
     before = wait(
         gcs, "LOCAL_POSITION_NED", 5.0, lambda m: m.time_boot_ms >= (t_last_setpoint_s + 2.5) * 1000
     )
     assert math.hypot(before.vx, before.vy) > 0.5
     after = wait(
-        gcs, "LOCAL_POSITION_NED", 5.0, lambda m: m.time_boot_ms >= (t_last_setpoint_s + 5.0) * 1000
+        gcs,
+        "LOCAL_POSITION_NED",
+        5.0,
+        lambda m: m.time_boot_ms >= (t_last_setpoint_latest_s + 5.0) * 1000,
     )
     assert math.hypot(after.vx, after.vy) < 0.05
     rc, out, err = bridge.stop()
@@ -352,7 +359,8 @@ def test_auto_runs_the_paper_mission_to_the_end(start_bridge, connections, tmp_p
     assert command(gcs, 400, 1) == mavlink.MAV_RESULT_ACCEPTED
     reached: list[int] = []
     seqs: list[int] = []
-    deadline = time.monotonic() + 20.0  # the mission takes about 60 s of vehicle time: 3 s
+    # the mission takes about 60 s of vehicle time, 3 s of wall; a deadline against a hang
+    deadline = time.monotonic() + 120.0
     state = 0
     while state != 5 and time.monotonic() < deadline:
         msg = gcs.recv_match(
@@ -601,6 +609,8 @@ def test_speedup_20_holds_under_load(start_bridge, connections) -> None:
     assert command(comp, 176, 1, 4) == mavlink.MAV_RESULT_ACCEPTED
     assert command(comp, 400, 1) == mavlink.MAV_RESULT_ACCEPTED
     first = wait(gcs, "ATTITUDE")
+    while (m := gcs.recv_match(type="ATTITUDE", blocking=False)) is not None:
+        first = m  # the newest: what was queued while the commands were answered is older
     t0 = time.monotonic()
     n = 0
     while time.monotonic() - t0 < 4.0:
@@ -615,10 +625,14 @@ def test_speedup_20_holds_under_load(start_bridge, connections) -> None:
         time.sleep(max(0.0, t0 + n * 0.005 - time.monotonic()))
     last = wait(gcs, "ATTITUDE")
     wall = time.monotonic() - t0
-    ratio = (last.time_boot_ms - first.time_boot_ms) / 1000.0 / wall
-    print(f"speedup 20: measured {ratio:.2f}x over {wall:.1f} s wall, {n} setpoints")
-    # Under load the loop drops backlog rather than burst, by design: never ahead.
-    assert 0.0 < ratio <= 20.0 * 1.05
+    vehicle_s = (last.time_boot_ms - first.time_boot_ms) / 1000.0
+    print(f"speedup 20: {vehicle_s:.1f} s of vehicle time in {wall:.1f} s of wall, {n} setpoints")
+    # Never ahead of the pacing clock: over the wall time from `first` to `last` (at least
+    # `wall`, since `first` was sent before it was read) the vehicle runs 20 times that,
+    # plus at most the backlog the bridge had when it sent `first`, which it then catches
+    # up (serve.MAX_LAG_S of wall time, at most serve.MAX_LAG_VEHICLE_S of vehicle time).
+    backlog_s = min(MAX_LAG_S * 20.0, MAX_LAG_VEHICLE_S)
+    assert 0.0 < vehicle_s <= 20.0 * wall + backlog_s + 0.05  # 0.05: one ATTITUDE period
     rc, out, _ = bridge.stop()
     assert rc == 0 and "0 setpoints dropped" in out
 
@@ -698,8 +712,7 @@ def test_mavproxy_uploads_and_downloads_the_mission(start_bridge, tmp_path: Path
     pytest.importorskip("MAVProxy")
     script = Path(sys.executable).with_name("mavproxy.py")
     assert script.is_file(), f"MAVProxy's script is not next to {sys.executable}"
-    port = free_port()
-    start_bridge([f"udpin:127.0.0.1:{port}"], "--speedup", "2")
+    port = start_bridge(["udpin:127.0.0.1:0"], "--speedup", "2").ports[0]
     proc = subprocess.Popen(
         [
             sys.executable, str(script), f"--master=udpout:127.0.0.1:{port}",
@@ -775,13 +788,13 @@ def test_mavsdk_mission_raw_uploads_and_downloads_the_mission(start_bridge) -> N
     from mavsdk.plugins.mission_raw.mission_raw import MissionItem as RawItem
     from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
 
-    port = free_port()
-    start_bridge([f"udpout:127.0.0.1:{port}"], "--speedup", "2")
+    # the bridge listens on a port it chose; MAVSDK sends to it (its heartbeat first)
+    port = start_bridge(["udpin:127.0.0.1:0"], "--speedup", "2").ports[0]
     config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
     sdk = mavsdk.Mavsdk(config)
     try:
         assert (
-            sdk.add_any_connection(f"udpin://127.0.0.1:{port}") == mavsdk.ConnectionResult.SUCCESS
+            sdk.add_any_connection(f"udpout://127.0.0.1:{port}") == mavsdk.ConnectionResult.SUCCESS
         )
         system = sdk.first_autopilot(10.0)
         assert system is not None, "MAVSDK saw no autopilot (compid 1)"
