@@ -8,6 +8,7 @@ import json
 import math
 import os
 import re
+import select
 import signal
 import subprocess
 import sys
@@ -497,6 +498,8 @@ def test_a_signalled_writer_leaves_a_readable_log(
         text=True,
     ) as child:
         assert child.stdout is not None
+        ready, _, _ = select.select([child.stdout], [], [], 30.0)  # against a hang
+        assert ready, "the child did not get ready"
         assert child.stdout.readline().strip() == "ready"
         child.send_signal(signum)
         child.wait(timeout=10)

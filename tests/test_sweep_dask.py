@@ -96,11 +96,11 @@ def test_a_worker_killed_mid_sweep_loses_no_row(tmp_path: Path) -> None:
 
 def test_an_unreachable_scheduler_is_a_cluster_error() -> None:
     with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]  # a port nobody listens on
-    executor = DaskExecutor(scheduler=f"tcp://127.0.0.1:{port}", connect_timeout_s=2.0)
-    with pytest.raises(ClusterError, match=f"127.0.0.1:{port}: cannot connect"):
-        executor.__enter__()
+        s.bind(("127.0.0.1", 0))  # held, never listening: a connection is refused
+        port = s.getsockname()[1]
+        executor = DaskExecutor(scheduler=f"tcp://127.0.0.1:{port}", connect_timeout_s=2.0)
+        with pytest.raises(ClusterError, match=f"127.0.0.1:{port}: cannot connect"):
+            executor.__enter__()
 
 
 def test_the_cli_runs_on_a_local_cluster_and_refuses_mixed_options(tmp_path: Path) -> None:
