@@ -775,7 +775,7 @@ def test_mavproxy_uploads_and_downloads_the_mission(start_bridge, tmp_path: Path
                 proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 proc.kill()
-                proc.wait()
+                proc.wait(timeout=15)
         if proc.stdin is not None and not proc.stdin.closed:
             proc.stdin.close()
         out.join()

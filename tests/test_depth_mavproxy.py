@@ -132,7 +132,7 @@ def test_mavproxy_position_3_0_1_ends_one_metre_deeper(tmp_path: Path) -> None:
                 mavproxy.wait(timeout=15)
             except subprocess.TimeoutExpired:
                 mavproxy.kill()
-                mavproxy.wait()
+                mavproxy.wait(timeout=15)
             if reader is not None:
                 reader.join(timeout=5)
             if mavproxy.stdout is not None:
