@@ -43,9 +43,10 @@ from companion.errors import SelosError
 ROOT: Final = Path(__file__).resolve().parents[2]
 MISSIONS: Final = ROOT / "missions"
 PROG: Final = "demo"
-#: Wall time allowed for a process to start and bind its port (s): a deadline against a
-#: hang, generous because a loaded machine starts Python several times slower.
-START_TIMEOUT_S: Final = 30.0
+#: Wall time allowed for a process to start and bind its port, and for the upload (s): a
+#: deadline against a hang, generous because a loaded machine starts Python many times
+#: slower (30 s was not enough for the uploader to hear the bridge at load average 20).
+START_TIMEOUT_S: Final = 60.0
 #: Wall time allowed for a process to exit after SIGINT before it is killed (s).
 STOP_TIMEOUT_S: Final = 10.0
 
