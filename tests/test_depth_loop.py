@@ -5,10 +5,21 @@
    setpoint every 50 ms of vehicle time, as over MAVLink without the transport. It must
    agree with offline `simulate` (which runs the same depth law and ArduSub's vz reading) to
    the float-rounding of the telemetry it skips: the two loops are the same arithmetic.
-2. Over UDP (`run_demo`, two processes, --speedup 5): the mission completes with depth RMS
-   <= 0.15 m, the horizontal RMS within 10 % of the same mission without depths, and depth
-   RMS within 0.05 m of offline from the same engagement (the transport and timing effects
-   of tests/test_sitl_loop.py, which in depth are small: the depth loop is slow).
+2. Over UDP (`run_demo`, two processes, in real time: the "depths" run of `realtime_runs`,
+   tests/conftest.py): the mission completes with depth RMS <= 0.15 m, and within 0.05 m
+   of offline from the same engagement (the transport and timing effects of
+   tests/test_sitl_loop.py, which in depth are small: the depth loop is slow). In the
+   plane it does as well as the same mission without depths flown at the same time (the
+   "clean" run, which saw the same load): each run's xte RMS over offline's from its own
+   engagement, the depths' at most 15 % above the plane's. Measured, three runs at once:
+
+   | load average | depth RMS - offline | depths' ratio / plane's |
+   |---|---|---|
+   | 6-8 (two busy loops and other jobs) | -0.001, -0.000 m | 0.987, 1.004 |
+   | 13 (two such trios at once) | +0.007, +0.013 m | 1.056, 1.095 |
+   | 11-20 (other jobs; real time not kept) | +0.050 m | 0.863 |
+
+   The 0.05 m is the worst seen; 15 % covers 1.095 with a margin of 1.5.
 """
 
 from __future__ import annotations
@@ -16,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -27,7 +39,6 @@ from companion.logs.reader import read_log
 from companion.logs.report import load_runs
 from companion.missions.files import read_mission
 from companion.run.engage import Follower, MissionPlan
-from sim_bridge.lab.demo import run_demo
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.types import (
     CommandRequest,
@@ -131,30 +142,49 @@ def test_in_process_bridge_loop_agrees_with_offline_in_depth_and_plane() -> None
     assert bridge["shallowest_m"] >= 0.0 and bridge["deepest_m"] < 5.3
 
 
+#: The depths' horizontal RMS over offline's from its engagement may exceed the plane's
+#: (the same ratio of the mission without depths, flown at the same time) by this factor
+#: (the module docstring's measurements).
+DEPTH_PLANE_MARGIN = 1.15
+#: Depth RMS over UDP against offline from the same engagement (m).
+DEPTH_RMS_TOLERANCE_M = 0.05
+
+
+def offline_from_the_engagement(run_dir: Path, scenario_path: Path) -> dict[str, Any]:
+    """Offline's metrics from the bridge's ground truth at the run's engagement (the vehicle
+    drifts at the surface until engaged)."""
+    data = load_runs([run_dir / "companion.mcap", run_dir / "bridge.mcap"])
+    t_engage = data.guidance[0]["t_s"]
+    truth = min(data.sim_states, key=lambda s: abs(s["t_s"] - t_engage))
+    assert truth["down_m"] == 0.0 and min(s["down_m"] for s in data.sim_states) >= 0.0
+    start = VehicleState(truth["north_m"], truth["east_m"], truth["yaw_rad"])
+    return simulate(dataclasses.replace(load_scenario(scenario_path), initial=start)).metrics()
+
+
 @pytest.mark.integration
 @pytest.mark.slow
-def test_over_udp_the_companion_follows_the_depths(tmp_path: Path) -> None:
-    result = run_demo(
-        tmp_path, scenario=DEPTHS_YAML, mission=DEPTHS_WPL, speedup=5.0, timeout_s=60.0,
-        figures=False,
-    )  # fmt: skip
+def test_over_udp_the_companion_follows_the_depths(realtime_runs) -> None:
+    run = realtime_runs["depths"]
+    result = run.done()
     sitl = result.metrics
     assert sitl is not None, result.problem
     assert sitl["completed"]
     assert sitl["depth_rms_m"] is not None and sitl["depth_rms_m"] <= 0.15
     # the companion read the autopilot's vertical speed limits (the bridge's defaults)
-    events = [m["text"] for _, m in read_log(tmp_path / "companion.mcap").topic("/companion/event")]
+    log = read_log(run.out_dir / "companion.mcap")
+    events = [m["text"] for _, m in log.topic("/companion/event")]
     assert "WPNAV_SPEED_UP 250 cm/s: vz limit of the depth law" in events
     assert "WPNAV_SPEED_DN 150 cm/s: vz limit of the depth law" in events
-    # offline from the same engagement (the vehicle drifts at the surface until engaged)
-    data = load_runs([tmp_path / "companion.mcap", tmp_path / "bridge.mcap"])
-    t_engage = data.guidance[0]["t_s"]
-    truth = min(data.sim_states, key=lambda s: abs(s["t_s"] - t_engage))
-    assert truth["down_m"] == 0.0 and min(s["down_m"] for s in data.sim_states) >= 0.0
-    start = VehicleState(truth["north_m"], truth["east_m"], truth["yaw_rad"])
-    with_depths = simulate(dataclasses.replace(load_scenario(DEPTHS_YAML), initial=start))
-    without = simulate(dataclasses.replace(load_scenario(PLAIN_YAML), initial=start)).metrics()
-    offline = with_depths.metrics()
+    # in depth: offline from the same engagement
+    offline = offline_from_the_engagement(run.out_dir, DEPTHS_YAML)
     why = f"SITL {sitl}, offline {offline}"
-    assert sitl["depth_rms_m"] == pytest.approx(offline["depth_rms_m"], abs=0.05), why
-    assert sitl["xte_rms_m"] <= 1.10 * without["xte_rms_m"], why
+    assert sitl["depth_rms_m"] == pytest.approx(offline["depth_rms_m"], abs=DEPTH_RMS_TOLERANCE_M)
+    # in the plane: as well as the mission without depths, under the same load
+    clean = realtime_runs["clean"]
+    plain = clean.done().metrics
+    assert plain is not None and plain["completed"], clean.result.problem
+    plain_offline = offline_from_the_engagement(clean.out_dir, PLAIN_YAML)
+    depths_ratio = sitl["xte_rms_m"] / offline["xte_rms_m"]
+    plain_ratio = plain["xte_rms_m"] / plain_offline["xte_rms_m"]
+    why += f"; depths {depths_ratio:.4f}, plane {plain_ratio:.4f} of offline"
+    assert depths_ratio <= DEPTH_PLANE_MARGIN * plain_ratio, why

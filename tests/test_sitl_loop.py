@@ -1,7 +1,8 @@
 """The full loop, bridge and companion as two processes over UDP, against offline `simulate`.
 
-`sim_bridge.lab.demo.run_demo` (what `make demo` runs) at --speedup 5: upload, engagement,
-the paper mission to completion, report. Three checks.
+`sim_bridge.lab.demo.run_demo` (what `make demo` runs) at --speedup 1: upload, engagement,
+the paper mission to completion, report (the "clean" run of `realtime_runs`,
+tests/conftest.py, made alongside two others). Three checks.
 
 1. Replay. The companion's log holds every navigation sample it used and every setpoint it
    sent. Fed through the same guidance, the samples give the logged commands exactly: the
@@ -16,24 +17,30 @@ the paper mission to completion, report. Three checks.
    | source | effect |
    |---|---|
    | setpoints applied at the bridge's next 20 Hz control tick | 0-50 ms more loop delay |
+   | the processes' own delays, compensated by the lead (docs/MODEL.md §12) | a few ms |
    | telemetry in float32 | ~1e-6 m, m/s at 30 m: nothing |
-   | bridge telemetry jitter (its passes) | ~19 Hz rather than 20 |
-   | wall-clock stalls (machine load) | the bridge runs its backlog (up to 1.25 s of |
-   | | vehicle time) on the last setpoint, open loop |
+   | wall-clock stalls (machine load) | as long in vehicle time, open loop |
 
-   Measured at 5x on this 2-core machine (mission time, xte RMS, xte max, energy,
-   saturation): idle (3 runs) +0.15..+0.32 s, +0.003 m, < 0.01 m, +1..+2 %, +0.01; one core
-   busy (6 runs) at most +0.71 s, 0.009 m, 0.004 m, +3.3 %, +0.015; with other test sessions
-   running (telemetry gaps up to 0.5 s of vehicle time) at worst +3.2 s, +0.023 m, +0.22 m,
-   +13 %, +0.022. The tolerances cover that worst case with a margin of about 1.5: 5 s,
-   0.05 m, 0.35 m, 20 %, 0.08. At real time (--speedup 1) the agreement is within 0.1 s,
-   0.001 m and 1 %.
+   In real time a stall of the machine costs the loop as much vehicle time as wall time:
+   tens of milliseconds, where at --speedup 5 it cost five times that (with other test
+   sessions running, up to +3.2 s of mission time, +0.023 m of xte RMS, +0.22 m of xte
+   max, +13 % of energy). Measured at 1x on this 2-core machine, three runs at once
+   (mission time, xte RMS, xte max, energy, saturation):
+
+   | load average | runs | mission time | xte RMS | xte max | energy | saturation |
+   |---|---|---|---|---|---|---|
+   | 6-8 (1) | 4 | -0.16..-0.06 s | -0.001..+0.001 m | +0.000..+0.002 m | < 0.4 % | < 0.011 |
+   | 11-20 (2) | 3 | -1.42..-0.52 s | -0.008..+0.015 m | -0.05..+0.03 m | < 2.4 % | < 0.014 |
+
+   (1) two busy loops and other jobs; (2) other jobs, the bridge falling behind real time.
+   The tolerances are about twice the worst: 3 s, 0.03 m, 0.1 m, 5 %, 0.03.
 
 3. Offline exactly as `selos-bridge simulate` runs it (engaged at t = 0 at the scenario's
-   start). The SITL vehicle drifts at 1 m/s until engaged (0.3-3 s of vehicle time here),
-   so its first leg starts up to ~3 m further north-east: mission time within 5 s, xte RMS
-   within 0.1 m, and below MODEL.md §7's acceptance level of 0.35 m.
+   start). The SITL vehicle drifts at 1 m/s until engaged (0.2-3 s of vehicle time), so its
+   first leg starts up to ~3 m further north-east: mission time within 5 s, xte RMS within
+   0.1 m, and below MODEL.md §7's acceptance level of 0.35 m.
 """
+
 
 from __future__ import annotations
 
@@ -53,29 +60,30 @@ from companion.logs.reader import read_log
 from companion.logs.report import load_runs
 from companion.missions.files import read_mission
 from companion.run.engage import MissionPlan, plan_route
-from sim_bridge.lab.demo import run_demo
 from sim_bridge.sim.offline import simulate
 from sim_bridge.sim.scenario import load_scenario
 from sim_bridge.sim.vehicle import VehicleState
 
 ROOT = Path(__file__).resolve().parent.parent
+#: Offline from the same engagement, the tolerances of check 2 (the module docstring).
 SAME_ENGAGEMENT = {
-    "mission_time_s": 5.0,
-    "xte_rms_m": 0.05,
-    "xte_max_m": 0.35,
-    "saturation_fraction": 0.08,
+    "mission_time_s": 3.0,
+    "xte_rms_m": 0.03,
+    "xte_max_m": 0.1,
+    "saturation_fraction": 0.03,
 }
-ENERGY_RTOL = 0.20
+ENERGY_RTOL = 0.05
 
 
 @pytest.mark.integration
 @pytest.mark.slow
-def test_the_full_loop_completes_the_paper_mission_like_offline(tmp_path, paper_yaml) -> None:
-    result = run_demo(tmp_path, speedup=5.0, timeout_s=60.0, figures=False)
+def test_the_full_loop_completes_the_paper_mission_like_offline(realtime_runs, paper_yaml) -> None:
+    run = realtime_runs["clean"]
+    result = run.done()
     sitl = result.metrics
     assert sitl is not None, result.problem
     assert sitl["completed"] and (sitl["law"], sitl["sideslip"]) == ("selos_continuous", True)
-    assert result.wall_s < 60.0
+    tmp_path = run.out_dir
     log = read_log(tmp_path / "companion.mcap")
 
     # 1. replay: the logged samples through the guidance give the logged commands, exactly
