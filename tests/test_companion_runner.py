@@ -509,15 +509,15 @@ def test_the_link_delay_is_measured_with_timesync_and_steered_ahead_of(paper_sce
     assert w.runner.delay.sync.rtt_s == pytest.approx(0.2, abs=STEP_S)
     # WHEN it steers for a while
     assert w.phase is Phase.ENGAGED
-    n_before = len(w.runner.stats.leads_s)
+    n_before = w.runner.stats.lead_s.count
     w.run(5.0)
-    leads = list(w.runner.stats.leads_s)[n_before:]
     # THEN each sample went to the guidance moved forward by the time from its measurement
     # to its setpoint's effect: in this world a sample of vehicle time t is in hand 0.1 s
     # of wall later, its setpoint reaches the vehicle 0.1 s after that, at the start of the
-    # physics step from t + 0.15 (the vehicle's clock leads the wall by one 50 ms step)
-    assert len(leads) >= 90
-    assert sorted(leads)[len(leads) // 2] == pytest.approx(0.15, abs=0.01)
+    # physics step from t + 0.15 (the vehicle's clock leads the wall by one 50 ms step);
+    # the median is over every lead of the run, within the sketch's 1 %
+    assert w.runner.stats.lead_s.count - n_before >= 90
+    assert w.runner.stats.lead_median_ms == pytest.approx(150.0, rel=0.01 + 0.01)
     assert w.runner.stats.summary().endswith(" ms")  # "link delay compensated: median ..."
 
 
@@ -528,7 +528,8 @@ def test_without_compensation_no_timesync_is_sent_and_samples_are_steered_as_mea
     w = World(paper_scenario, link_class=SlowRadio, config=config)
     w.run(6.0)
     assert not [m for _, m in w.link.received if m.get_type() == "TIMESYNC"]
-    assert w.phase is Phase.ENGAGED and set(w.runner.stats.leads_s) == {0.0}
+    assert w.phase is Phase.ENGAGED and w.runner.stats.setpoints > 0
+    assert w.runner.stats.lead_s.count == 0  # every lead was 0: none counted
     assert "link delay" not in w.runner.stats.summary()
 
 

@@ -20,10 +20,10 @@ Log time is the companion's vehicle clock `t_s` in ns (`log_time_ns`).
 from __future__ import annotations
 
 import math
-import statistics
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Final
+
+from ddsketch import LogCollapsingLowestDenseDDSketch
 
 from companion.core.depth import DepthOutput
 from companion.core.feasibility import CurrentEvent, Supervision
@@ -41,9 +41,14 @@ from companion.missions.geodesy import geodetic_from_ned
 from companion.run.engage import Level, Phase, Route, Setpoint
 from companion.settings import CompanionConfig
 
-#: Latencies kept for the statistics: the last 100,000 setpoints (83 min at 20 Hz).
-LATENCY_WINDOW = 100_000
 NS_PER_S: Final = 1_000_000_000
+#: Relative accuracy of the run's quantiles (DDSketch's alpha): a quantile reported is
+#: within 1 % of the value of the sample at that rank, however long the run.
+QUANTILE_RELATIVE_ACCURACY: Final = 0.01
+#: Most bins a sketch keeps (beyond it the lowest merge). At 1 % one bin spans a factor of
+#: 1.0202, so 2,048 bins cover a ratio of e^41 between the smallest and largest value: a
+#: latency from 1 ns to an hour never reaches the limit, and the sketch stays a few KB.
+QUANTILE_MAX_BINS: Final = 2048
 
 
 def log_time_ns(t_s: float) -> int:
@@ -144,15 +149,44 @@ COMPANION_TOPICS: Final[dict[str, tuple[str, dict[str, Any]]]] = {
 }
 
 
+class Quantiles:
+    """Streaming quantiles of positive values in bounded memory: a DDSketch (Masson, Rim,
+    Lee, VLDB 2019; DataDog's `ddsketch`) with `QUANTILE_RELATIVE_ACCURACY` and at most
+    `QUANTILE_MAX_BINS` bins, whatever the number of values. Values <= 0 are not counted
+    (a lead of 0: no delay measured)."""
+
+    __slots__ = ("_sketch",)
+
+    def __init__(self) -> None:
+        self._sketch = LogCollapsingLowestDenseDDSketch(
+            relative_accuracy=QUANTILE_RELATIVE_ACCURACY, bin_limit=QUANTILE_MAX_BINS
+        )
+
+    def add(self, value: float) -> None:
+        if value > 0.0 and math.isfinite(value):
+            self._sketch.add(value)
+
+    @property
+    def count(self) -> int:
+        return int(self._sketch.count)
+
+    def quantile(self, q: float) -> float | None:
+        """The `q`-quantile (0..1) of the values added; None before the first."""
+        if self._sketch.count == 0:
+            return None
+        return self._sketch.get_quantile_value(q)
+
+
 @dataclass(slots=True)
 class RunStats:
-    """What the run measured about itself (the closing summary)."""
+    """What the run measured about itself (the closing summary). Its size does not grow
+    with the run: counters, and quantiles from `Quantiles` sketches."""
 
     setpoints: int = 0
-    #: the most recent setpoints' latencies (bounded: a long dive must not grow memory)
-    latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
-    #: the same setpoints' link-delay leads (autopilot s; companion.run.linkdelay)
-    leads_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
+    #: sample-receipt-to-setpoint-send latencies (s)
+    latency_s: Quantiles = field(default_factory=Quantiles)
+    #: the setpoints' link-delay leads, those > 0 (autopilot s; companion.run.linkdelay)
+    lead_s: Quantiles = field(default_factory=Quantiles)
     cpu_s: float = 0.0
     wall_s: float = 0.0
     bad_frames: int = 0
@@ -161,22 +195,23 @@ class RunStats:
     unsigned_frames: int = 0
     bad_signature_frames: int = 0
 
+    def setpoint_sent(self, latency_s: float, lead_s: float) -> None:
+        self.setpoints += 1
+        self.latency_s.add(latency_s)
+        self.lead_s.add(lead_s)
+
     @property
     def latency_median_ms(self) -> float | None:
-        return 1e3 * statistics.median(self.latencies_s) if self.latencies_s else None
+        return _ms(self.latency_s.quantile(0.5))
 
     @property
     def latency_p99_ms(self) -> float | None:
-        if not self.latencies_s:
-            return None
-        ordered = sorted(self.latencies_s)
-        return 1e3 * ordered[min(len(ordered) - 1, math.ceil(0.99 * len(ordered)) - 1)]
+        return _ms(self.latency_s.quantile(0.99))
 
     @property
     def lead_median_ms(self) -> float | None:
         """Median lead over the setpoints that had one (None: the delay was never measured)."""
-        leads = [lead for lead in self.leads_s if lead > 0.0]
-        return 1e3 * statistics.median(leads) if leads else None
+        return _ms(self.lead_s.quantile(0.5))
 
     @property
     def cpu_percent(self) -> float | None:
@@ -199,6 +234,10 @@ class RunStats:
                 f"{self.bad_signature_frames} bad signature)"
             )
         return "; ".join(parts)
+
+
+def _ms(value_s: float | None) -> float | None:
+    return None if value_s is None else 1e3 * value_s
 
 
 class RunLog:

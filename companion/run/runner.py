@@ -362,9 +362,7 @@ class Runner:
             )
             latency_s = time.perf_counter() - t_rx
             latency_ms = 1e3 * latency_s
-            self.stats.setpoints += 1
-            self.stats.latencies_s.append(latency_s)
-            self.stats.leads_s.append(lead_s)
+            self.stats.setpoint_sent(latency_s, lead_s)
         if step.target_seq is not None:
             self.link.send(
                 mission_set_current_message(ap.system_id, ap.component_id, step.target_seq)
