@@ -20,7 +20,6 @@ import argparse
 import json
 import signal
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -65,20 +64,54 @@ def _system_id(text: str) -> int:
 
 
 def timestamped_log_path(folder: Path, now_s: float | None = None) -> Path:
-    """A new log file in `folder` named by the UTC start time (`companion-20261215T153000Z.mcap`;
-    `-1`, `-2`, ... when a file of that second exists), so a restarted service never
-    overwrites the log of the run before."""
-    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(now_s))
-    path = folder / f"companion-{stamp}.mcap"
-    n = 0
-    while path.exists():
-        n += 1
-        path = folder / f"companion-{stamp}-{n}.mcap"
-    return path
+    """`companion.logs.rotation.timestamped_log_path` (here for the service's tests)."""
+    from companion.logs.rotation import timestamped_log_path as named
+
+    return named(folder, now_s)
+
+
+def _log_config(config: Any, args: argparse.Namespace) -> Any:
+    """The configuration's `log` section with the command line's `--log-*` options over it
+    (checked as the file's keys are; ConfigError naming the option)."""
+    from companion.errors import ConfigError
+
+    log = config.log
+    if args.log_no_raw:
+        log = replace(log, raw_mavlink=False)
+    for key in ("max_mb", "max_minutes", "keep"):
+        value = getattr(args, f"log_{key}")
+        if value is None:
+            continue
+        option = f"--log-{key.replace('_', '-')}"
+        if args.log_dir is None:
+            raise ConfigError(f"{option}: only with --log-dir")
+        try:
+            log = replace(log, **{key: value})
+        except ValueError as exc:
+            raise ConfigError(f"{option}: {exc}") from None
+    return log
+
+
+def _open_log(args: argparse.Namespace, log_config: Any, metadata: dict[str, str]) -> Any:
+    """The run's log: one file (`--log`), rotated files in a folder (`--log-dir`), or None."""
+    from companion.logs.rotation import BYTES_PER_MB, NS_PER_MINUTE, RotatingLog, Rotation
+    from companion.logs.writer import LogWriter
+
+    if args.log_dir is not None:
+        minutes = log_config.max_minutes
+        rotation = Rotation(
+            max_bytes=round(log_config.max_mb * BYTES_PER_MB),
+            max_span_ns=None if minutes is None else round(minutes * NS_PER_MINUTE),
+            keep=log_config.keep,
+        )
+        return RotatingLog(args.log_dir, rotation, metadata=metadata, warn=_err)
+    if args.log is not None:
+        Path(args.log).parent.mkdir(parents=True, exist_ok=True)
+        return LogWriter(args.log, metadata=metadata)
+    return None
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from companion.logs.writer import LogWriter
     from companion.mavlink.link import Link
     from companion.mavlink.messages import COMPANION_COMPONENT_ID
     from companion.run.runner import Runner
@@ -87,6 +120,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     config = load_companion_config(args.config)
     if args.connect_timeout is not None:
         config = replace(config, link=replace(config.link, connect_timeout_s=args.connect_timeout))
+    config = replace(config, log=_log_config(config, args))
     link = Link(
         args.connect,
         source_system=config.link.system_id or 1,
@@ -100,19 +134,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     log = None
-    log_path = args.log if args.log_dir is None else str(timestamped_log_path(Path(args.log_dir)))
     try:
-        if log_path is not None:
-            Path(log_path).parent.mkdir(parents=True, exist_ok=True)
-            log = LogWriter(
-                log_path,
-                metadata={
-                    "source": "selos-companion run",
-                    "connect": args.connect,
-                    "config": str(args.config or ""),
-                    "law": config.guidance.law.value,
-                },
-            )
+        log = _open_log(
+            args,
+            config.log,
+            {
+                "source": "selos-companion run",
+                "connect": args.connect,
+                "config": str(args.config or ""),
+                "law": config.guidance.law.value,
+            },
+        )
 
         def status(fields: dict[str, Any]) -> None:
             print(json.dumps(fields, allow_nan=False), flush=True)
@@ -286,8 +318,25 @@ def build_parser() -> argparse.ArgumentParser:
     logs.add_argument(
         "--log-dir",
         metavar="DIR",
-        help="write the MCAP log into DIR, a new file named by the start time (for services)",
+        help="write the MCAP log into DIR as files named by their start time, closed at "
+        "--log-max-mb or after --log-max-minutes, the newest --log-keep kept (for services)",
     )
+    p.add_argument(
+        "--log-max-mb", type=float, metavar="MB",
+        help="--log-dir: begin a new file at this size (default: log.max_mb, 64)",
+    )  # fmt: skip
+    p.add_argument(
+        "--log-max-minutes", type=float, metavar="MIN",
+        help="--log-dir: ... or after this much log time (default: log.max_minutes, 30)",
+    )  # fmt: skip
+    p.add_argument(
+        "--log-keep", type=int, metavar="N",
+        help="--log-dir: delete the folder's oldest logs beyond N (default: log.keep, 48)",
+    )  # fmt: skip
+    p.add_argument(
+        "--log-no-raw", action="store_true",
+        help="a lighter log: no /mavlink/raw frames (log.raw_mavlink: false)",
+    )  # fmt: skip
     p.add_argument(
         "--engage", action="store_true", help="request GUIDED and arm (once per autopilot boot)"
     )

@@ -25,7 +25,10 @@ the file, the key and what was expected (`companion.typed_yaml.build`).
 | `end.action` | hold | final waypoint: `hold` (stop, hold heading), `release` (stop sending) |
 | `end.mode` | null | a mode to ask for at the final waypoint (`poshold`, `alt_hold`, ...) |
 | `end.disarm` | false | disarm at the final waypoint |
-| `log.raw_mavlink` | true | log every MAVLink frame on `/mavlink/raw` |
+| `log.raw_mavlink` | true | log every MAVLink frame on `/mavlink/raw` (false: a lighter log) |
+| `log.max_mb` | 64 | `run --log-dir`: a file is closed at this size (MB) and a new one begun |
+| `log.max_minutes` | 30 | ... or after this much log time (null: by size only) |
+| `log.keep` | 48 | ... and the oldest files of the folder beyond this many deleted |
 | `currents.policy` | hold | a leg the current forbids: `hold`, `skip`, `warn` (docs/MODEL.md §9) |
 | `currents.min_speed_made_good_m_s` | 0.1 | infeasible below this speed made good along the leg |
 | `currents.resume_speed_made_good_m_s` | 0.25 | feasible again above this achievable one |
@@ -166,9 +169,36 @@ class EndConfig:
     disarm: bool = False
 
 
+#: `log.max_mb`, `log.max_minutes`, `log.keep`: largest values (a week of files, 1 TB).
+MAX_LOG_MB = 1e6
+MAX_LOG_MINUTES = 7 * 24 * 60.0
+MAX_LOG_KEEP = 100_000
+
+
 @dataclass(frozen=True, slots=True)
 class LogConfig:
+    """The log: with `run --log-dir` a series of files (`companion.logs.rotation`), each
+    closed at `max_mb` or after `max_minutes` of log time (null: by size only), the newest
+    `keep` of the folder kept; `raw_mavlink` False leaves the frames out (a lighter log)."""
+
     raw_mavlink: bool = True
+    max_mb: float = 64.0
+    max_minutes: float | None = 30.0
+    keep: int = 48
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_mb) and 1.0 <= self.max_mb <= MAX_LOG_MB):
+            raise ValueError(f"max_mb must be in [1, {MAX_LOG_MB:g}] MB, got {self.max_mb!r}")
+        minutes = self.max_minutes
+        if minutes is not None and not (
+            math.isfinite(minutes) and 1.0 <= minutes <= MAX_LOG_MINUTES
+        ):
+            raise ValueError(
+                f"max_minutes must be null (by size only) or in [1, {MAX_LOG_MINUTES:g}] "
+                f"minutes, got {minutes!r}"
+            )
+        if not 1 <= self.keep <= MAX_LOG_KEEP:
+            raise ValueError(f"keep must be in 1..{MAX_LOG_KEEP} files, got {self.keep!r}")
 
 
 @dataclass(frozen=True, slots=True)

@@ -50,7 +50,10 @@ end:
   mode: null                   # with release: a mode to hand over to (poshold, alt_hold, ...)
   disarm: false                # with release: disarm at the end
 log:
-  raw_mavlink: true            # every frame both ways on /mavlink/raw
+  raw_mavlink: true            # every frame both ways on /mavlink/raw (false: a lighter log)
+  max_mb: 64                   # run --log-dir: a new file at this size (MB) ...
+  max_minutes: 30              # ... or after this much log time (null: by size only)
+  keep: 48                     # ... and the folder's oldest logs beyond this many deleted
 currents:                      # a current stronger than the vehicle (docs/MODEL.md §9)
   policy: hold                 # hold: best heading, keep trying; skip: next leg; warn: say only
   min_speed_made_good_m_s: 0.1 # the leg is infeasible below this speed made good ...

@@ -19,7 +19,7 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import TracebackType
-from typing import IO, Any, Final, Literal
+from typing import IO, Any, Final, Literal, Protocol
 
 from mcap.writer import CompressionType, Writer
 
@@ -41,6 +41,29 @@ from companion.logs.schemas import (
 )
 
 # --- writer -----------------------------------------------------------------------------------
+
+
+class LogSink(Protocol):
+    """What a process's log is to the code that writes it: one `LogWriter`, or the series of
+    files of a `companion.logs.rotation.RotatingLog`."""
+
+    @property
+    def closed(self) -> bool: ...
+
+    def register(self, topic: str, schema_name: str, json_schema: Mapping[str, Any]) -> None: ...
+
+    def write(self, topic: str, log_time_ns: int, message: Mapping[str, Any]) -> None: ...
+
+    def write_mavlink(
+        self,
+        log_time_ns: int,
+        raw_bytes: bytes | bytearray | memoryview,
+        direction: Literal["in", "out"],
+        link: str,
+    ) -> None: ...
+
+    def close(self) -> None: ...
+
 
 #: Largest MCAP log time (uint64 ns).
 _UINT64_MAX: Final = 2**64 - 1
@@ -114,6 +137,7 @@ class LogWriter:
             if metadata:
                 self._writer.add_metadata(METADATA_NAME, metadata)
             self._file.flush()  # the header is on disk before the first message
+            self._bytes_written = self._file.tell()
         except BaseException:
             self._file.close()
             raise
@@ -131,6 +155,11 @@ class LogWriter:
     @property
     def closed(self) -> bool:
         return self._closed
+
+    @property
+    def bytes_written(self) -> int:
+        """The file's size as of the last flush (the chunk in progress comes on top)."""
+        return self._bytes_written
 
     def __enter__(self) -> LogWriter:
         return self
@@ -262,6 +291,7 @@ class LogWriter:
         """Close the chunk in progress and hand everything written to the OS (no fsync)."""
         self._check_open()
         self._writer.flush()  # type: ignore[no-untyped-call]  # mcap leaves it unannotated
+        self._bytes_written = self._file.tell()
 
     def close(self) -> None:
         """Write the summary and footer and close the file; later calls do nothing."""

@@ -35,7 +35,7 @@ from companion.logs.messages import (
     path_message,
     pose_message,
 )
-from companion.logs.writer import LogWriter
+from companion.logs.writer import LogSink
 from companion.mavlink.messages import GeoOrigin
 from companion.missions.geodesy import geodetic_from_ned
 from companion.run.engage import Level, Phase, Route, Setpoint
@@ -241,10 +241,11 @@ def _ms(value_s: float | None) -> float | None:
 
 
 class RunLog:
-    """The companion's records in one `LogWriter` (module docstring). `url` names the link on
+    """The companion's records (module docstring) in one `LogSink`: a `LogWriter`, or the
+    rotated files of `companion.logs.rotation.RotatingLog`. `url` names the link on
     `/run/info` and on `/mavlink/raw`; `raw_mavlink` False keeps frames out of the log."""
 
-    def __init__(self, writer: LogWriter, *, url: str, raw_mavlink: bool) -> None:
+    def __init__(self, writer: LogSink, *, url: str, raw_mavlink: bool) -> None:
         self.writer = writer
         self.url = url
         self.raw_mavlink = raw_mavlink

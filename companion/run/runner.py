@@ -68,7 +68,7 @@ from typing import Any, Final
 from companion.core.guidance import GuidanceOutput
 from companion.core.latency import predict
 from companion.errors import LinkError
-from companion.logs.writer import LogWriter
+from companion.logs.writer import LogSink
 from companion.mavlink.encode import mission_set_current_message, setpoint_message
 from companion.mavlink.enums import mode_name
 from companion.mavlink.link import Link
@@ -109,7 +109,7 @@ class Runner:
         link: Link,
         *,
         auto_engage: bool = False,
-        log: LogWriter | None = None,
+        log: LogSink | None = None,
         report: Reporter = lambda line: None,
         status: StatusSink | None = None,
         clock: Callable[[], float] = time.monotonic,
