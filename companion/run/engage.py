@@ -18,7 +18,11 @@ waypoint (or, with `first_leg_from: first_waypoint`, the path starts at waypoint
 resuming (after a takeover, an autopilot restart, or a new mission while engaged) the path
 is re-planned from wherever the vehicle is to the waypoint it was heading for, then the rest
 of the mission: SELOS's large-offset approach is made for exactly this. A new mission with
-the same waypoints (re-uploaded, or seen again after a restart) keeps the progress.
+the same waypoints (re-uploaded, or seen again after a restart) keeps the progress. The
+same after a link outage longer than the autopilot's setpoint timeout (a gap between two
+samples of more than 3 s of vehicle time): the autopilot stopped steering and the vehicle
+drifted, perhaps past the waypoint it was heading for, so the route is re-planned from
+where the vehicle is to that waypoint (a shorter gap carries on along the same route).
 
 Depth (docs/MODEL.md §10): with waypoint depths (`MissionPlan.depths_m`), each route gets a
 depth profile (`companion.core.depth`) starting at the vehicle's depth where it engages,
@@ -38,7 +42,7 @@ from companion.core.guidance_params import FirstLeg, GuidanceParams, VelocitySet
 from companion.errors import MissionError
 from companion.missions.model import MAV_CMD_NAV_WAYPOINT, Mission
 from companion.missions.waypoints import NedWaypoint, waypoint_depths, waypoints_ned_from_mission
-from companion.settings import EndAction
+from companion.settings import AUTOPILOT_SETPOINT_TIMEOUT_S, EndAction
 
 
 class Phase(enum.Enum):
@@ -221,6 +225,9 @@ class Follower:
         #: The plan set aside when the mission went away: (plan, progress, engaged).
         self._parked: tuple[MissionPlan, int, bool] | None = None
         self._hold_yaw_rad: float | None = None
+        #: Vehicle time of the last sample seen (a longer gap than the autopilot's setpoint
+        #: timeout is an outage: `on_sample` re-plans).
+        self._last_sample_t_s: float | None = None
         #: The depth law's gain and the autopilot's vertical speeds (WPNAV_SPEED_UP / _DN).
         self.depth_params = DepthParams() if depth_params is None else depth_params
         self._profile: DepthProfile | None = None
@@ -316,10 +323,25 @@ class Follower:
     ) -> Step:
         """One navigation sample (with the current estimate at it, when valid; `depth_m`:
         the vehicle's depth, m, down): engage, steer, hold, or stay silent."""
+        last_t_s, self._last_sample_t_s = self._last_sample_t_s, sample.t_s
         if self.plan is None or self.phase is Phase.NO_MISSION or not guided_and_armed:
             return Step()
         events: list[Event] = []
         route = None
+        gap_s = 0.0 if last_t_s is None else sample.t_s - last_t_s
+        if self.phase is Phase.ENGAGED and gap_s > AUTOPILOT_SETPOINT_TIMEOUT_S:
+            # An outage longer than the autopilot's setpoint timeout: it stopped steering
+            # and the vehicle drifted, maybe past the waypoint it was heading for (whose
+            # leg the waypoint manager would then end at once). Resume towards that
+            # waypoint from wherever the vehicle is, as after a takeover (module docstring).
+            self._guidance = None
+            events.append(
+                Event(
+                    Level.WARNING,
+                    f"no samples for {gap_s:.1f} s, past the autopilot's "
+                    f"{AUTOPILOT_SETPOINT_TIMEOUT_S:g} s setpoint timeout: the vehicle drifted",
+                )
+            )
         if self._guidance is None and self.phase is Phase.COMPLETE:
             # Complete without a guidance to hold with (mission back after a restart).
             if self._hold_yaw_rad is None:

@@ -12,7 +12,8 @@ second of vehicle time). Deterministic, so tests can break things at exact vehic
 
 The vehicle is link 0; `gcs_upload` / `gcs_clear` act as a ground station on link 1 (its
 replies are not delivered anywhere). `paused` drops everything in both directions (a
-radio that went quiet); `inject` delivers a frame the vehicle would never send itself.
+radio that went quiet; what the companion sent meanwhile is kept in `lost`); `inject`
+delivers a frame the vehicle would never send itself.
 `delay_s` holds every message, both ways, that long on the caller's wall clock (a slow
 radio; the companion's link-delay compensation measures it with TIMESYNC).
 """
@@ -71,6 +72,8 @@ class LoopbackLink:
         self.paused = False
         #: (vehicle time, message) of every message the vehicle took from the companion
         self.received: list[tuple[float, Any]] = []
+        #: (vehicle time, message) of every message from the companion that `paused` lost
+        self.lost: list[tuple[float, Any]] = []
         self._src = 1
         self._vehicle_mav = new_mavlink(VEHICLE_SYSID, VEHICLE_COMPID)
         self._decoder = FrameDecoder(new_mavlink(VEHICLE_SYSID, VEHICLE_COMPID), None)
@@ -93,6 +96,7 @@ class LoopbackLink:
         `delay_s`)."""
         frame = bytes(msg.pack(new_mavlink(self._src, COMPANION_COMPID)))
         if self.paused:
+            self.lost.append((self.vehicle.t_s, msg))
             return
         if self.delay_s > 0.0:
             self._uplink.append((self.wall(), frame))
