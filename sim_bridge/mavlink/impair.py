@@ -149,3 +149,38 @@ class Impairment:
     def next_due_s(self) -> float | None:
         """When the next queued datagram is due (None: nothing queued)."""
         return self._queue[0][0] if self._queue else None
+
+
+#: MAVLink 2's start byte, and the messages whose payload opens with `time_boot_ms` (uint32):
+#: ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT (fields ordered by size, all 4 bytes).
+_V2_MAGIC: Final = 0xFD
+_V2_HEADER: Final = 10
+_V2_SIGNATURE: Final = 13
+_TIME_BOOT_MS_MESSAGES: Final = frozenset({30, 32, 33})
+
+
+def frames(datagram: bytes) -> list[tuple[int, bytes]]:
+    """The (message id, payload) of each whole MAVLink 2 frame in a datagram, in order;
+    anything else (MAVLink 1, a cut frame) ends the scan."""
+    out: list[tuple[int, bytes]] = []
+    i = 0
+    while i + _V2_HEADER <= len(datagram) and datagram[i] == _V2_MAGIC:
+        length, incompat = datagram[i + 1], datagram[i + 2]
+        end = i + _V2_HEADER + length + 2 + (_V2_SIGNATURE if incompat & 0x01 else 0)
+        if end > len(datagram):
+            break
+        msgid = int.from_bytes(datagram[i + 7 : i + 10], "little")
+        out.append((msgid, datagram[i + _V2_HEADER : i + _V2_HEADER + length]))
+        i = end
+    return out
+
+
+def time_boot_ms(datagram: bytes) -> int | None:
+    """The vehicle's `time_boot_ms` in the datagram (its last ATTITUDE, LOCAL_POSITION_NED
+    or GLOBAL_POSITION_INT), or None. MAVLink 2 trims trailing zero bytes of a payload, so a
+    short payload is read as if zero-padded."""
+    found = None
+    for msgid, payload in frames(datagram):
+        if msgid in _TIME_BOOT_MS_MESSAGES:
+            found = int.from_bytes(payload[:4].ljust(4, b"\0"), "little")
+    return found

@@ -8,6 +8,11 @@
 Datagrams from a client (the last one heard) go to `upstream` and the upstream's answers back
 to it, each direction through its own seeded `Impairment` ("up": client to upstream,
 "down": upstream to client). The only code here that touches a socket is the thread loop.
+
+An outage in the vehicle's time: `cut(from_s, to_s)` drops everything both ways while the
+vehicle's clock (`time_boot_ms` of the upstream's ATTITUDE / LOCAL_POSITION_NED, read from
+the datagrams the proxy keeps receiving) is in [from_s, to_s); `dropped` counts what was
+dropped, `offered` what the client sent, by message id and vehicle time.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import threading
 import time
 from typing import Final
 
-from sim_bridge.mavlink.impair import Impairment, ImpairSpec
+from sim_bridge.mavlink.impair import Impairment, ImpairSpec, frames, time_boot_ms
 
 _MAX_DATAGRAM: Final = 65535
 #: Longest sleep of the loop: how late `stop()` is noticed.
@@ -39,6 +44,12 @@ class UdpProxy:
         for s in (self._client_sock, self._upstream_sock):
             s.setblocking(False)
         self._client: tuple[str, int] | None = None
+        #: the vehicle's clock as last seen (s), the outage window, what it dropped
+        self.vehicle_s = 0.0
+        self._outage: tuple[float, float] | None = None
+        self.dropped = 0
+        #: (vehicle time s, message id) of every frame the client sent
+        self.offered: list[tuple[float, int]] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="udp-proxy", daemon=True)
 
@@ -47,6 +58,14 @@ class UdpProxy:
         """Where clients send (the proxy's client-side socket)."""
         host, port = self._client_sock.getsockname()[:2]
         return str(host), int(port)
+
+    def cut(self, from_s: float, to_s: float) -> None:
+        """Drop everything both ways while the vehicle's clock is in [from_s, to_s)."""
+        self._outage = (from_s, to_s)
+
+    def _silent(self) -> bool:
+        window = self._outage
+        return window is not None and window[0] <= self.vehicle_s < window[1]
 
     def start(self) -> UdpProxy:
         self._thread.start()
@@ -75,9 +94,19 @@ class UdpProxy:
             if self._client_sock in ready:
                 for data, address in _drain(self._client_sock):
                     self._client = address
+                    self.offered.extend((self.vehicle_s, msgid) for msgid, _ in frames(data))
+                    if self._silent():
+                        self.dropped += 1
+                        continue
                     self.up.push(data, now)
             if self._upstream_sock in ready:
                 for data, _ in _drain(self._upstream_sock):
+                    boot_ms = time_boot_ms(data)
+                    if boot_ms is not None:
+                        self.vehicle_s = boot_ms / 1000.0
+                    if self._silent():
+                        self.dropped += 1
+                        continue
                     self.down.push(data, now)
             for data in self.up.pop_due(now):
                 _send(self._upstream_sock, data, self.upstream)
