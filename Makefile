@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_DIR ?= runs/demo
 
-.PHONY: demo test lint bench figures clean
+.PHONY: demo test lint bench soak figures clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,10 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m sim_bridge.lab.bench --out runs/bench
+
+# an hour of vehicle time at 20x through bridge and companion: memory and log size (~4 min)
+soak: $(STAMP)
+	$(BIN)/python -m sim_bridge.lab.bench_soak --out runs/soak
 
 figures: $(STAMP)
 	$(BIN)/selos-bridge figures --out runs/figures

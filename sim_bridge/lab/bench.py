@@ -11,6 +11,9 @@ Writes into `--out` (default runs/bench): REPORT.md (tables), PNG charts, and CS
    `--only compute` runs this section alone (about a minute).
 4. Over UDP, when the companion is installed: telemetry-in to setpoint-out latency and CPU
    at 20 Hz in real time (`sim_bridge.lab.bench_udp`).
+5. The soak (`sim_bridge.lab.bench_soak`): an hour of vehicle time at 20x through bridge
+   and companion; the companion's resident memory from 20 % of the run to its end and the
+   log's MB per hour. `--only soak` runs this section alone (about 4 minutes).
 
 Timings are medians of repeated measurements; ratios are against the stated baseline.
 """
@@ -350,6 +353,13 @@ def _compute_section(figures: list[dict[str, Any]], out: Path) -> list[str]:
     return lines
 
 
+def _soak_rows(out: Path) -> list[dict[str, Any]]:
+    from sim_bridge.lab.bench_soak import soak_figures
+
+    print("soak: an hour of vehicle time through bridge and companion at 20x ...", flush=True)
+    return soak_figures(out / "soak")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from sim_bridge.lab.sweep import ProcessExecutor, load_grid, read_results, run_sweep
 
@@ -359,8 +369,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--skip-udp", action="store_true", help="leave out the UDP figures")
     parser.add_argument(
         "--only",
-        choices=["compute"],
-        help="run one section alone (compute: step timings and real-time factors, ~1 min)",
+        choices=["compute", "soak"],
+        help="run one section alone (compute: step timings and real-time factors, ~1 min; "
+        "soak: an hour of vehicle time through bridge and companion at 20x, ~4 min)",
     )
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -374,6 +385,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
     ]
 
+    if args.only == "soak":
+        report += _compute_section(_soak_rows(out), out)
+        (out / "REPORT.md").write_text("\n".join(report) + "\n")
+        print(f"report: {out / 'REPORT.md'}")
+        return 0
     print("compute figures ...", flush=True)
     figures = compute_figures()
     if args.only == "compute":
@@ -438,6 +454,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("mission transfer over a bad radio: 10 + 5 round trips ...", flush=True)
         transfer = importlib.import_module("sim_bridge.lab.bench_transfer")
         figures.extend(transfer.transfer_figures())
+    if not args.skip_udp:
+        figures.extend(_soak_rows(out))
 
     report += _compute_section(figures, out)
 

@@ -6,7 +6,8 @@ watching the companion's resident memory and its log.
 `missions/soak_lawnmower.yaml` is a lawnmower of 72 lanes 45 m long and 5 m apart
 (`missions/soak_lawnmower.waypoints`, 144 waypoints) in a 0.5 m/s current across the lanes:
 about an hour of vehicle time. `--hours N` writes a lawnmower of 72 N lanes into the run
-folder instead (the same lanes, N hours). The bridge (`selos-bridge serve --speedup 20`)
+folder instead (72 N lanes; beyond 340 lanes, ArduPilot's 700-item mission store, as
+many longer ones). The bridge (`selos-bridge serve --speedup 20`)
 binds its two links on ports the system chooses and names them; a ground station
 (`selos-companion upload`) sends the mission on one, the companion (`selos-companion run
 --engage --log-dir`, the service's defaults: files rotated every 30 minutes of log time)
@@ -39,6 +40,9 @@ SOAK_MISSION: Final = MISSIONS / "soak_lawnmower.waypoints"
 LANES_PER_HOUR: Final = 72
 LANE_M: Final = 45.0
 LANE_SPACING_M: Final = 5.0
+#: Most lanes in one mission: 2 waypoints each and the home within the bridge's (and a
+#: typical ArduPilot board's) 700 mission items.
+MAX_LANES: Final = 340
 #: Where in the run the first memory figure is read (share of engagement to completion).
 EARLY_SHARE: Final = 0.2
 #: Wall time allowed for a process to start, name its port, or finish the upload (s).
@@ -53,17 +57,19 @@ class SoakError(RuntimeError):
     """The soak could not run to completion (the message says which step and why)."""
 
 
-def lawnmower_points_ne_m(lanes: int) -> list[tuple[float, float]]:
+def lawnmower_points_ne_m(lanes: int, lane_m: float = LANE_M) -> list[tuple[float, float]]:
     """The soak's waypoints (north, east in m): lanes along north, one after another east."""
     points: list[tuple[float, float]] = []
     for k in range(lanes):
         east = LANE_SPACING_M * k
-        start, end = (0.0, LANE_M) if k % 2 == 0 else (LANE_M, 0.0)
+        start, end = (0.0, lane_m) if k % 2 == 0 else (lane_m, 0.0)
         points += [(start, east), (end, east)]
     return points
 
 
-def write_lawnmower(path: Path, lanes: int, *, lat_deg: float, lon_deg: float) -> None:
+def write_lawnmower(
+    path: Path, lanes: int, *, lat_deg: float, lon_deg: float, lane_m: float = LANE_M
+) -> None:
     """The lawnmower as a QGC WPL 110 mission about (lat_deg, lon_deg), each waypoint with
     the scenario's 0.8 m acceptance radius."""
     from companion.missions.files import write_mission
@@ -72,7 +78,7 @@ def write_lawnmower(path: Path, lanes: int, *, lat_deg: float, lon_deg: float) -
 
     home = MissionItem.global_position(seq=0, lat_deg=lat_deg, lon_deg=lon_deg, alt_m=0.0, frame=0)
     items = []
-    for seq, (north, east) in enumerate(lawnmower_points_ne_m(lanes), start=1):
+    for seq, (north, east) in enumerate(lawnmower_points_ne_m(lanes, lane_m), start=1):
         lat, lon = geodetic_from_ned(north, east, lat_deg, lon_deg)
         items.append(
             MissionItem.global_position(seq=seq, lat_deg=lat, lon_deg=lon, alt_m=0.0, param2=0.8)
@@ -152,11 +158,17 @@ def _mission_files(out: Path, hours: float) -> tuple[Path, Path]:
         return SOAK_SCENARIO, SOAK_MISSION
     from companion.typed_yaml import load_yaml
 
-    lanes = max(1, round(LANES_PER_HOUR * hours))
+    wanted = max(1, round(LANES_PER_HOUR * hours))
+    lanes = min(wanted, MAX_LANES)
     mission = out / f"soak_{lanes}_lanes.waypoints"
-    scenario_data = load_yaml(SOAK_SCENARIO)
-    origin = scenario_data["origin"]
-    write_lawnmower(mission, lanes, lat_deg=origin["lat_deg"], lon_deg=origin["lon_deg"])
+    origin = load_yaml(SOAK_SCENARIO)["origin"]
+    write_lawnmower(
+        mission,
+        lanes,
+        lat_deg=origin["lat_deg"],
+        lon_deg=origin["lon_deg"],
+        lane_m=LANE_M * wanted / lanes,
+    )
     text = SOAK_SCENARIO.read_text().replace("soak_lawnmower.waypoints", mission.name)
     text = re.sub(r"duration_s: \d+", f"duration_s: {math.ceil(hours * 3600 * 1.25)}", text)
     scenario = out / f"soak_{lanes}_lanes.yaml"
