@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+from companion.cli import _log_config, build_parser
 from companion.cli import main as companion_main
 from companion.errors import LogError
 from companion.logs.reader import read_log
@@ -29,7 +30,7 @@ from companion.logs.report import make_report
 from companion.logs.rotation import RotatingLog, Rotation, log_files
 from companion.missions.files import read_mission
 from companion.run.runner import Runner
-from companion.settings import CompanionConfig
+from companion.settings import CompanionConfig, LogConfig, load_companion_config
 from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
 from sim_bridge.mavlink.loopback import LoopbackLink
 from sim_bridge.sim.scenario import load_scenario
@@ -343,3 +344,18 @@ def test_bad_log_keys_name_the_key(
     code = companion_main(["run", "--connect", "udpin:127.0.0.1:1", "--config", str(config)])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and error in err, err
+
+
+def test_the_command_line_overrides_the_configuration_files_log_keys(tmp_path: Path) -> None:
+    config = tmp_path / "companion.yaml"
+    config.write_text("log: {max_mb: 20, max_minutes: null, keep: 5}\n")
+    loaded = load_companion_config(config)
+    base = ["run", "--connect", "udpin:127.0.0.1:1", "--log-dir", str(tmp_path / "logs")]
+    args = build_parser().parse_args(base)
+    assert _log_config(loaded, args) == LogConfig(max_mb=20.0, max_minutes=None, keep=5)
+    args = build_parser().parse_args(
+        [*base, "--log-max-mb", "8", "--log-max-minutes", "15", "--log-keep", "3", "--log-no-raw"]
+    )
+    assert _log_config(loaded, args) == LogConfig(
+        raw_mavlink=False, max_mb=8.0, max_minutes=15.0, keep=3
+    )
