@@ -9,6 +9,11 @@ flushed chunk; `companion.logs.reader.read_log` reads such a file back with `com
 losing at most the last second of log time. A shell that wants SIGTERM to close the log
 cleanly turns it into an exception (``signal.signal(SIGTERM, handler raising SystemExit)``).
 Nothing is fsync'ed: a power cut may lose what the OS had not written yet.
+
+Memory: the chunk in progress (at most `chunk_size_bytes` and a message) and, for the
+summary written at `close()`, an index entry per chunk (about 0.5 KB: one a second of log
+time, 1.9 MB an hour), held until the file is closed. A long service writes a series of
+files instead (`companion.logs.rotation.RotatingLog`), so what it holds stays bounded.
 """
 
 from __future__ import annotations

@@ -367,7 +367,8 @@ class RunLog:
 
     def raw(self, t_s: float, frame: bytes, direction: str) -> None:
         """A whole frame, kept until `flush_raw` (a setpoint's frame is sent before its log
-        record is written)."""
+        record is written). The run loop flushes after every message it handles and every
+        pass of its timers, so only the frames of one message's handling wait here."""
         if self.raw_mavlink:
             self._raw.append((log_time_ns(t_s), frame, direction))
 
