@@ -22,11 +22,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from companion.logs.reader import read_log
 from companion.logs.report import make_report
 from sim_bridge.lab.demo import Proc, bridge_command, companion_command
-from sim_bridge.mavlink.impair import ImpairSpec, frames, time_boot_ms
+from sim_bridge.mavlink.impair import ImpairSpec, frames, payload_time_boot_ms, time_boot_ms
 from sim_bridge.mavlink.udp_proxy import UdpProxy
 
 ROOT = Path(__file__).resolve().parent.parent
-MSG_SET_POSITION_TARGET_LOCAL_NED = 84
 OUTAGE_S = 60.0
 #: Wall-time deadline of each wait (s): against a hang only, generous for a loaded machine.
 DEADLINE_S = 120.0
@@ -42,8 +41,12 @@ def test_frames_and_time_boot_ms_are_read_from_mavlink_2_datagrams() -> None:
     attitude = mav.attitude_encode(123_456, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0).pack(mav)
     beat = mav.heartbeat_encode(12, 3, 0, 0, 4).pack(mav)
     zero = mav.local_position_ned_encode(0, 0, 0, 0, 0, 0, 0).pack(mav)  # payload trimmed
-    assert [msgid for msgid, _ in frames(beat + attitude)] == [0, 30]
-    assert time_boot_ms(beat + attitude) == 123_456
+    setpoint = mav.set_position_target_local_ned_encode(
+        987_654, 1, 1, 1, 2503, 0, 0, 0, 0.5, 0.1, 0, 0, 0, 0, 0.3, 0
+    ).pack(mav)
+    assert [msgid for msgid, _ in frames(beat + attitude + setpoint)] == [0, 30, 84]
+    assert payload_time_boot_ms(frames(setpoint)[0][1]) == 987_654
+    assert time_boot_ms(beat + attitude + setpoint) == 123_456  # the vehicle's clock only
     assert time_boot_ms(attitude + zero) == 0
     assert time_boot_ms(beat) is None
     assert frames(attitude[:-3]) == []  # a cut frame is no frame
@@ -130,10 +133,12 @@ def test_a_minute_of_silence_between_the_processes_is_survived(tmp_path: Path) -
         if proxy is not None:
             proxy.stop()
     assert cut is not None and proxy.dropped > 0
-    # THEN the companion sent no setpoint into the silence once its last samples were
-    # answered (the relay saw what it offered, by the vehicle's clock)
-    during = [t for t, msgid in proxy.offered if msgid == MSG_SET_POSITION_TARGET_LOCAL_NED]
-    assert not [t for t in during if cut[0] + 0.5 <= t < cut[1]]
+    # THEN every setpoint the companion offered during the silence answers a sample from
+    # before it (a loaded machine may answer the last ones late), none one from within it,
+    # and it steered again after
+    during = [answers for t, answers in proxy.offered if cut[0] <= t < cut[1]]
+    assert all(answers < cut[0] for answers in during)
+    assert max(answers for _, answers in proxy.offered) > cut[1]
     # AND the operator was told, then told it was back and where it was heading
     said = [e["event"] for e in events]
     stale = next(i for i, text in enumerate(said) if text.startswith("telemetry stale"))

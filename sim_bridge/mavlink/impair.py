@@ -152,11 +152,14 @@ class Impairment:
 
 
 #: MAVLink 2's start byte, and the messages whose payload opens with `time_boot_ms` (uint32):
-#: ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT (fields ordered by size, all 4 bytes).
+#: ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT from the vehicle (its clock), and
+#: SET_POSITION_TARGET_LOCAL_NED (the time of the sample a companion's setpoint answers);
+#: MAVLink orders the fields by size, and these open with 4-byte ones.
 _V2_MAGIC: Final = 0xFD
 _V2_HEADER: Final = 10
 _V2_SIGNATURE: Final = 13
-_TIME_BOOT_MS_MESSAGES: Final = frozenset({30, 32, 33})
+_VEHICLE_CLOCK_MESSAGES: Final = frozenset({30, 32, 33})
+MSG_ID_SET_POSITION_TARGET_LOCAL_NED: Final = 84
 
 
 def frames(datagram: bytes) -> list[tuple[int, bytes]]:
@@ -175,12 +178,17 @@ def frames(datagram: bytes) -> list[tuple[int, bytes]]:
     return out
 
 
+def payload_time_boot_ms(payload: bytes) -> int:
+    """The `time_boot_ms` a payload opens with. MAVLink 2 trims trailing zero bytes of a
+    payload, so a short payload is read as if zero-padded."""
+    return int.from_bytes(payload[:4].ljust(4, b"\0"), "little")
+
+
 def time_boot_ms(datagram: bytes) -> int | None:
     """The vehicle's `time_boot_ms` in the datagram (its last ATTITUDE, LOCAL_POSITION_NED
-    or GLOBAL_POSITION_INT), or None. MAVLink 2 trims trailing zero bytes of a payload, so a
-    short payload is read as if zero-padded."""
+    or GLOBAL_POSITION_INT), or None."""
     found = None
     for msgid, payload in frames(datagram):
-        if msgid in _TIME_BOOT_MS_MESSAGES:
-            found = int.from_bytes(payload[:4].ljust(4, b"\0"), "little")
+        if msgid in _VEHICLE_CLOCK_MESSAGES:
+            found = payload_time_boot_ms(payload)
     return found

@@ -12,7 +12,7 @@ to it, each direction through its own seeded `Impairment` ("up": client to upstr
 An outage in the vehicle's time: `cut(from_s, to_s)` drops everything both ways while the
 vehicle's clock (`time_boot_ms` of the upstream's ATTITUDE / LOCAL_POSITION_NED, read from
 the datagrams the proxy keeps receiving) is in [from_s, to_s); `dropped` counts what was
-dropped, `offered` what the client sent, by message id and vehicle time.
+dropped, `offered` keeps the client's setpoints (for tests: it grows with the run).
 """
 
 from __future__ import annotations
@@ -24,7 +24,14 @@ import threading
 import time
 from typing import Final
 
-from sim_bridge.mavlink.impair import Impairment, ImpairSpec, frames, time_boot_ms
+from sim_bridge.mavlink.impair import (
+    MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+    Impairment,
+    ImpairSpec,
+    frames,
+    payload_time_boot_ms,
+    time_boot_ms,
+)
 
 _MAX_DATAGRAM: Final = 65535
 #: Longest sleep of the loop: how late `stop()` is noticed.
@@ -48,8 +55,9 @@ class UdpProxy:
         self.vehicle_s = 0.0
         self._outage: tuple[float, float] | None = None
         self.dropped = 0
-        #: (vehicle time s, message id) of every frame the client sent
-        self.offered: list[tuple[float, int]] = []
+        #: (vehicle time s when it came, time_boot_ms s of the sample it answers) of every
+        #: SET_POSITION_TARGET_LOCAL_NED the client sent
+        self.offered: list[tuple[float, float]] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="udp-proxy", daemon=True)
 
@@ -94,7 +102,11 @@ class UdpProxy:
             if self._client_sock in ready:
                 for data, address in _drain(self._client_sock):
                     self._client = address
-                    self.offered.extend((self.vehicle_s, msgid) for msgid, _ in frames(data))
+                    self.offered.extend(
+                        (self.vehicle_s, payload_time_boot_ms(payload) / 1000.0)
+                        for msgid, payload in frames(data)
+                        if msgid == MSG_ID_SET_POSITION_TARGET_LOCAL_NED
+                    )
                     if self._silent():
                         self.dropped += 1
                         continue
