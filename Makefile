@@ -8,7 +8,7 @@ RUN_DIR ?= runs/demo
 # Extra pytest options for `make test` (.ci/run: the reproducible hypothesis profile).
 PYTEST_ARGS ?=
 
-.PHONY: demo test lint bench figures clean
+.PHONY: demo test lint bench soak figures clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,10 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m sim_bridge.lab.bench --out runs/bench
+
+# an hour of vehicle time at 20x through bridge and companion: memory and log size (~4 min)
+soak: $(STAMP)
+	$(BIN)/python -m sim_bridge.lab.bench_soak --out runs/soak
 
 figures: $(STAMP)
 	$(BIN)/selos-bridge figures --out runs/figures
