@@ -2,7 +2,7 @@
 
 | command | what it does |
 |---|---|
-| `run --connect URL [--config F.yaml] [--log RUN.mcap] [--engage]` | follow the mission |
+| `run --connect URL [--config F.yaml] [--params P.yaml] [--log RUN.mcap]` | follow the mission |
 | `upload MISSION --connect URL` | send a QGC WPL 110 / `.plan` file to the autopilot |
 | `download OUT --connect URL` | save the autopilot's mission (`.plan` by name, else WPL) |
 | `report RUN.mcap [MORE.mcap ...] [--out DIR]` | figures and metrics from logs |
@@ -81,12 +81,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from companion.logs.writer import LogWriter
     from companion.mavlink.link import Link
     from companion.mavlink.messages import COMPANION_COMPONENT_ID
+    from companion.run.params import ParamTable
     from companion.run.runner import Runner
-    from companion.settings import load_companion_config
+    from companion.settings import load_companion_config, param_file_path
 
     config = load_companion_config(args.config)
     if args.connect_timeout is not None:
         config = replace(config, link=replace(config.link, connect_timeout_s=args.connect_timeout))
+    params_path = param_file_path(args.config, args.params)
+    params = ParamTable.load(config, params_path)
+    config = params.config
+    if params_path is None:
+        _err("note: no --config or --params: parameters set over MAVLink last until it stops")
     link = Link(
         args.connect,
         source_system=config.link.system_id or 1,
@@ -124,6 +130,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             log=log,
             report=lambda line: _err(line),
             status=status if args.status_json else None,
+            params=params,
         )
         link.set_raw_sink(runner.log_raw)
         stats = runner.run(lambda: stop["requested"])
@@ -281,6 +288,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="follow the autopilot's mission with SELOS guidance")
     p.add_argument("--connect", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14551")
     p.add_argument("--config", metavar="FILE.yaml", help="companion configuration")
+    p.add_argument(
+        "--params",
+        metavar="FILE.yaml",
+        help="where parameters set over MAVLink are kept (default: beside --config, "
+        "NAME.params.yaml)",
+    )
     logs = p.add_mutually_exclusive_group()
     logs.add_argument("--log", metavar="RUN.mcap", help="write an MCAP log")
     logs.add_argument(

@@ -34,14 +34,25 @@ the file, the key and what was expected (`companion.typed_yaml.build`).
 | `currents.estimate.rls_forget_s` | 60 | forgetting time of the estimate without a water speed |
 | `currents.estimate.rls_min_info` | 0.1 | heading spread needed for that estimate to be valid |
 | `depth.gain_per_s` | 1.0 | depth error -> vertical velocity (1/s, <= 10; docs/MODEL.md §10.5) |
+
+The parameter file (docs/MAVLINK.md "Parameters"): the values a ground station set over
+MAVLink (PARAM_SET), as a mapping of the same keys (`guidance: {speed_m_s: 0.8}`), kept
+by `selos-companion run` beside the configuration (`companion.yaml` ->
+`companion.params.yaml`) or where `--params` says. The configuration file stays the
+source of the defaults; the parameter file holds only what differs from it, and is read
+and validated with the configuration's own rules (a corrupt one is bad input, exit 2).
 """
 
 from __future__ import annotations
 
 import enum
+import json
 import math
+import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Final
 
 from companion.core.depth import DepthConfig
 from companion.core.feasibility import CurrentsParams
@@ -188,10 +199,72 @@ def load_companion_config(path: str | Path | None) -> CompanionConfig:
     if path is None:
         return CompanionConfig()
     p = Path(path)
-    data = load_yaml(p)
-    config = build(CompanionConfig, data, where="", source=str(p))
+    return config_from_data(load_yaml(p), source=str(p))
+
+
+def config_from_data(data: Mapping[str, Any], *, source: str) -> CompanionConfig:
+    """The configuration a mapping of the file's keys gives, with every rule of the file
+    (`build`'s types and ranges, and the checks across sections). ConfigError naming
+    `source` otherwise."""
+    config = build(CompanionConfig, data, where="", source=source)
     if config.end.action is EndAction.HOLD and (config.end.mode is not None or config.end.disarm):
         raise ConfigError(
-            f"{p}: end.action: 'hold' keeps steering; with end.mode or end.disarm use 'release'"
+            f"{source}: end.action: 'hold' keeps steering; with end.mode or end.disarm use "
+            "'release'"
         )
     return config
+
+
+# --- the parameter file (module docstring) ----------------------------------------------------
+
+#: The first lines of a parameter file.
+PARAM_FILE_HEADER: Final = (
+    "# selos-companion: parameters set over MAVLink (PARAM_SET), kept across restarts.\n"
+    "# The configuration file holds the defaults; this file only what differs from them.\n"
+    "# Delete a key (or the file) to go back to the configuration's value.\n"
+)
+
+
+def param_file_path(config: str | Path | None, option: str | Path | None) -> Path | None:
+    """Where the parameter file is: `--params`, else beside `--config` (`NAME.params.yaml`),
+    else nowhere (parameters set over MAVLink then last until the companion stops)."""
+    if option is not None:
+        return Path(option)
+    if config is None:
+        return None
+    p = Path(config)
+    return p.with_name(f"{p.stem}.params.yaml")
+
+
+def load_param_file(path: Path) -> dict[str, Any]:
+    """The parameter file's mapping ({} when there is none yet). ConfigError (one line) for
+    a file that is not a YAML mapping, or a folder that does not exist."""
+    if not path.parent.is_dir():
+        raise ConfigError(f"{path}: the parameter file's folder does not exist")
+    if not path.exists():
+        return {}
+    return load_yaml(path)
+
+
+def write_param_file(
+    path: Path, values: Mapping[str, Mapping[str, Any]], comments: Mapping[str, str]
+) -> None:
+    """Replace the parameter file with `values` ({section: {key: value}}, YAML data), each
+    key commented with `comments[section.key]`. Atomic: a reader (or a restart after a
+    power cut) finds the old file or the new one, never half of one. OSError if it cannot
+    be written."""
+    lines = [PARAM_FILE_HEADER]
+    for section, keys in values.items():
+        if not keys:
+            continue
+        lines.append(f"{section}:\n")
+        for key, value in keys.items():
+            comment = comments.get(f"{section}.{key}")
+            tail = f"  # {comment}" if comment else ""
+            lines.append(f"  {key}: {json.dumps(value, allow_nan=False)}{tail}\n")
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write("".join(lines))
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)

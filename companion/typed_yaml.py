@@ -9,6 +9,10 @@ frozen dataclass, field by field, with the field types as the schema:
 - range checks come from the dataclass's own `__post_init__` (ValueError) and are
   reported with the section's path.
 
+`to_data(obj)` is the inverse: the mapping `build` would turn back into `obj` (enums by
+their names, tuples as lists), so a changed value is validated by building the whole tree
+again, exactly as the file would be (`companion.run.params`).
+
 Every failure is a `ConfigError` whose message is one line: `FILE: KEY: what was wrong`.
 """
 
@@ -181,6 +185,18 @@ def build(cls: type[T], data: Any, *, where: str, source: str) -> T:
         raise
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{source}: {where or 'top level'}: {exc}") from None
+
+
+def to_data(obj: Any) -> Any:
+    """The YAML data of a value `build` made: dataclasses as mappings of their init fields,
+    enums as their names, tuples as lists; `build(type(obj), to_data(obj), ...) == obj`."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_data(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, tuple | list):
+        return [to_data(v) for v in obj]
+    return obj
 
 
 def signing_key_from_text(text: str) -> bytes:

@@ -5,7 +5,14 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.mavlink.enums import MavResult, MissionResult, MissionType, Severity, SubMode
+from companion.mavlink.enums import (
+    MavParamType,
+    MavResult,
+    MissionResult,
+    MissionType,
+    Severity,
+    SubMode,
+)
 
 
 @pytest.mark.parametrize(
@@ -15,6 +22,7 @@ from companion.mavlink.enums import MavResult, MissionResult, MissionType, Sever
         (MissionResult, "MAV_MISSION_"),
         (MissionType, "MAV_MISSION_TYPE_"),
         (Severity, "MAV_SEVERITY_"),
+        (MavParamType, "MAV_PARAM_TYPE_"),
     ],
 )
 def test_values_match_pymavlink(enum_type, prefix: str) -> None:

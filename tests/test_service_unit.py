@@ -47,6 +47,8 @@ def test_its_command_line_parses_as_a_companion_run() -> None:
     # the MCAP folder is the service's state directory
     state = unit_sections()["Service"]["StateDirectory"].split()
     assert args.log_dir == "/var/lib/" + state[-1]
+    # parameters set over MAVLink are kept where the service may write (not in /etc)
+    assert args.params == "/var/lib/" + state[0] + "/params.yaml"
 
 
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze not here")

@@ -301,7 +301,10 @@ class CurrentSupervisor:
         event = None
         if feas.changed:
             event = self._event(out, feas, est, leg_label)
-        skip = feas.changed and feas.infeasible and p.policy is Policy.SKIP
+        # skip while infeasible, not only when it became so: a policy changed to `skip` on
+        # a leg already infeasible (a parameter set over MAVLink) gives it up at once; a
+        # skipped leg's successor starts feasible, so a leg is given up once
+        skip = feas.infeasible and p.policy is Policy.SKIP
         holding = feas.infeasible and p.policy is Policy.HOLD
         if holding:
             out = self._hold(out, alpha_rad, est)

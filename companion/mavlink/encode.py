@@ -7,7 +7,8 @@ rad). With a position (`velocity_setpoint: path`): type_mask 2496 = acceleration
 ignored: position (x, y, z local NED) + velocity + yaw, which ArduSub GUIDED takes as a
 position target moving with the velocity (`guided_set_destination_posvel`; any other
 combination with the acceleration used is dropped by ArduSub). Parameters:
-`param_request_read_message` (WPNAV_SPEED_UP / _DN). STATUSTEXT is chunked
+`param_request_read_message` (the autopilot's WPNAV_SPEED_UP / _DN) and
+`param_value_message` (the companion's own, docs/MAVLINK.md "Parameters"). STATUSTEXT is chunked
 (`statustext_messages`); the mission protocol's messages are built here for the client.
 """
 
@@ -25,6 +26,7 @@ from companion.mavlink.messages import (
     MAV_STATE_STANDBY,
     MAV_TYPE_ONBOARD_CONTROLLER,
     NAMED_VALUE_NAME_MAX,
+    PARAM_NAME_MAX,
     POSITION_VELOCITY_YAW_TYPE_MASK,
     STATUSTEXT_MAX_BYTES,
     VELOCITY_YAW_TYPE_MASK,
@@ -102,6 +104,16 @@ def param_request_read_message(target_system: int, target_component: int, name: 
         target_system, target_component, name.encode("ascii"), -1
     )
 
+
+def param_value_message(
+    name: str, value: float, param_type: int, *, count: int, index: int
+) -> Any:
+    """PARAM_VALUE of one of the companion's parameters: `value` C-cast to the float (as
+    ArduPilot sends integers), `index` its place in 0..count-1."""
+    raw = name.encode("ascii")
+    if not 0 < len(raw) <= PARAM_NAME_MAX:
+        raise ValueError(f"parameter name {name!r} must be 1-{PARAM_NAME_MAX} ASCII characters")
+    return mavlink.MAVLink_param_value_message(raw, float(value), param_type, count, index)
 
 
 def named_value_float_message(name: str, value: float, time_boot_ms: int) -> Any:

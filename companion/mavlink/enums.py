@@ -115,6 +115,19 @@ class Severity(enum.IntEnum):
     DEBUG = 7
 
 
+class MavParamType(enum.IntEnum):
+    """MAV_PARAM_TYPE (the types the companion's parameters use, and the other integers a
+    ground station may name in PARAM_SET)."""
+
+    UINT8 = 1
+    INT8 = 2
+    UINT16 = 3
+    INT16 = 4
+    UINT32 = 5
+    INT32 = 6
+    REAL32 = 9
+
+
 class SystemStatus(enum.IntEnum):
     """MAV_STATE values the bridge reports."""
 

@@ -19,7 +19,9 @@ Decoded telemetry:
 | `MissionCurrent` | MISSION_CURRENT | seq, total, mission_id (0: none or unsupported) |
 | `GeoOrigin` | GPS_GLOBAL_ORIGIN / HOME_POSITION | lat_deg, lon_deg, alt_m |
 | `CommandAck` | COMMAND_ACK | command, result |
-| (name, value) | PARAM_VALUE | `decode_param_value` |
+| (name, value) | PARAM_VALUE | `decode_param_value` (the autopilot's) |
+| `ParamSet` | PARAM_SET | name, value (as sent), param_type (to the companion's component) |
+| (name, index) | PARAM_REQUEST_READ | `decode_param_request_read` (index -1: by name) |
 
 pymavlink 2.4.50 predates the `mission_id` / `opaque_id` extension fields (MISSION_CURRENT,
 MISSION_COUNT, MISSION_ACK); they are read from the frame's payload bytes here
@@ -64,6 +66,8 @@ MSG_ID_HOME_POSITION: Final = 242
 MSG_ID_VFR_HUD: Final = 74
 #: NAMED_VALUE_FLOAT names are at most this long (MAVLink char[10]).
 NAMED_VALUE_NAME_MAX: Final = 10
+#: Parameter names are at most this long (PARAM_VALUE.param_id, char[16]).
+PARAM_NAME_MAX: Final = 16
 
 #: Position (bits 0-2), acceleration (6-8) and yaw_rate (11) ignored: velocity + yaw
 #: (= 2503, MAVLINK.md, measured on ArduSub SITL).
@@ -330,14 +334,38 @@ def mission_item_from_message(msg: Any) -> MissionItem:
 
 
 
+def _param_name(raw: Any) -> str:
+    """A char[16] param_id as text (pymavlink gives bytes or str, NUL-padded unless 16 long)."""
+    if isinstance(raw, bytes | bytearray):
+        raw = bytes(raw).split(b"\0", 1)[0].decode("ascii", errors="replace")
+    return str(raw).split("\x00", 1)[0]
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSet:
+    """PARAM_SET: `value` as the float on the wire (MAVLink's C-cast or byte-wise encoding
+    of an integer is the receiver's to undo), `param_type` the MAV_PARAM_TYPE named."""
+
+    name: str
+    value: float
+    param_type: int
+
+
+def decode_param_set(msg: Any) -> ParamSet:
+    return ParamSet(_param_name(msg.param_id), float(msg.param_value), int(msg.param_type))
+
+
+def decode_param_request_read(msg: Any) -> tuple[str, int]:
+    """PARAM_REQUEST_READ -> (name, index); index -1 asks by name."""
+    return _param_name(msg.param_id), int(msg.param_index)
+
+
 def decode_param_value(msg: Any) -> tuple[str, float]:
     """PARAM_VALUE -> (name, value as a float)."""
-    name = msg.param_id
-    if isinstance(name, bytes):
-        name = name.decode("ascii", errors="replace")
+    name = _param_name(msg.param_id)
     value = float(msg.param_value)
     if not math.isfinite(value):
         raise PeerMessageError(f"PARAM_VALUE {name}: non-finite value")
-    return str(name).rstrip("\x00"), value
+    return name, value
 
 

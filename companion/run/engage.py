@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from companion.core.depth import DepthOutput, DepthParams, DepthProfile, along_speed, depth_step
 from companion.core.guidance import Guidance, GuidanceOutput, NavSample, Path, build_path
@@ -224,6 +224,29 @@ class Follower:
         #: The depth law's gain and the autopilot's vertical speeds (WPNAV_SPEED_UP / _DN).
         self.depth_params = DepthParams() if depth_params is None else depth_params
         self._profile: DepthProfile | None = None
+        self._leg_seen = -1  # the running guidance's leg at the last sample
+
+    @property
+    def running_params(self) -> GuidanceParams:
+        """The parameters the guidance steers by now (`params` once its leg changes)."""
+        return self.params if self._guidance is None else self._guidance.params
+
+    def set_params(self, params: GuidanceParams, *, keep: tuple[str, ...] = ()) -> bool:
+        """New guidance parameters (docs/MAVLINK.md "Parameters"): every route planned from
+        now on uses them; the running guidance takes them at once, except the fields in
+        `keep`, which it keeps until its leg changes. False when the running values and the
+        new ones do not make an admissible set together: then all wait for the next leg."""
+        self.params = params
+        guidance = self._guidance
+        if guidance is None:
+            return True
+        try:
+            guidance.params = replace(
+                params, **{name: getattr(guidance.params, name) for name in keep}
+            )
+        except ValueError:  # e.g. a new R_min the running law's gains do not allow
+            return False
+        return True
 
     # --- inputs -------------------------------------------------------------------------------
 
@@ -331,6 +354,10 @@ class Follower:
             route = self._engage(sample, events, depth_m)
         assert self._guidance is not None and self.route is not None
         out = self._guidance.update(sample, current_ned_m_s)
+        if out.leg != self._leg_seen:
+            # a new leg: parameters held back until now (`set_params`) take effect
+            self._leg_seen = out.leg
+            self._guidance.params = self.params
         target_seq = None
         if self.phase is Phase.ENGAGED:
             target = self.route.target_wp(out.leg)
@@ -351,7 +378,7 @@ class Follower:
         depth = self._depth(sample, out, depth_m)
         setpoint = None
         if self.phase is Phase.ENGAGED or self.end_action is EndAction.HOLD:
-            has_position = self.params.velocity_setpoint is VelocitySetpoint.PATH
+            has_position = self._guidance.params.velocity_setpoint is VelocitySetpoint.PATH
             setpoint = Setpoint(
                 out.vel_north_cmd_m_s,
                 out.vel_east_cmd_m_s,
@@ -408,6 +435,7 @@ class Follower:
         )
         self.route = route
         self._guidance = Guidance(self.params, route.path)
+        self._leg_seen = -1
         self._profile = None
         depths = self.plan.depths_m
         if depths is not None:

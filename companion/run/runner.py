@@ -19,6 +19,7 @@ The loop owns the link, the clocks and the order of things; each job is a collab
 | `companion.run.engage` | the follower: which leg, whether to steer, the guidance step (pure) |
 | `companion.run.operator` | what is said: stderr, STATUSTEXT, events, status lines |
 | `companion.run.runlog` | the MCAP topics and what is written when; `RunStats` |
+| `companion.run.params` | the companion's own parameters (compid 191), validated, kept |
 
 Clock: the guidance's `t_s` is the vehicle's `time_boot_ms`, continued across autopilot
 restarts (an offset keeps it increasing, `connection.VehicleClock`), so logs stay
@@ -49,6 +50,13 @@ a leg is steered the supervisor watches whether it can be made good and applies
 `currents.policy`; a change is said once (STATUSTEXT, `/guidance/event`). The estimate
 goes to the ground station once a second of vehicle time as NAMED_VALUE_FLOAT `CUR_SPD`,
 `CUR_DIR` and, on a leg, `SMG_LEG`.
+
+Parameters (docs/MAVLINK.md "Parameters", `companion.run.params`): PARAM_REQUEST_LIST,
+PARAM_REQUEST_READ and PARAM_SET addressed to the companion's component (or broadcast) are
+answered by the parameter table, from whomever they come; a value set reaches the parts
+at once (`_apply_params`: the follower, the current supervisor, the link delay), the law,
+crab source and setpoint mode from the next leg. The autopilot's own PARAM_VALUEs (its
+WPNAV_SPEED_UP / _DN) are a different thing: they come from compid 1 and go to the depth law.
 
 MCAP topics (ARCHITECTURE.md, plus the companion's own; `companion.run.runlog` says when each
 is written): `/run/info`, `/mission/path`, `/guidance/state`, `/guidance/event`,
@@ -91,6 +99,7 @@ from companion.run.linkdelay import LinkDelay
 from companion.run.missionsync import MissionSync
 from companion.run.navigation import Navigation
 from companion.run.operator import Operator, Reporter, StatusSink, progress_fields
+from companion.run.params import NEXT_LEG_GUIDANCE_FIELDS, PARAM_REQUESTS, ParamTable
 from companion.run.runlog import RunLog, RunStats
 from companion.run.supervision import CurrentWatch
 from companion.settings import CompanionConfig
@@ -113,12 +122,14 @@ class Runner:
         report: Reporter = lambda line: None,
         status: StatusSink | None = None,
         clock: Callable[[], float] = time.monotonic,
+        params: ParamTable | None = None,
     ) -> None:
+        self.params = ParamTable(config) if params is None else params
+        config = self.params.config
         self.config = config
         self.link = link
         self.auto_engage = auto_engage
         self.clock = clock
-        self.law = config.guidance.law.value
         self.follower = Follower(
             config.guidance, end_action=config.end.action, depth_params=config.depth.params()
         )
@@ -200,6 +211,9 @@ class Runner:
         now = self.clock()
         if kind == "HEARTBEAT":
             self._on_heartbeat(msg, now)
+            return
+        if kind in PARAM_REQUESTS:  # a ground station's, to the companion's own parameters
+            self._on_param_request(msg)
             return
         if not self.connection.accepts(msg, self.link.source_system):
             return
@@ -307,6 +321,29 @@ class Runner:
             Level.INFO, f"{name} {value:g} cm/s: vz limit of the depth law", send=False, key=name
         )
 
+    def _on_param_request(self, msg: Any) -> None:
+        """A ground station's parameter request (companion.run.params)."""
+        reply = self.params.handle(msg, self.link.source_system)
+        if reply is None:
+            return
+        for out in reply.messages:
+            self.link.send(out)
+        for level, text in reply.said:
+            self._say(level, text, key=None if level is Level.INFO else f"param:{text[:20]}")
+        if reply.changed is not None and reply.config is not None:
+            self._apply_params(reply.config)
+
+    def _apply_params(self, config: CompanionConfig) -> None:
+        """A parameter changed: every part takes its new values (module docstring)."""
+        self.config = config
+        if not self.follower.set_params(config.guidance, keep=NEXT_LEG_GUIDANCE_FIELDS):
+            self._say(Level.NOTICE, "the new value waits for the next leg (running gains)")
+        supervisor = self.currents.supervisor
+        supervisor.params = config.currents
+        top = config.guidance.water_speed_max_m_s
+        supervisor.max_speed_m_s = math.inf if top is None else top
+        self.delay.max_lead_s = config.link.max_lead_s
+
     # --- the guidance step ----------------------------------------------------------------------
 
     def _on_position(self, pos: LocalPosition, t_rx: float, now: float) -> None:
@@ -378,7 +415,7 @@ class Runner:
                 down_m=pos.down_m,
                 sample=sample,
                 origin=self.missions.origin,
-                law=self.law,
+                law=self.follower.running_params.law.value,
                 out=step.output,
                 route=step.route,
                 supervision=supervision,

@@ -11,7 +11,9 @@ physics and sends what falls due (telemetry at the rates asked for, a HEARTBEAT 
 second of vehicle time). Deterministic, so tests can break things at exact vehicle times.
 
 The vehicle is link 0; `gcs_upload` / `gcs_clear` act as a ground station on link 1 (its
-replies are not delivered anywhere). `paused` drops everything in both directions (a
+replies are not delivered anywhere), and `gcs_send` delivers a ground station's message to
+the companion as the bridge's router forwards it (addressed to the companion, or
+broadcast; the companion's answers are in `received` with everything else it sent). `paused` drops everything in both directions (a
 radio that went quiet); `inject` delivers a frame the vehicle would never send itself.
 `delay_s` holds every message, both ways, that long on the caller's wall clock (a slow
 radio; the companion's link-delay compensation measures it with TIMESYNC).
@@ -188,6 +190,11 @@ class LoopbackLink:
         last = replies[-1].body if replies else None
         if not (isinstance(last, MissionAckOut) and last.result is MissionResult.ACCEPTED):
             raise AssertionError(f"the vehicle did not accept the upload: {last!r}")
+
+    def gcs_send(self, msg: Any, *, sysid: int = GCS.sysid, compid: int = 230) -> None:
+        """A ground station's message (MAVProxy's identity, 255/230, by default) to the
+        companion, as frame bytes."""
+        self._emit(bytes(msg.pack(new_mavlink(sysid, compid))))
 
     def gcs_clear(self) -> None:
         """MISSION_CLEAR_ALL from the ground station."""
