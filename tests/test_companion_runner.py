@@ -486,7 +486,10 @@ def test_the_current_estimate_goes_to_the_gcs_at_1_hz_of_vehicle_time(paper_scen
     assert len(smg) == pytest.approx(40, abs=2)  # ~1 Hz over 40 s of vehicle time
     assert all(b[1] - a[1] == 1000 for a, b in itertools.pairwise(smg))
     assert cur and abs(cur[-1][0] - 1.0) < 0.1
-    assert {name for name, _, _ in values} == {"CUR_SPD", "CUR_DIR", "SMG_LEG"}
+    assert {name for name, _, _ in values} == {
+        "CUR_SPD", "CUR_DIR", "SMG_LEG",
+        "DTG_LEG", "DTG_MIS", "ETA_LEG", "ETA_MIS", "XTE",  # the progress (test_progress.py)
+    }  # fmt: skip
     assert not w.saw("too strong")  # 1 m/s: every leg of the paper mission can be made good
 
 

@@ -6,11 +6,13 @@ the bridge's vehicle; these pin the edges that a whole run reaches only by chanc
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import pytest
 
 from companion.core.guidance_params import GuidanceParams
+from companion.core.progress import Progress
 from companion.mavlink.messages import Attitude, Heartbeat, LocalPosition
 from companion.run.connection import Connection, Contact, VehicleClock
 from companion.run.engage import Follower, Level, Phase
@@ -130,7 +132,20 @@ def test_progress_fields_count_waypoints_from_one() -> None:
         "waypoints": None,
         "cross_track_m": None,
         "stale": True,
+        "dtg_leg_m": None,  # not steering: no progress
+        "dtg_mission_m": None,
+        "eta_leg_s": None,
+        "eta_mission_s": None,
     }
+    blocked = Progress(2, 12.345, 40.0, math.inf, math.inf, 0.5, blocked_leg=2)
+    fields = progress_fields(
+        t_s=3.0, follower=f, last_output=None, stale=False, progress=blocked
+    )
+    assert (fields["dtg_leg_m"], fields["dtg_mission_m"]) == (12.35, 40.0)
+    assert fields["eta_leg_s"] is None and fields["eta_mission_s"] is None  # JSON: null
+    fine = Progress(2, 12.0, 40.0, 12.04, 41.96, 0.5)
+    fields = progress_fields(t_s=3.0, follower=f, last_output=None, stale=False, progress=fine)
+    assert (fields["eta_leg_s"], fields["eta_mission_s"]) == (12.0, 42.0)
 
 
 def test_the_progress_line_is_due_every_quarter_second_only_with_a_status_sink() -> None:

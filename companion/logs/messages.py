@@ -15,6 +15,7 @@ from typing import Any
 
 from companion.core.feasibility import CurrentEvent, Supervision
 from companion.core.guidance import GuidanceOutput
+from companion.core.progress import Progress
 from companion.errors import LogError
 from companion.logs.schemas import LOCATION_FRAME_ID, NS_PER_S, POSE_FRAME_ID, JsonDict
 
@@ -148,11 +149,13 @@ def guidance_message(
     *,
     depth_m: float = math.nan,
     depth_cmd_m: float = math.nan,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """A `/guidance/state` message (ARCHITECTURE.md) from one guidance output; the same
     fields for offline, bridge (AUTO) and companion runs, plus `CURRENT_STATE_FIELDS` when
-    the current supervisor ran (`supervision`). The depth fields (docs/MODEL.md §10) are NaN
-    (null in the log) when unknown or, for `depth_cmd_m`, without a depth profile."""
+    the current supervisor ran (`supervision`) and `PROGRESS_STATE_FIELDS` with the
+    mission's `progress`. The depth fields (docs/MODEL.md §10) are NaN (null in the log)
+    when unknown or, for `depth_cmd_m`, without a depth profile."""
     message = {
         "t_s": out.t_s,
         "leg": out.leg,
@@ -185,6 +188,16 @@ def guidance_message(
                 "holding": supervision.holding,
                 "speed_made_good_m_s": _or_none(feas.measured_smg_m_s),
                 "speed_made_good_max_m_s": _or_none(feas.predicted_smg_m_s),
+            }
+        )
+    if progress is not None:
+        message.update(
+            {
+                "dtg_leg_m": progress.dtg_leg_m,
+                "dtg_mission_m": progress.dtg_mission_m,
+                "eta_leg_s": _or_none(progress.eta_leg_s),
+                "eta_mission_s": _or_none(progress.eta_mission_s),
+                "eta_blocked_leg": -1 if progress.blocked_leg is None else progress.blocked_leg,
             }
         )
     return message

@@ -24,8 +24,11 @@ surge and sway against the surge command), `depth.png` (depth against the depth 
 only for a mission with depths), `inputs.png` (tau_X, tau_N: only with
 `/sim/state`), `current.png` (the current estimate's speed and direction against the
 simulator's current when there is one, the legs the current made infeasible shaded and
-the `/guidance/event`s marked: only when `/guidance/state` carries the estimate).
-`metrics.json` holds the metrics.
+the `/guidance/event`s marked: only when `/guidance/state` carries the estimate),
+`progress.png` (distance and time to go against time, and the time it actually took
+from each moment once the mission completed, with the spans shaded where a remaining leg
+could not be made good: only for a companion log, whose `/guidance/state` carries the
+progress, docs/MAVLINK.md "Mission progress"). `metrics.json` holds the metrics.
 """
 
 from __future__ import annotations
@@ -219,6 +222,7 @@ def write_figures(data: RunData, out: Path) -> list[Path]:
         ("current.png", _current_figure),
         ("depth.png", _depth_figure),
         ("inputs.png", _inputs_figure),
+        ("progress.png", _progress_figure),
     ):
         fig = figure(plt, data, series)
         if fig is None:
@@ -403,6 +407,43 @@ def _current_figure(plt: Any, data: RunData, s: _Series) -> Any:
     ax1.legend(loc="best", fontsize=8)
     ax1.set_title("Current: estimate")
     return fig
+
+
+def _progress_figure(plt: Any, data: RunData, s: _Series) -> Any:
+    """Distance and time to go against time; beside the ETA, the time the rest of the
+    mission actually took (from the first finished sample), which the ETA predicts. None
+    when `/guidance/state` carries no progress (an offline or bridge log)."""
+    g = [m for m in data.guidance if m.get("dtg_mission_m") is not None]
+    if not g:
+        return None
+    t = _column(g, "t_s")
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
+    ax1.plot(t, _column(g, "dtg_mission_m"), "C0", lw=1.0, label="to the end (DTG_MIS)")
+    ax1.plot(t, _column(g, "dtg_leg_m"), "C1", lw=0.8, label="to the leg's end (DTG_LEG)")
+    ax2.plot(t, _column(g, "eta_mission_s"), "C0", lw=1.0, label="ETA_MIS")
+    ax2.plot(t, _column(g, "eta_leg_s"), "C1", lw=0.8, label="ETA_LEG")
+    finished = [m["t_s"] for m in g if m.get("finished")]
+    if finished:
+        left = np.maximum(finished[0] - t, 0.0)
+        ax2.plot(t, left, "k--", lw=0.8, label="time it took")
+    blocked = np.asarray([_int_or(m.get("eta_blocked_leg"), -1) >= 0 for m in g])
+    for ax in (ax1, ax2):
+        if blocked.any():
+            low, high = ax.get_ylim()
+            shade = "a leg cannot be made good"
+            ax.fill_between(t, low, high, where=blocked, color="C3", alpha=0.15, label=shade)
+            ax.set_ylim(low, high)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    ax1.set_ylabel("distance to go [m]")
+    ax2.set_ylabel("time to go [s]")
+    ax2.set_xlabel("t [s]")
+    ax1.set_title("Mission progress")
+    return fig
+
+
+def _int_or(value: Any, default: int) -> int:
+    return default if value is None else int(value)
 
 
 def _yaw(data: RunData) -> tuple[np.ndarray, np.ndarray]:

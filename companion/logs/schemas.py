@@ -170,6 +170,28 @@ CURRENT_STATE_FIELDS: Final[dict[str, tuple[str, str]]] = {
 GUIDANCE_STATE_SCHEMA["properties"].update(
     {name: _field(t, text) for name, (t, text) in CURRENT_STATE_FIELDS.items()}
 )
+#: Optional `/guidance/state` fields: the mission's progress (companion runs;
+#: companion/core/progress.py, docs/MAVLINK.md "Mission progress").
+PROGRESS_STATE_FIELDS: Final[dict[str, tuple[str, str]]] = {
+    "dtg_leg_m": ("number", "along-track distance to the end of the active leg [m]"),
+    "dtg_mission_m": ("number", "distance to go to the end of the mission [m]"),
+    "eta_leg_s": (
+        "number",
+        "time to the end of the active leg at the speed it can be made good [s]; null when "
+        "it cannot be made good",
+    ),
+    "eta_mission_s": (
+        "number",
+        "time to the end of the mission [s]; null when a remaining leg cannot be made good",
+    ),
+    "eta_blocked_leg": (
+        "integer",
+        "the first remaining leg that cannot be made good in the estimate; -1: none",
+    ),
+}
+GUIDANCE_STATE_SCHEMA["properties"].update(
+    {name: _field(t, text) for name, (t, text) in PROGRESS_STATE_FIELDS.items()}
+)
 
 GUIDANCE_EVENT_SCHEMA: Final[JsonDict] = _selos_schema(
     "selos.GuidanceEvent",

@@ -13,6 +13,15 @@ download again when the autopilot's mission changes, and the plan handed to the 
 The transfer itself is `companion.mavlink.mission_client.MissionDownload` (MAVLINK.md "Mission
 protocol"); each new download starts from the last one's measured round trip. Wall time
 arrives as `now`; messages go out through `send`, words through `say`.
+
+The plan before the dive: each downloaded mission (and each download again) is said leg by
+leg, its length, the speed it can be made good at in the current estimate and the time it
+takes (`companion.core.progress`), from the vehicle's last position when one is known,
+then the total (the legs on stderr and in the log, the total as a STATUSTEXT too):
+
+    plan: to waypoint 1/8: 3.0 m at 1.00 m/s made good: 3 s
+    plan: to waypoint 2/8: 30.0 m at 0.93 m/s made good: 32 s
+    plan: 8 legs, 138.0 m, 2 min 21 s in the estimated current (0.50 m/s towards 090 deg)
 """
 
 from __future__ import annotations
@@ -21,6 +30,9 @@ import math
 from collections.abc import Callable
 from typing import Any, Final
 
+from companion.core.guidance import build_path
+from companion.core.guidance_params import FirstLeg
+from companion.core.progress import leg_etas
 from companion.errors import MissionError
 from companion.mavlink.commands import request_message
 from companion.mavlink.messages import (
@@ -35,6 +47,7 @@ from companion.missions.model import Mission
 from companion.run.connection import Connection
 from companion.run.engage import Event, Follower, Level, MissionPlan
 from companion.run.operator import Say, Send
+from companion.run.supervision import CurrentWatch, describe_current
 from companion.settings import MissionConfig
 
 #: MISSION_CURRENT.total when the autopilot has no mission (MAVLink: UINT16_MAX).
@@ -61,10 +74,12 @@ class MissionSync:
         send: Send,
         say: Say,
         events: Callable[[list[Event]], None],
+        currents: CurrentWatch | None = None,
     ) -> None:
         self.config = config
         self.connection = connection
         self.follower = follower
+        self.currents = currents  # the estimate and the position the plan is made in
         self.own_system = own_system
         self.send = send
         self.say = say
@@ -230,3 +245,64 @@ class MissionSync:
             self.say(Level.WARNING, warning, send=False)
         why = f"id {self.mission_id}" if self.mission_id else ""
         self.events(self.follower.set_plan(plan, why=why, reframed=reframed))
+        if not reframed:
+            self.say_plan(plan)
+
+    def say_plan(self, plan: MissionPlan) -> None:
+        """The plan of `plan` (module docstring)."""
+        if self.currents is None or not plan.waypoints:
+            return
+        params = self.follower.params
+        points = [(w.north_m, w.east_m) for w in plan.waypoints]
+        speeds = tuple(w.speed_m_s for w in plan.waypoints)
+        start = self.currents.position_ne_m
+        if start is not None and params.first_leg_from is FirstLeg.VEHICLE:
+            path = build_path(
+                points, first_leg_from=FirstLeg.VEHICLE, vehicle_ne_m=start, speeds_m_s=speeds
+            )
+            first = 0  # leg k heads for waypoint k (0-based)
+        elif len(points) >= 2:  # from waypoint 1 (plan_route's first_waypoint, or no position)
+            path = build_path(
+                points, first_leg_from=FirstLeg.FIRST_WAYPOINT, vehicle_ne_m=points[0],
+                speeds_m_s=speeds,
+            )  # fmt: skip
+            first = 1
+        else:
+            return  # one waypoint and nowhere known to start from: no leg yet
+        current = self.currents.slow.current
+        min_smg = self.currents.supervisor.params.min_speed_made_good_m_s
+        etas = leg_etas(params, path, current, min_smg)
+        n = len(plan)
+        for k, eta in enumerate(etas):
+            target = k + first
+            if eta.feasible:
+                made = (
+                    f"at {eta.speed_made_good_m_s:.2f} m/s made good: {_duration(eta.time_s)}"
+                    if math.isfinite(eta.speed_made_good_m_s)
+                    else "no length"
+                )
+            else:
+                made = f"cannot be made good (at most {eta.speed_made_good_m_s:+.2f} m/s)"
+            text = f"plan: to waypoint {target + 1}/{n}: {eta.length_m:.1f} m {made}"
+            self.say(Level.INFO, text, send=False)
+        length = sum(eta.length_m for eta in etas)
+        blocked = sum(1 for eta in etas if not eta.feasible)
+        total = sum(eta.time_s for eta in etas)
+        where = (
+            f"in the estimated current ({describe_current(current)})"
+            if current is not None
+            else "in still water (no current estimate yet)"
+        )
+        legs = "leg" if blocked == 1 else "legs"
+        time = f"no time: {blocked} {legs} cannot be made good" if blocked else _duration(total)
+        self.say(Level.INFO, f"plan: {len(etas)} legs, {length:.1f} m, {time} {where}")
+
+
+def _duration(seconds: float) -> str:
+    """`18 s`, `2 min 18 s`, `1 h 02 min`."""
+    s = round(seconds)
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any, Final, Protocol
 
 from companion.core.guidance import GuidanceOutput
+from companion.core.progress import Progress
 from companion.mavlink.encode import statustext_messages
 from companion.mavlink.enums import Severity
 from companion.run.engage import Follower, Level, Phase
@@ -66,11 +67,19 @@ class RepeatFilter:
 
 
 def progress_fields(
-    *, t_s: float, follower: Follower, last_output: GuidanceOutput | None, stale: bool
+    *,
+    t_s: float,
+    follower: Follower,
+    last_output: GuidanceOutput | None,
+    stale: bool,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """The fields of every status line: vehicle time, phase, waypoint k of n (1-based, the
-    one headed for), the last cross-track error, whether telemetry is stale."""
+    one headed for), the last cross-track error, whether telemetry is stale, and the
+    mission's progress (`companion.core.progress`: distances in m, times in s; null while
+    not steering, an ETA null while a remaining leg cannot be made good)."""
     f = follower
+    p = progress
     return {
         "t_s": round(t_s, 3),
         "phase": f.phase.value,
@@ -78,7 +87,15 @@ def progress_fields(
         "waypoints": len(f.plan) if f.plan is not None else None,
         "cross_track_m": None if last_output is None else round(last_output.cross_track_m, 3),
         "stale": stale,
+        "dtg_leg_m": None if p is None else round(p.dtg_leg_m, 2),
+        "dtg_mission_m": None if p is None else round(p.dtg_mission_m, 2),
+        "eta_leg_s": None if p is None else _finite_or_none(p.eta_leg_s),
+        "eta_mission_s": None if p is None else _finite_or_none(p.eta_mission_s),
     }
+
+
+def _finite_or_none(value: float) -> float | None:
+    return round(value, 1) if math.isfinite(value) else None
 
 
 class Operator:

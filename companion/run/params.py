@@ -58,7 +58,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from companion.core.feasibility import Policy
-from companion.core.guidance import CrabSource, Law, VelocitySetpoint
+from companion.core.guidance_params import CrabSource, Law, VelocitySetpoint
 from companion.errors import ConfigError
 from companion.mavlink.encode import param_value_message
 from companion.mavlink.enums import MavParamType

@@ -7,7 +7,7 @@ start and at the end, and what the run measured about itself (`RunStats`).
 | `/mission/path` | each route planned | the polyline followed, zeroth waypoint first |
 | `/vehicle/nav` | each sample | the sample used (`COMPANION_TOPICS`) |
 | `/vehicle/pose`, `/vehicle/location` | each sample | ENU pose; the fix about the origin |
-| `/guidance/state` | each sample while following | guidance, current, feasibility, depth |
+| `/guidance/state` | each sample while following | guidance, current, feasibility, depth, ETA |
 | `/guidance/event` | a leg infeasible or feasible again | `logs.messages.guidance_event_message` |
 | `/companion/setpoint` | each setpoint sent | what was sent and its latency |
 | `/companion/event` | each event said | level, phase, text |
@@ -28,6 +28,7 @@ from typing import Any, Final
 from companion.core.depth import DepthOutput
 from companion.core.feasibility import CurrentEvent, Supervision
 from companion.core.guidance import GuidanceOutput, NavSample
+from companion.core.progress import Progress
 from companion.logs.messages import (
     guidance_event_message,
     guidance_message,
@@ -244,6 +245,7 @@ class RunLog:
         depth: DepthOutput | None = None,
         yaw_rate_rad_s: float = 0.0,
         lead_s: float = 0.0,
+        progress: Progress | None = None,
     ) -> None:
         """One navigation sample as measured (with the yaw rate and the lead the guidance
         moved it forward by), the route planned at it, the pose and the fix (about `origin`,
@@ -296,7 +298,7 @@ class RunLog:
                 (math.nan, math.nan) if depth is None else (depth.depth_m, depth.depth_cmd_m)
             )
             message = guidance_message(
-                out, law, supervision, depth_m=depth_m, depth_cmd_m=depth_cmd_m
+                out, law, supervision, depth_m=depth_m, depth_cmd_m=depth_cmd_m, progress=progress
             )
             log.write("/guidance/state", ns, message)
 

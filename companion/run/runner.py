@@ -144,6 +144,14 @@ class Runner:
         self.connection = Connection(lc, send=send, say=self._say)
         self.navigation = Navigation(lc, say=self._say)
         self.delay = LinkDelay(lc.max_lead_s, send=send)
+        # one current estimate for the guidance's crab angle, the supervisor, the progress
+        # and the plans, and the ground station
+        self.currents = CurrentWatch(
+            config.currents,
+            config.guidance.water_speed_max_m_s,
+            say=self._say,
+            log=self.runlog,
+        )
         self.missions = MissionSync(
             config.mission,
             self.connection,
@@ -152,13 +160,7 @@ class Runner:
             send=send,
             say=self._say,
             events=self._events,
-        )
-        # one current estimate for the guidance's crab angle, the supervisor and the GCS
-        self.currents = CurrentWatch(
-            config.currents,
-            config.guidance.water_speed_max_m_s,
-            say=self._say,
-            log=self.runlog,
+            currents=self.currents,
         )
         self._last_output: GuidanceOutput | None = None
         self._hold_down_m: float | None = None  # depth at engagement (position setpoints)
@@ -422,6 +424,7 @@ class Runner:
                 depth=step.depth,
                 yaw_rate_rad_s=att.yaw_rate_rad_s,
                 lead_s=lead_s,
+                progress=self.currents.progress,
             )
             if step.setpoint is not None and latency_ms is not None:
                 self.runlog.setpoint(t_s, step.setpoint, latency_ms, 1e3 * lead_s)
@@ -465,6 +468,7 @@ class Runner:
             follower=self.follower,
             last_output=self._last_output,
             stale=self.navigation.stale,
+            progress=self.currents.progress,
         )
 
     def _progress(self) -> None:

@@ -8,6 +8,14 @@ said once (STATUSTEXT, `/guidance/event`). `report` gives the estimate's NAMED_V
 once a second of vehicle time: `CUR_SPD` (m/s), `CUR_DIR` (deg, towards, clockwise from
 north) and, on a leg, `SMG_LEG` (m/s). The decisions are `companion.core.feasibility`'s;
 this is the glue to the follower's steps. Time arrives as an argument.
+
+Mission progress (`companion.core.progress`, docs/MAVLINK.md "Mission progress"): at every
+steered sample, the distance and time to go in the same estimate, averaged over half a
+minute (`progress`, `companion.core.progress.SlowCurrent`); once a
+second with the current, NAMED_VALUE_FLOAT `DTG_LEG`, `DTG_MIS` (m), `ETA_LEG`, `ETA_MIS`
+(s; `ETA_BLOCKED` = -1 while a remaining leg cannot be made good) and `XTE` (m). A leg that
+cannot be made good is said once (STATUSTEXT warning), and again only after every
+remaining leg could be made good for `currents.clear_s`.
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ from typing import Any, Final
 from companion.core.current_estimate import CurrentEstimate
 from companion.core.feasibility import CurrentsParams, CurrentSupervisor, Supervision
 from companion.core.guidance import NavSample
+from companion.core.progress import Progress, SlowCurrent, mission_progress
 from companion.mavlink.encode import named_value_float_message
 from companion.run.engage import Follower, Level, Step
 from companion.run.operator import Say
@@ -26,6 +35,8 @@ from companion.run.runlog import RunLog
 
 #: Vehicle-time interval of the current estimate's NAMED_VALUE_FLOATs (s).
 CURRENT_REPORT_S: Final = 1.0
+#: ETA_LEG / ETA_MIS while a remaining leg cannot be made good (s; docs/MAVLINK.md).
+ETA_BLOCKED: Final = -1.0
 
 
 class CurrentWatch:
@@ -46,6 +57,14 @@ class CurrentWatch:
         self.say = say
         self.log = log
         self._next_report_s = -math.inf
+        #: the progress at the last steered sample (None: not steering)
+        self.progress: Progress | None = None
+        #: the last sample's position (north, east; m), where a plan starts before engaging
+        self.position_ne_m: tuple[float, float] | None = None
+        #: the estimate averaged, the current progress and plans are predicted in
+        self.slow = SlowCurrent()
+        self._blocked_said = False
+        self._clear_since_s: float | None = None
 
     @property
     def estimate(self) -> CurrentEstimate:
@@ -56,13 +75,16 @@ class CurrentWatch:
         return self.supervisor.max_speed_m_s
 
     def observe(self, sample: NavSample) -> CurrentEstimate:
-        return self.supervisor.observe(
+        self.position_ne_m = (sample.north_m, sample.east_m)
+        est = self.supervisor.observe(
             sample.t_s,
             sample.yaw_rad,
             sample.vel_north_m_s,
             sample.vel_east_m_s,
             sample.water_speed_m_s,
         )
+        self.slow.update(sample.t_s, est)
+        return est
 
     def supervise(
         self, sample: NavSample, step: Step, follower: Follower
@@ -74,6 +96,7 @@ class CurrentWatch:
         if step.route is not None:
             self.supervisor.reset_leg()
         if out is None or f.route is None or f.plan is None:
+            self.progress = None
             return step, None
         legs = f.route.path.legs
         alpha = legs[out.leg].alpha_rad if out.leg < len(legs) else 0.0
@@ -104,11 +127,53 @@ class CurrentWatch:
                 self.log.guidance_event(event)
         if sup.skip_leg:
             f.skip_leg()
+        self._progress(out.t_s, f, out.leg, out.along_track_m, out.cross_track_m)
         return step, sup
 
+    def _progress(self, t_s: float, f: Follower, leg: int, along_m: float, cross_m: float) -> None:
+        """The progress at this sample, and the once-said warning of a leg that cannot be
+        made good (module docstring)."""
+        assert f.route is not None and f.plan is not None
+        params = self.supervisor.params
+        current = self.slow.current
+        progress = mission_progress(
+            f.running_params,
+            f.route.path,
+            leg,
+            along_m,
+            cross_m,
+            current,
+            params.min_speed_made_good_m_s,
+        )
+        self.progress = progress
+        blocked = progress.blocked_leg
+        if blocked is None:
+            if self._clear_since_s is None:
+                self._clear_since_s = t_s
+            if t_s - self._clear_since_s >= params.clear_s:
+                self._blocked_said = False
+            return
+        self._clear_since_s = None
+        if self._blocked_said:
+            return
+        self._blocked_said = True
+        target = f.route.target_wp(blocked)
+        label = f"to waypoint {target + 1}/{len(f.plan)}" if target is not None else "final"
+        smg = progress.blocked_smg_m_s
+        made = (
+            f"at most {smg:+.2f} m/s made good"
+            if math.isfinite(smg)
+            else "its cross current exceeds the top speed"
+        )
+        self.say(
+            Level.WARNING,
+            f"no ETA: leg {label} cannot be made good in the estimated current "
+            f"({describe_current(current)}): {made}",
+        )
+
     def report(self, t_s: float, time_boot_ms: int, supervision: Supervision | None) -> list[Any]:
-        """NAMED_VALUE_FLOAT CUR_SPD, CUR_DIR (valid estimate) and SMG_LEG, at 1 Hz of vehicle
-        time (empty between)."""
+        """NAMED_VALUE_FLOAT CUR_SPD, CUR_DIR (valid estimate), SMG_LEG and the progress
+        (while steering), at 1 Hz of vehicle time (empty between)."""
         if t_s < self._next_report_s:
             return []
         self._next_report_s = t_s + CURRENT_REPORT_S
@@ -118,4 +183,22 @@ class CurrentWatch:
             values += [("CUR_SPD", est.speed_m_s), ("CUR_DIR", math.degrees(est.direction_rad))]
         if supervision is not None and math.isfinite(supervision.feasibility.measured_smg_m_s):
             values.append(("SMG_LEG", supervision.feasibility.measured_smg_m_s))
+        p = self.progress
+        if p is not None:
+            values += [
+                ("DTG_LEG", p.dtg_leg_m),
+                ("DTG_MIS", p.dtg_mission_m),
+                ("ETA_LEG", p.eta_leg_s if math.isfinite(p.eta_leg_s) else ETA_BLOCKED),
+                ("ETA_MIS", p.eta_mission_s if math.isfinite(p.eta_mission_s) else ETA_BLOCKED),
+                ("XTE", p.cross_track_m),
+            ]
         return [named_value_float_message(name, value, time_boot_ms) for name, value in values]
+
+
+def describe_current(current: tuple[float, float] | None) -> str:
+    """`0.50 m/s towards 090 deg` (None: `none estimated`)."""
+    if current is None:
+        return "none estimated"
+    north, east = current
+    direction = math.degrees(math.atan2(east, north)) % 360.0
+    return f"{math.hypot(north, east):.2f} m/s towards {direction:03.0f} deg"
