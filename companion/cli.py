@@ -91,8 +91,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     params_path = param_file_path(args.config, args.params)
     params = ParamTable.load(config, params_path)
     config = params.config
-    if params_path is None:
-        _err("note: no --config or --params: parameters set over MAVLink last until it stops")
     link = Link(
         args.connect,
         source_system=config.link.system_id or 1,

@@ -15,6 +15,7 @@ combination with the acceleration used is dropped by ArduSub). Parameters:
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any, Final
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -114,6 +115,33 @@ def param_value_message(
     if not 0 < len(raw) <= PARAM_NAME_MAX:
         raise ValueError(f"parameter name {name!r} must be 1-{PARAM_NAME_MAX} ASCII characters")
     return mavlink.MAVLink_param_value_message(raw, float(value), param_type, count, index)
+
+
+#: MAVFTP (mavlink.io "File Transfer Protocol"): the NAK opcode, and the error of a server
+#: that does not support an operation.
+FTP_OP_ACK: Final = 128
+FTP_OP_NAK: Final = 129
+FTP_ERR_UNKNOWN_COMMAND: Final = 7
+#: Bytes of FILE_TRANSFER_PROTOCOL's payload before the data (seq u16, session, opcode,
+#: size, req_opcode, burst_complete, padding, offset u32).
+FTP_HEADER_BYTES: Final = 12
+
+
+def ftp_nak_message(target_system: int, target_component: int, request: bytes) -> Any | None:
+    """The NAK (UnknownCommand) of a component without files for the MAVFTP request whose
+    payload is `request`; None for a reply (an ACK or NAK is not answered)."""
+    if len(request) < FTP_HEADER_BYTES:
+        return None
+    seq, session, opcode = struct.unpack_from("<HBB", request)
+    if opcode >= FTP_OP_ACK:
+        return None
+    header = struct.pack(
+        "<HBBBBBBI", (seq + 1) & 0xFFFF, session, FTP_OP_NAK, 1, opcode, 0, 0, 0
+    )
+    payload = (header + bytes([FTP_ERR_UNKNOWN_COMMAND])).ljust(251, b"\0")
+    return mavlink.MAVLink_file_transfer_protocol_message(
+        0, target_system, target_component, list(payload)
+    )
 
 
 def named_value_float_message(name: str, value: float, time_boot_ms: int) -> Any:

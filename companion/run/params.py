@@ -42,6 +42,10 @@ PARAM_VALUE has no target, so every ground station on the link sees a change. Ea
 param_count (10) and the parameter's own param_index (ArduPilot sends -1 after PARAM_SET;
 clients accept both). Requests are taken when addressed to (our sysid, 191) or broadcast
 (target_component 0, as QGroundControl asks for every component's parameters at once).
+MAVProxy asks a component for its parameters with MAVFTP first (`@PARAM/param.pck`); the
+companion has no files, and answers every MAVFTP request addressed to it with a NAK
+(UnknownCommand), so MAVProxy falls back to PARAM_REQUEST_LIST at once (unanswered, it
+waits for two FTP timeouts, about 11 s).
 
 Values set are kept in the parameter file (`companion.settings.write_param_file`), which
 holds only what differs from the configuration file.
@@ -60,7 +64,7 @@ from typing import Any, Final
 from companion.core.feasibility import Policy
 from companion.core.guidance_params import CrabSource, Law, VelocitySetpoint
 from companion.errors import ConfigError
-from companion.mavlink.encode import param_value_message
+from companion.mavlink.encode import ftp_nak_message, param_value_message
 from companion.mavlink.enums import MavParamType
 from companion.mavlink.messages import (
     COMPANION_COMPONENT_ID,
@@ -80,8 +84,11 @@ from companion.settings import (
 from companion.typed_yaml import to_data
 
 #: The messages of the protocol a ground station sends (the autopilot's PARAM_VALUE is the
-#: run loop's, for the autopilot's own parameters).
-PARAM_REQUESTS: Final = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
+#: run loop's, for the autopilot's own parameters), and MAVFTP, which MAVProxy tries first
+#: for a component's parameters (`@PARAM/param.pck`).
+PARAM_REQUESTS: Final = frozenset(
+    {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET", "FILE_TRANSFER_PROTOCOL"}
+)
 #: The prefix every parameter of the companion has.
 PREFIX: Final = "SEL_"
 
@@ -352,6 +359,10 @@ class ParamTable:
             return ParamReply([self.value_message(index)])
         if kind == "PARAM_SET":
             return self._set(decode_param_set(msg), only_us=msg.target_component != 0)
+        if kind == "FILE_TRANSFER_PROTOCOL" and msg.target_component == COMPANION_COMPONENT_ID:
+            sysid, compid = source_of(msg)
+            nak = ftp_nak_message(sysid, compid, bytes(msg.payload))
+            return ParamReply([] if nak is None else [nak])
         return None
 
     def _set(self, sent: ParamSet, *, only_us: bool) -> ParamReply:
@@ -384,8 +395,9 @@ class ParamTable:
         self.config = config
         self._data = to_data(config)
         reply = ParamReply([self.value_message(index)], changed=d, config=config)
+        kept = "" if self.store is not None else " (not kept: no --config or --params file)"
         reply.said.append(
-            (Level.INFO, f"{d.name} = {d.describe(new)} ({d.path}): {d.effect.value}")
+            (Level.INFO, f"{d.name} = {d.describe(new)} ({d.path}): {d.effect.value}{kept}")
         )
         if self.store is not None:
             try:

@@ -13,8 +13,9 @@ second of vehicle time). Deterministic, so tests can break things at exact vehic
 The vehicle is link 0; `gcs_upload` / `gcs_clear` act as a ground station on link 1 (its
 replies are not delivered anywhere), and `gcs_send` delivers a ground station's message to
 the companion as the bridge's router forwards it (addressed to the companion, or
-broadcast; the companion's answers are in `received` with everything else it sent). `paused` drops everything in both directions (a
-radio that went quiet); `inject` delivers a frame the vehicle would never send itself.
+broadcast; the companion's answers are in `received` with everything else it sent).
+`paused` drops everything in both directions (a radio that went quiet); `inject` delivers
+a frame the vehicle would never send itself.
 `delay_s` holds every message, both ways, that long on the caller's wall clock (a slow
 radio; the companion's link-delay compensation measures it with TIMESYNC).
 """
