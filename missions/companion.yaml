@@ -1,17 +1,20 @@
 # selos-companion run --config missions/companion.yaml: every key is optional; the values
-# below are the defaults (the paper's §6 gains, MAVLINK.md's rates and timeouts).
+# below are the defaults (the paper's §6 gains, MAVLINK.md's rates and timeouts). The keys
+# marked SEL_* are also MAVLink parameters of the companion (compid 191, docs/MAVLINK.md
+# "Parameters"); what a ground station sets is kept in companion.params.yaml beside this
+# file (or in run --params FILE), and this file stays the defaults.
 guidance:
-  law: selos_continuous        # selos, selos_continuous, elos, elos_linear, elos_exponential,
+  law: selos_continuous        # SEL_LAW: selos, selos_continuous, elos, elos_linear, elos_exponential,
                                # llos, ilos, alos
-  speed_m_s: 1.0               # desired ground speed U_d (DO_CHANGE_SPEED overrides per leg)
-  r_min_m: 0.8                 # R_min of the LOS circle
+  speed_m_s: 1.0               # SEL_SPEED: desired ground speed U_d (DO_CHANGE_SPEED overrides per leg)
+  r_min_m: 0.8                 # SEL_RMIN: R_min of the LOS circle
   a: 1.001                     # SELOS slope beyond R_min (paper (29)-(30))
   c: 0.001                     # sigmoid width of (30), m; needs a >= 1 + c / (2 R_min)
-  acceptance_radius_m: 0.8     # circle of acceptance (NAV_WAYPOINT param2 overrides)
+  acceptance_radius_m: 0.8     # SEL_ACC_RAD: circle of acceptance (NAV_WAYPOINT param2 overrides)
   sideslip: true               # crab-angle feedback, paper (33)
   sideslip_tau_s: 1.0          # low-pass of the measured crab angle
   first_leg_from: vehicle      # vehicle: the position at engagement is waypoint 0 (paper)
-  velocity_setpoint: surge     # surge: body-x of the velocity = (18)'s surge, for vehicles
+  velocity_setpoint: surge     # SEL_VEL_SP: surge: body-x of the velocity = (18)'s surge, for vehicles
                                # whose autopilot maps it to surge (underactuated, the SITL
                                # Girona 500); path: position + velocity on the path, for a
                                # fully actuated ArduSub (BlueROV2; docs/MODEL.md §11);
@@ -20,12 +23,12 @@ guidance:
   path_corner_speed_m_s: 0.2   # path: speed at a right-angle corner, the start and the end
   path_corner_lead_m: 0.8      # path: braking for a corner ends this far before it
   path_cross_gain_1_s: 1.5     # path: extra velocity towards the track per m off it
-  crab_source: current         # current: crab angle from the current estimated with the
+  crab_source: current         # SEL_CRAB_SRC: current: crab angle from the current estimated with the
                                # speed through the water (VFR_HUD airspeed / DVL water track),
                                # docs/MODEL.md §8 (C1)-(C4); measured: the paper's
                                # (32)-(33), also used while there is no valid estimate
-  water_speed_max_m_s: 1.4308  # the vehicle's top speed through the water (null: unbounded)
-  yaw_time_s: 0.43095          # sqrt(m33 / tau_N_max) of the vehicle, s (null: no (A1));
+  water_speed_max_m_s: 1.4308  # SEL_TOP_SPD: the vehicle's top speed through the water (null: unbounded)
+  yaw_time_s: 0.43095          # SEL_YAW_T: sqrt(m33 / tau_N_max) of the vehicle, s (null: no (A1));
                                # 0.43095: the paper's Girona 500 (65 kg m^2, 350 N m); with
                                # 100 N m of yaw torque: 0.806
   radius_yaw_gain: 1.856       # (A1): R_min and the circle of acceptance are at least
@@ -36,7 +39,7 @@ link:
   stale_after_s: 0.5           # vehicle time without a sample before setpoints stop
   autopilot_timeout_s: 3.0     # wall time without an autopilot heartbeat
   connect_timeout_s: 30        # wall time to find the autopilot at start (then exit 1)
-  max_lead_s: 1.0              # longest link delay compensated (TIMESYNC); 0: off
+  max_lead_s: 1.0              # SEL_LEAD: longest link delay compensated (TIMESYNC); 0: off
 mission:
   timeout_s: 1.5               # mission protocol: resend after this (mavlink.io's default)
   item_timeout_s: 0.25         # ... and this while waiting for an item (download)
@@ -52,7 +55,7 @@ end:
 log:
   raw_mavlink: true            # every frame both ways on /mavlink/raw
 currents:                      # a current stronger than the vehicle (docs/MODEL.md §9)
-  policy: hold                 # hold: best heading, keep trying; skip: next leg; warn: say only
+  policy: hold                 # SEL_CUR_POL: hold: best heading, keep trying; skip: next leg; warn: say only
   min_speed_made_good_m_s: 0.1 # the leg is infeasible below this speed made good ...
   resume_speed_made_good_m_s: 0.25  # ... and feasible again above this one
   confirm_s: 2.0               # vehicle time each condition must hold
