@@ -233,6 +233,29 @@ def test_an_unknown_name_is_said_when_addressed_to_us_and_silent_when_broadcast(
     assert broadcast is not None and broadcast.messages == [] and broadcast.said == []
 
 
+def ftp(opcode: int, target_component: int = 191) -> Any:
+    """A MAVFTP request as MAVProxy's `param fetch` sends it first (OpenFileRO, seq 7)."""
+    header = struct.pack("<HBBBBBBI", 7, 3, opcode, 31, 0, 0, 0, 0)
+    payload = (header + b"@PARAM/param.pck?withdefaults=1").ljust(251, b"\0")
+    return parsed(
+        mavlink.MAVLink_file_transfer_protocol_message(0, 1, target_component, list(payload))
+    )
+
+
+def test_mavftp_to_the_companion_is_refused_at_once_so_mavproxy_asks_for_the_list() -> None:
+    table = ParamTable(CompanionConfig())
+    reply = table.handle(ftp(4), own_system=1)
+    assert reply is not None and len(reply.messages) == 1
+    nak = parsed(reply.messages[0], 1, 191)
+    assert (nak.target_system, nak.target_component) == (255, 230)  # to the requester
+    seq, session, opcode, size, req_opcode = struct.unpack_from("<HBBBB", bytes(nak.payload))
+    # NAK (129) of OpenFileRO (4), seq + 1, same session, one byte: UnknownCommand (7)
+    assert (seq, session, opcode, size, req_opcode, nak.payload[12]) == (8, 3, 129, 1, 4, 7)
+    for unanswered in (ftp(128), ftp(129), ftp(4, target_component=1), ftp(4, 0)):
+        reply = table.handle(unanswered, own_system=1)  # a reply; the autopilot's; broadcast
+        assert reply is None or reply.messages == []
+
+
 # --- the parameter file ---------------------------------------------------------------------
 
 
