@@ -48,6 +48,7 @@ from companion.core.feasibility import CurrentsParams, CurrentSupervisor
 from companion.core.guidance import Guidance, NavSample
 from companion.core.guidance_params import GuidanceParams
 from companion.core.latency import predict
+from companion.core.progress import SlowCurrent, mission_progress
 from companion.logs.messages import guidance_message
 from companion.logs.reader import read_log
 from companion.logs.report import load_runs
@@ -93,18 +94,21 @@ def test_the_full_loop_completes_the_paper_mission_like_offline(tmp_path, paper_
                        first_engagement=True)  # fmt: skip
     replay = Guidance(params, route.path)
     currents = CurrentSupervisor(CurrentsParams(), params.water_speed_max_m_s or math.inf)
+    slow = SlowCurrent()  # the averaged estimate the progress is predicted in
     navs = [m for _, m in log.topic("/vehicle/nav")]
     for nav in navs:  # the estimate runs from the first sample, engaged or not
         if nav["t_s"] >= guidance[0]["t_s"]:
             break
-        currents.observe(nav["t_s"], nav["yaw_rad"], nav["vel_north_m_s"], nav["vel_east_m_s"],
-                         nav["water_speed_m_s"])  # fmt: skip
+        est = currents.observe(nav["t_s"], nav["yaw_rad"], nav["vel_north_m_s"],
+                               nav["vel_east_m_s"], nav["water_speed_m_s"])  # fmt: skip
+        slow.update(nav["t_s"], est)
     samples = [m for m in navs if m["t_s"] >= guidance[0]["t_s"]]
     assert len(samples) == len(guidance) == len(setpoints)
     for nav, logged, sent in zip(samples, guidance, setpoints, strict=True):
         # the companion's order: the current estimate, the guidance with it, the supervisor
         est = currents.observe(nav["t_s"], nav["yaw_rad"], nav["vel_north_m_s"],
                                nav["vel_east_m_s"], nav["water_speed_m_s"])  # fmt: skip
+        slow.update(nav["t_s"], est)
         measured = NavSample(nav["t_s"], nav["north_m"], nav["east_m"], nav["yaw_rad"],
                              nav["vel_north_m_s"], nav["vel_east_m_s"],
                              nav["water_speed_m_s"])  # fmt: skip
@@ -115,7 +119,13 @@ def test_the_full_loop_completes_the_paper_mission_like_offline(tmp_path, paper_
         alpha = route.path.legs[out.leg].alpha_rad if not out.finished else 0.0
         sup = currents.supervise(out, alpha, nav["vel_north_m_s"], nav["vel_east_m_s"], "")
         assert not sup.holding and sup.event is None  # 1 m/s: every leg can be made good
-        replayed = guidance_message(out, "selos_continuous", sup, depth_m=nav["down_m"])
+        progress = mission_progress(
+            params, route.path, out.leg, out.along_track_m, out.cross_track_m, slow.current,
+            CurrentsParams().min_speed_made_good_m_s,
+        )  # fmt: skip
+        replayed = guidance_message(
+            out, "selos_continuous", sup, depth_m=nav["down_m"], progress=progress
+        )
         assert {k: None if v != v else v for k, v in replayed.items()} == logged  # NaN is null
         assert (out.vel_north_cmd_m_s, out.vel_east_cmd_m_s, out.heading_cmd_rad) == (
             sent["vel_north_m_s"], sent["vel_east_m_s"], sent["yaw_rad"],

@@ -330,8 +330,8 @@ class Runner:
             return
         for out in reply.messages:
             self.link.send(out)
-        for level, text in reply.said:
-            self._say(level, text, key=None if level is Level.INFO else f"param:{text[:20]}")
+        for level, text in reply.said:  # a client's resends of one refused value: said once
+            self._say(level, text, key=None if level is Level.INFO else f"param:{text}")
         if reply.changed is not None and reply.config is not None:
             self._apply_params(reply.config)
 
@@ -410,6 +410,7 @@ class Runner:
             )
         if step.output is not None:
             self._last_output = step.output
+        self.currents.update_progress(self.follower)  # after the setpoint: off its way
         if self.runlog is not None:
             self.runlog.sample(
                 t_s=t_s,

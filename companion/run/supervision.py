@@ -59,6 +59,7 @@ class CurrentWatch:
         self._next_report_s = -math.inf
         #: the progress at the last steered sample (None: not steering)
         self.progress: Progress | None = None
+        self._at: tuple[float, int, float, float] | None = None  # (t, leg, along, cross)
         #: the last sample's position (north, east; m), where a plan starts before engaging
         self.position_ne_m: tuple[float, float] | None = None
         #: the estimate averaged, the current progress and plans are predicted in
@@ -96,7 +97,7 @@ class CurrentWatch:
         if step.route is not None:
             self.supervisor.reset_leg()
         if out is None or f.route is None or f.plan is None:
-            self.progress = None
+            self._at = None
             return step, None
         legs = f.route.path.legs
         alpha = legs[out.leg].alpha_rad if out.leg < len(legs) else 0.0
@@ -127,13 +128,17 @@ class CurrentWatch:
                 self.log.guidance_event(event)
         if sup.skip_leg:
             f.skip_leg()
-        self._progress(out.t_s, f, out.leg, out.along_track_m, out.cross_track_m)
+        self._at = (out.t_s, out.leg, out.along_track_m, out.cross_track_m)
         return step, sup
 
-    def _progress(self, t_s: float, f: Follower, leg: int, along_m: float, cross_m: float) -> None:
-        """The progress at this sample, and the once-said warning of a leg that cannot be
-        made good (module docstring)."""
-        assert f.route is not None and f.plan is not None
+    def update_progress(self, f: Follower) -> Progress | None:
+        """The progress at the sample `supervise` last saw (None: not steering), and the
+        once-said warning of a leg that cannot be made good (module docstring). Called after
+        the sample's setpoint has gone out: nothing here is on the way to the autopilot."""
+        if self._at is None or f.route is None or f.plan is None:
+            self.progress = None
+            return None
+        t_s, leg, along_m, cross_m = self._at
         params = self.supervisor.params
         current = self.slow.current
         progress = mission_progress(
@@ -152,10 +157,10 @@ class CurrentWatch:
                 self._clear_since_s = t_s
             if t_s - self._clear_since_s >= params.clear_s:
                 self._blocked_said = False
-            return
+            return progress
         self._clear_since_s = None
         if self._blocked_said:
-            return
+            return progress
         self._blocked_said = True
         target = f.route.target_wp(blocked)
         label = f"to waypoint {target + 1}/{len(f.plan)}" if target is not None else "final"
@@ -170,6 +175,7 @@ class CurrentWatch:
             f"no ETA: leg {label} cannot be made good in the estimated current "
             f"({describe_current(current)}): {made}",
         )
+        return progress
 
     def report(self, t_s: float, time_boot_ms: int, supervision: Supervision | None) -> list[Any]:
         """NAMED_VALUE_FLOAT CUR_SPD, CUR_DIR (valid estimate), SMG_LEG and the progress
