@@ -111,6 +111,26 @@ def test_the_documented_table_is_the_code() -> None:
             assert listed in row[4], row
 
 
+def test_to_data_is_what_build_reads_back(tmp_path: Path) -> None:
+    """The validation of a value set rebuilds the configuration from its data: the data of a
+    configuration must build that configuration again, enums, nulls and nested sections."""
+    from companion.settings import config_from_data
+    from companion.typed_yaml import to_data
+
+    path = tmp_path / "c.yaml"
+    path.write_text(
+        "guidance: {law: ilos, yaw_time_s: null, water_speed_max_m_s: null, kappa_m_s: 0.3}\n"
+        "end: {action: release, mode: poshold, disarm: true}\n"
+        "currents: {policy: warn, estimate: {tau_s: 3.0}}\nlink: {system_id: 7}\n"
+    )
+    for config in (
+        CompanionConfig(),
+        load_companion_config(ROOT / "missions" / "companion.yaml"),
+        load_companion_config(path),
+    ):
+        assert config_from_data(to_data(config), source="x") == config
+
+
 # --- the protocol ---------------------------------------------------------------------------
 
 

@@ -49,7 +49,8 @@ estimator (with VFR_HUD's airspeed, the speed through the water, when it is fres
 a leg is steered the supervisor watches whether it can be made good and applies
 `currents.policy`; a change is said once (STATUSTEXT, `/guidance/event`). The estimate
 goes to the ground station once a second of vehicle time as NAMED_VALUE_FLOAT `CUR_SPD`,
-`CUR_DIR` and, on a leg, `SMG_LEG`.
+`CUR_DIR` and, on a leg, `SMG_LEG`, with the mission's progress (`DTG_LEG`, `DTG_MIS`,
+`ETA_LEG`, `ETA_MIS`, `XTE`; `companion.core.progress`), computed after the setpoint is sent.
 
 Parameters (docs/MAVLINK.md "Parameters", `companion.run.params`): PARAM_REQUEST_LIST,
 PARAM_REQUEST_READ and PARAM_SET addressed to the companion's component (or broadcast) are
