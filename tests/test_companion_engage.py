@@ -7,7 +7,7 @@ import math
 import pytest
 
 from companion.core.guidance import NavSample
-from companion.core.guidance_params import FirstLeg, GuidanceParams
+from companion.core.guidance_params import FirstLeg, GuidanceParams, VelocitySetpoint
 from companion.errors import MissionError
 from companion.missions.geodesy import geodetic_from_ned
 from companion.missions.model import (
@@ -18,7 +18,14 @@ from companion.missions.model import (
     Mission,
     MissionItem,
 )
-from companion.run.engage import Follower, MissionPlan, Phase, plan_route
+from companion.run.engage import (
+    REST_SPEED_M_S,
+    REST_WAIT_S,
+    Follower,
+    MissionPlan,
+    Phase,
+    plan_route,
+)
 from companion.settings import EndAction
 
 LAT0, LON0 = 41.9794, 2.8214
@@ -241,3 +248,53 @@ def test_completion_then_hold_or_release(action: EndAction) -> None:
     else:
         assert later.setpoint is None
     assert not f.wants_engage()
+
+
+# --- engaging from rest (`path`) ----------------------------------------------------------------
+
+
+def moving(t: float, n: float, e: float, vel_east: float) -> NavSample:
+    return NavSample(t, n, e, 0.0, 0.0, vel_east)
+
+
+def test_path_mode_waits_for_the_autopilot_to_stop_a_carried_vehicle_and_plans_from_there() -> None:
+    # GIVEN `path` and a vehicle just armed while the current carries it east at 1 m/s
+    f = Follower(GuidanceParams(velocity_setpoint=VelocitySetpoint.PATH))
+    f.set_plan(paper_plan())
+    step = f.on_sample(moving(0.0, 4.0, 5.0, 1.0), guided_and_armed=True)
+    # THEN nothing is sent (the autopilot's own hold brakes it) and that is said once
+    assert step.setpoint is None and f.phase is Phase.READY
+    assert [e.text for e in step.events] == [
+        f"moving at 1.00 m/s over ground: engaging once the autopilot has stopped it "
+        f"(at most {REST_WAIT_S:g} s)"
+    ]
+    step = f.on_sample(moving(0.5, 4.0, 5.4, REST_SPEED_M_S + 0.01), guided_and_armed=True)
+    assert step.setpoint is None and not step.events
+    # AND at rest it engages, the route starting where it stopped (paper §6's waypoint 0)
+    step = f.on_sample(moving(1.0, 4.0, 5.6, REST_SPEED_M_S), guided_and_armed=True)
+    assert f.phase is Phase.ENGAGED and step.setpoint is not None and step.route is not None
+    assert step.route.path.waypoints_ne_m[0] == (4.0, 5.6)
+    assert (step.setpoint.north_m, step.setpoint.east_m) == pytest.approx((4.0, 5.6))
+
+
+def test_the_wait_for_rest_is_bounded_and_starts_again_after_a_takeover() -> None:
+    f = Follower(GuidanceParams(velocity_setpoint=VelocitySetpoint.PATH))
+    f.set_plan(paper_plan())
+    assert f.on_sample(moving(10.0, 4.0, 5.0, 0.9), guided_and_armed=True).setpoint is None
+    assert f.on_sample(moving(14.9, 4.0, 9.0, 0.9), guided_and_armed=True).setpoint is None
+    # the pilot takes over and gives it back: the wait starts again from there
+    assert f.on_sample(moving(15.0, 4.0, 9.1, 0.9), guided_and_armed=False).setpoint is None
+    step = f.on_sample(moving(15.1, 4.0, 9.2, 0.9), guided_and_armed=True)
+    assert step.setpoint is None and len(step.events) == 1
+    # never carried along for longer than REST_WAIT_S: then it engages where it is
+    step = f.on_sample(moving(15.1 + REST_WAIT_S, 4.0, 13.0, 0.9), guided_and_armed=True)
+    assert f.phase is Phase.ENGAGED and step.setpoint is not None
+
+
+@pytest.mark.parametrize("mode", [VelocitySetpoint.SURGE, VelocitySetpoint.COURSE])
+def test_an_underactuated_setpoint_engages_at_once_even_when_carried(mode) -> None:
+    # an underactuated vehicle cannot be held still across a current: no wait
+    f = Follower(GuidanceParams(velocity_setpoint=mode))
+    f.set_plan(paper_plan())
+    step = f.on_sample(moving(0.0, 4.0, 5.0, 1.0), guided_and_armed=True)
+    assert f.phase is Phase.ENGAGED and step.setpoint is not None

@@ -20,6 +20,17 @@ is re-planned from wherever the vehicle is to the waypoint it was heading for, t
 of the mission: SELOS's large-offset approach is made for exactly this. A new mission with
 the same waypoints (re-uploaded, or seen again after a restart) keeps the progress.
 
+Engaging from rest (`velocity_setpoint: path`, docs/MODEL.md §11): a fully actuated
+autopilot stops the vehicle itself when it enters GUIDED or is armed there (ArduSub: a
+position hold at its stopping point), but its thrusters give nothing for the first half
+second after arming and its velocity integrator has not learnt the current yet. A path
+planned from where the vehicle is at that instant is left behind while the vehicle is still
+carried off at the current's speed (1 m on ArduSub SITL in a 1 m/s current, measured). So
+while the vehicle moves faster than `REST_SPEED_M_S` over ground, the follower waits (no
+setpoints: the autopilot's hold brakes it), at most `REST_WAIT_S` of vehicle time, and plans
+the route from where it has come to rest. `surge` and `course` engage at once: an
+underactuated vehicle cannot be held still across a current.
+
 Depth (docs/MODEL.md §10): with waypoint depths (`MissionPlan.depths_m`), each route gets a
 depth profile (`companion.core.depth`) starting at the vehicle's depth where it engages,
 and the setpoint's vz is the depth law's; a mission without depths streams vz = 0 (the
@@ -31,6 +42,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import Final
 
 from companion.core.depth import DepthOutput, DepthParams, DepthProfile, along_speed, depth_step
 from companion.core.guidance import Guidance, GuidanceOutput, NavSample, Path, build_path
@@ -39,6 +51,12 @@ from companion.errors import MissionError
 from companion.missions.model import MAV_CMD_NAV_WAYPOINT, Mission
 from companion.missions.waypoints import NedWaypoint, waypoint_depths, waypoints_ned_from_mission
 from companion.settings import EndAction
+
+#: `path`: the vehicle is at rest for engaging below this ground speed (m/s; ArduSub SITL's
+#: hold brakes a vehicle carried at 1 m/s to this in about 1.5 s of thrust).
+REST_SPEED_M_S: Final = 0.2
+#: ... and the follower engages after this much vehicle time at most, at rest or not (s).
+REST_WAIT_S: Final = 5.0
 
 
 class Phase(enum.Enum):
@@ -221,6 +239,8 @@ class Follower:
         #: The plan set aside when the mission went away: (plan, progress, engaged).
         self._parked: tuple[MissionPlan, int, bool] | None = None
         self._hold_yaw_rad: float | None = None
+        #: Vehicle time the wait for rest began (`path`, module docstring); None: not waiting.
+        self._rest_wait_from_s: float | None = None
         #: The depth law's gain and the autopilot's vertical speeds (WPNAV_SPEED_UP / _DN).
         self.depth_params = DepthParams() if depth_params is None else depth_params
         self._profile: DepthProfile | None = None
@@ -317,6 +337,7 @@ class Follower:
         """One navigation sample (with the current estimate at it, when valid; `depth_m`:
         the vehicle's depth, m, down): engage, steer, hold, or stay silent."""
         if self.plan is None or self.phase is Phase.NO_MISSION or not guided_and_armed:
+            self._rest_wait_from_s = None
             return Step()
         events: list[Event] = []
         route = None
@@ -328,6 +349,8 @@ class Follower:
                 return Step(setpoint=Setpoint(0.0, 0.0, self._hold_yaw_rad))
             return Step()
         if self._guidance is None or self.phase in (Phase.READY, Phase.SUSPENDED):
+            if self._waits_for_rest(sample, events):
+                return Step(events=tuple(events))
             route = self._engage(sample, events, depth_m)
         assert self._guidance is not None and self.route is not None
         out = self._guidance.update(sample, current_ned_m_s)
@@ -394,6 +417,30 @@ class Follower:
             self._guidance.skip_leg()
 
     # --- internals ----------------------------------------------------------------------------
+
+    def _waits_for_rest(self, sample: NavSample, events: list[Event]) -> bool:
+        """`path`: whether to wait for the vehicle to come to rest before engaging (module
+        docstring); said once when the wait begins."""
+        if self.params.velocity_setpoint is not VelocitySetpoint.PATH:
+            return False
+        speed = math.hypot(sample.vel_north_m_s, sample.vel_east_m_s)
+        start = self._rest_wait_from_s
+        if start is None:
+            if speed <= REST_SPEED_M_S:
+                return False
+            self._rest_wait_from_s = sample.t_s
+            events.append(
+                Event(
+                    Level.INFO,
+                    f"moving at {speed:.2f} m/s over ground: engaging once the autopilot "
+                    f"has stopped it (at most {REST_WAIT_S:g} s)",
+                )
+            )
+            return True
+        if speed <= REST_SPEED_M_S or sample.t_s - start >= REST_WAIT_S:
+            self._rest_wait_from_s = None
+            return False
+        return True
 
     def _engage(self, sample: NavSample, events: list[Event], depth_m: float | None) -> Route:
         """Plan the route from the vehicle's position and start steering along it."""
