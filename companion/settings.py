@@ -7,6 +7,8 @@ the file, the key and what was expected (`companion.typed_yaml.build`).
 | key | default | meaning |
 |---|---|---|
 | `guidance` | paper §6 | `GuidanceParams` fields (law, speed_m_s, r_min_m, a, c, ...) |
+| `guidance.velocity_setpoint` | auto | `auto` (the autopilot's frame), `surge`, `course`, `path` |
+| `guidance.crab_source` | auto | `auto` (from what VFR_HUD's airspeed is), `current`, `measured` |
 | `link.system_id` | null | the vehicle's sysid; null: the first autopilot heard |
 | `link.autopilot_component_id` | 1 | the autopilot's compid |
 | `link.telemetry_rate_hz` | 20 | LOCAL_POSITION_NED and ATTITUDE rate (>= 10: a setpoint each) |
@@ -34,25 +36,34 @@ the file, the key and what was expected (`companion.typed_yaml.build`).
 | `currents.estimate.rls_forget_s` | 60 | forgetting time of the estimate without a water speed |
 | `currents.estimate.rls_min_info` | 0.1 | heading spread needed for that estimate to be valid |
 | `depth.gain_per_s` | 1.0 | depth error -> vertical velocity (1/s, <= 10; docs/MODEL.md §10.5) |
+
+`auto` (the default of both) is decided at start from the autopilot's parameters
+(`companion.run.autosetup`, docs/MAVLINK.md "What the companion reads at start"): the
+frame (ArduSub's FRAME_CONFIG: a frame that pushes sideways gets `path`, any other
+`surge`) and whether VFR_HUD's airspeed is a speed through the water (ArduPilot's
+ARSPD_TYPE: `current` with one, the paper's `measured` without). An explicit value is
+used as given.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any, Final
 
 from companion.core.depth import DepthConfig
 from companion.core.feasibility import CurrentsParams
-from companion.core.guidance_params import GuidanceParams
+from companion.core.guidance_params import CrabSource, GuidanceParams, VelocitySetpoint
 from companion.errors import ConfigError
 from companion.mavlink.mission_client import (
     DEFAULT_DEADLINE_S,
     DEFAULT_MIN_TIMEOUT_S,
     TransferConfig,
 )
-from companion.typed_yaml import build, load_yaml
+from companion.typed_yaml import FILE_KEY, build, load_yaml
 
 #: ArduSub's velocity setpoint timeout (MAVLINK.md "Setpoints").
 AUTOPILOT_SETPOINT_TIMEOUT_S = 3.0
@@ -62,6 +73,13 @@ MAX_TELEMETRY_RATE_HZ = 50.0
 #: Longest link delay `link.max_lead_s` may compensate (s): beyond it dead reckoning over
 #: the delay is no longer a fair guess of where the vehicle is.
 MAX_LEAD_S = 2.0
+#: The value of a guidance key the autopilot decides at start.
+AUTO: Final = "auto"
+#: The guidance keys that may be `auto`, and their enums.
+AUTO_KEYS: Final[dict[str, type[enum.Enum]]] = {
+    "velocity_setpoint": VelocitySetpoint,
+    "crab_source": CrabSource,
+}
 
 
 class EndMode(enum.Enum):
@@ -172,7 +190,21 @@ class LogConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class FromAutopilot:
+    """Which guidance keys are `auto`: decided at start from the autopilot
+    (`companion.run.autosetup`), replacing what `guidance` holds for them. False: the value
+    in `guidance` is used as it is (the key was given)."""
+
+    velocity_setpoint: bool = True
+    crab_source: bool = True
+
+
+@dataclass(frozen=True, slots=True)
 class CompanionConfig:
+    """The companion's configuration. `from_autopilot` is not a key of the file: it says
+    which guidance keys were `auto` (or left out). Built in code, both are `auto` unless
+    `from_autopilot` says otherwise, as with no file."""
+
     guidance: GuidanceParams = field(default_factory=GuidanceParams)
     link: LinkConfig = field(default_factory=LinkConfig)
     mission: MissionConfig = field(default_factory=MissionConfig)
@@ -181,6 +213,34 @@ class CompanionConfig:
     log: LogConfig = field(default_factory=LogConfig)
     currents: CurrentsParams = field(default_factory=CurrentsParams)
     depth: DepthConfig = field(default_factory=DepthConfig)
+    from_autopilot: FromAutopilot = field(
+        default_factory=FromAutopilot, metadata={FILE_KEY: False}
+    )
+
+
+def _take_auto(data: dict[str, Any], source: str) -> tuple[dict[str, Any], FromAutopilot]:
+    """`data` without the guidance keys that are `auto` (or absent), and which they were;
+    an explicit value must be one of the key's names (else a ConfigError naming `auto` too)."""
+    guidance = data.get("guidance")
+    if guidance is None:
+        guidance = {}
+    if not isinstance(guidance, Mapping):
+        return data, FromAutopilot()  # `build` says what is wrong with it
+    kept = dict(guidance)
+    flags: dict[str, bool] = {}
+    for key, kind in AUTO_KEYS.items():
+        value = kept.get(key, AUTO)
+        flags[key] = value == AUTO
+        if flags[key]:
+            kept.pop(key, None)
+            continue
+        names = [m.value for m in kind]
+        if value not in names:
+            raise ConfigError(
+                f"{source}: guidance.{key}: expected one of {AUTO}, {', '.join(names)}, "
+                f"got {value!r}"
+            )
+    return {**data, "guidance": kept}, FromAutopilot(**flags)
 
 
 def load_companion_config(path: str | Path | None) -> CompanionConfig:
@@ -188,8 +248,10 @@ def load_companion_config(path: str | Path | None) -> CompanionConfig:
     if path is None:
         return CompanionConfig()
     p = Path(path)
-    data = load_yaml(p)
-    config = build(CompanionConfig, data, where="", source=str(p))
+    data, from_autopilot = _take_auto(load_yaml(p), str(p))
+    config = replace(
+        build(CompanionConfig, data, where="", source=str(p)), from_autopilot=from_autopilot
+    )
     if config.end.action is EndAction.HOLD and (config.end.mode is not None or config.end.disarm):
         raise ConfigError(
             f"{p}: end.action: 'hold' keeps steering; with end.mode or end.disarm use 'release'"

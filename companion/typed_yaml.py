@@ -7,7 +7,9 @@ frozen dataclass, field by field, with the field types as the schema:
 - values must have the field's type (a number for float, true/false for bool, one of the
   names for an Enum, a list for tuples, a mapping for nested dataclasses);
 - range checks come from the dataclass's own `__post_init__` (ValueError) and are
-  reported with the section's path.
+  reported with the section's path;
+- a field whose metadata says `{FILE_KEY: False}` is not a key of the file (the loader
+  derives it from other keys); naming it is an unknown key.
 
 Every failure is a `ConfigError` whose message is one line: `FILE: KEY: what was wrong`.
 """
@@ -30,6 +32,9 @@ import yaml
 from companion.errors import ConfigError
 
 T = TypeVar("T")
+
+#: Field metadata key: False for a field the file does not set (module docstring).
+FILE_KEY = "file_key"
 
 
 class DuplicateKeyError(yaml.MarkedYAMLError):
@@ -155,7 +160,11 @@ def build(cls: type[T], data: Any, *, where: str, source: str) -> T:
     if not isinstance(data, Mapping):
         raise ConfigError(f"{source}: {where}: expected a mapping, got {_describe(data)}")
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    fields = {
+        f.name: f
+        for f in dataclasses.fields(cls)  # type: ignore[arg-type]
+        if f.init and f.metadata.get(FILE_KEY, True)
+    }
     prefix = f"{where}." if where else ""
     unknown = [k for k in data if k not in fields]
     if unknown:

@@ -11,18 +11,21 @@ guidance:
   sideslip: true               # crab-angle feedback, paper (33)
   sideslip_tau_s: 1.0          # low-pass of the measured crab angle
   first_leg_from: vehicle      # vehicle: the position at engagement is waypoint 0 (paper)
-  velocity_setpoint: surge     # surge: body-x of the velocity = (18)'s surge, for vehicles
-                               # whose autopilot maps it to surge (underactuated, the SITL
-                               # Girona 500); path: position + velocity on the path, for a
-                               # fully actuated ArduSub (BlueROV2; docs/MODEL.md §11);
-                               # course: U_d along chi_d
+  velocity_setpoint: auto      # auto: from the autopilot's frame at start (ArduSub's
+                               # FRAME_CONFIG: path if it pushes sideways, else surge;
+                               # docs/MAVLINK.md); surge: body-x of the velocity = (18)'s
+                               # surge, for vehicles whose autopilot maps it to surge
+                               # (underactuated, the SITL Girona 500); path: position +
+                               # velocity on the path, for a fully actuated ArduSub
+                               # (BlueROV2; docs/MODEL.md §11); course: U_d along chi_d
   path_accel_m_s2: 0.5         # path: speed profile's acceleration into / out of corners
   path_corner_speed_m_s: 0.2   # path: speed at a right-angle corner, the start and the end
   path_corner_lead_m: 0.8      # path: braking for a corner ends this far before it
   path_cross_gain_1_s: 1.5     # path: extra velocity towards the track per m off it
-  crab_source: current         # current: crab angle from the current estimated with the
-                               # speed through the water (VFR_HUD airspeed / DVL water track),
-                               # docs/MODEL.md §8 (C1)-(C4); measured: the paper's
+  crab_source: auto            # auto: current if VFR_HUD's airspeed is a speed through
+                               # the water (ArduPilot's ARSPD_TYPE 13), else measured;
+                               # current: crab angle from the current estimated with that
+                               # speed, docs/MODEL.md §8 (C1)-(C4); measured: the paper's
                                # (32)-(33), also used while there is no valid estimate
   water_speed_max_m_s: 1.4308  # the vehicle's top speed through the water (null: unbounded)
   yaw_time_s: 0.43095          # sqrt(m33 / tau_N_max) of the vehicle, s (null: no (A1));

@@ -10,7 +10,13 @@ import pytest
 
 from companion.core.guidance_params import GuidanceParams, Law
 from companion.errors import ConfigError
-from companion.settings import CompanionConfig, EndAction, EndMode, load_companion_config
+from companion.settings import (
+    AUTO,
+    CompanionConfig,
+    EndAction,
+    EndMode,
+    load_companion_config,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -98,6 +104,9 @@ def _documented_defaults(text: str) -> list[tuple[str, str]]:
 
 
 def _resolve(config: object, dotted: str) -> object:
+    head, _, key = dotted.partition(".")
+    if head == "guidance" and getattr(getattr(config, "from_autopilot", None), key, False):
+        return AUTO  # decided from the autopilot at start (companion.run.autosetup)
     for name in dotted.split("."):
         config = getattr(config, name)
     return config

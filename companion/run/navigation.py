@@ -2,7 +2,8 @@
 
 A sample (`companion.core.guidance.NavSample`) is a LOCAL_POSITION_NED with the latest
 ATTITUDE's yaw (within `stale_after_s` of it in `time_boot_ms`) and, when fresh and taken
-at the same ground speed, VFR_HUD's airspeed as the speed through the water. Duplicated or
+at the same ground speed, VFR_HUD's airspeed as the speed through the water, unless the
+autopilot said it is not one (`airspeed_paired`, `companion.run.autosetup`). Duplicated or
 reordered positions (a `time_boot_ms` not after the last one) are dropped.
 
 | check | detected by | said |
@@ -42,6 +43,8 @@ class Navigation:
         self.watchdog = TelemetryWatchdog(config.stale_after_s)
         self.stale = False
         self.attitude: Attitude | None = None
+        #: False once the autopilot said VFR_HUD's airspeed is not a speed through the water
+        self.airspeed_paired = True
         #: latest VFR_HUD airspeed and groundspeed (m/s), and the companion's vehicle time it
         #: arrived at
         self._water_speed: tuple[float, float, float] | None = None  # air, ground, t_s
@@ -107,7 +110,8 @@ class Navigation:
         groundspeed is this sample's (else it is from another instant: a speed change)."""
         water = self._water_speed
         if (
-            water is not None
+            self.airspeed_paired
+            and water is not None
             and clock_t_s - water[2] <= self.config.stale_after_s
             and abs(water[1] - math.hypot(vel_north_m_s, vel_east_m_s)) <= WATER_MATCH_M_S
         ):

@@ -12,6 +12,7 @@ The loop owns the link, the clocks and the order of things; each job is a collab
 | part | job |
 |---|---|
 | `companion.run.connection` | the autopilot: discovery, heartbeats, loss, commands, vehicle clock |
+| `companion.run.autosetup` | the guidance keys left `auto`, from the autopilot's parameters |
 | `companion.run.missionsync` | the origin, the mission download and re-download, the plan |
 | `companion.run.navigation` | navigation samples, staleness, the stream-rate check |
 | `companion.run.supervision` | the current estimate, leg feasibility, the GCS current report |
@@ -85,6 +86,7 @@ from companion.mavlink.messages import (
     decode_timesync,
     decode_vfr_hud_speeds,
 )
+from companion.run.autosetup import AutopilotSetup, Setup
 from companion.run.connection import VERTICAL_SPEED_PARAMS, Connection, Contact, VehicleClock
 from companion.run.engage import Event, Follower, Level, Phase
 from companion.run.linkdelay import LinkDelay
@@ -132,6 +134,7 @@ class Runner:
         self.operator = Operator(report=report, status=status, send=send, log=self.runlog)
         self.connection = Connection(lc, send=send, say=self._say)
         self.navigation = Navigation(lc, say=self._say)
+        self.setup = AutopilotSetup(config.guidance, config.from_autopilot, send=send)
         self.delay = LinkDelay(lc.max_lead_s, send=send)
         self.missions = MissionSync(
             config.mission,
@@ -219,7 +222,9 @@ class Runner:
             elif kind == "COMMAND_ACK":
                 self.connection.on_command_ack(decode_command_ack(msg))
             elif kind == "PARAM_VALUE":
-                self._on_param_value(*decode_param_value(msg))
+                name, value = decode_param_value(msg)
+                self._on_param_value(name, value)
+                self._set_up(self.setup.on_param(name, value))
             elif kind == "TIMESYNC":
                 self.delay.on_timesync(*decode_timesync(msg), now)
             elif kind.startswith("MISSION_") and self.missions.download is not None:
@@ -233,6 +238,7 @@ class Runner:
             self._progress()
         if self.connection.autopilot is None:
             return
+        self._set_up(self.setup.tick(now))
         self.connection.watch(now)
         self.navigation.watch(now, steering=self.follower.phase is Phase.ENGAGED)
         self.connection.poll_commands(now)
@@ -253,6 +259,7 @@ class Runner:
         if contact is Contact.FOUND:
             self.link.set_source_system(beat.system_id)
             self._reconnect(now)
+            self._set_up(self.setup.start(beat.system_id, beat.component_id, beat.autopilot, now))
             return
         if contact is Contact.BACK:
             self._reconnect(now)
@@ -284,10 +291,25 @@ class Runner:
             self._reconnect(now)
         return t_s
 
+    def _set_up(self, setup: Setup | None) -> None:
+        """The guidance keys left `auto`, decided (`companion.run.autosetup`): the follower
+        steers with them from its first engagement on, and it is said once."""
+        if setup is None:
+            return
+        self.follower.params = replace(
+            self.follower.params,
+            velocity_setpoint=setup.velocity_setpoint,
+            crab_source=setup.crab_source,
+        )
+        self.navigation.airspeed_paired = setup.airspeed.paired
+        self._say(setup.level, setup.text)
+
     def _engagement_wanted(self) -> bool:
-        """`--engage`: a mission ready, fresh telemetry, the autopilot heard, an origin."""
+        """`--engage`: set up, a mission ready, fresh telemetry, the autopilot heard, an
+        origin."""
         return (
-            self.follower.wants_engage()
+            self.setup.result is not None
+            and self.follower.wants_engage()
             and not self.navigation.stale
             and not self.connection.lost
             and self.missions.origin is not None
@@ -329,7 +351,7 @@ class Runner:
         lead_s = self.delay.lead_s(pos.time_boot_ms, now)
         step = self.follower.on_sample(
             predict(sample, att.yaw_rate_rad_s, lead_s),
-            guided_and_armed=ap.guided_and_armed,
+            guided_and_armed=ap.guided_and_armed and self.setup.result is not None,
             current_ned_m_s=(est.north_m_s, est.east_m_s) if est.valid else None,
             depth_m=pos.down_m,
         )

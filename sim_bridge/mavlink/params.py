@@ -17,8 +17,16 @@ so ground stations read and set them like a real vehicle's; the accessors of
 | GUID_ATT_TIMEOUT | s | 1 | 0.1..30 | GUIDED attitude timeout (then hold heading) |
 | SIM_CURRENT_SPD | m/s | scenario | 0..5 | current speed (setting it: constant current) |
 | SIM_CURRENT_DIR | deg | scenario | -360..360 | current direction, towards, clockwise from north |
+| FRAME_CONFIG | - | 4 | read-only | ArduSub's frame: SimpleROV-3, no lateral thrust |
+| ARSPD_TYPE | - | 13 | read-only | NMEA water speed: VFR_HUD airspeed is through the water |
 
 "scenario": the acceptance radius and speed of the scenario's guidance, its current.
+
+FRAME_CONFIG and ARSPD_TYPE say what a companion reading them (`companion.run.autosetup`)
+needs to know about the simulated vehicle, with ArduSub's values: the paper's Girona 500
+has two horizontal thrusters for surge and yaw and a vertical one (ArduSub's SimpleROV-3),
+and the simulator knows the speed through the water it puts in VFR_HUD's airspeed, as an
+ArduSub with a water-speed log (ARSPD_TYPE 13, NMEA water speed) sends that log's reading.
 """
 
 from __future__ import annotations
@@ -35,6 +43,10 @@ from sim_bridge.mavlink.types import ParamValue
 MAX_NAME_LENGTH: Final = 16
 #: cm (ArduPilot's unit for WPNAV_*) per m.
 CM_PER_M: Final = 100.0
+#: ArduSub's FRAME_CONFIG of a frame with surge, yaw and vertical thrusters (SimpleROV-3).
+FRAME_CONFIG_SIMPLEROV_3: Final = 4
+#: ArduPilot's ARSPD_TYPE of a sensor of the speed through the water (NMEA water speed).
+ARSPD_TYPE_NMEA_WATER_SPEED: Final = 13
 
 
 class ParamType(enum.IntEnum):
@@ -126,6 +138,26 @@ def bridge_param_specs(
             360.0,
             "deg",
             "current direction (towards)",
+        ),
+        ParamSpec(
+            "FRAME_CONFIG",
+            ParamType.INT8,
+            FRAME_CONFIG_SIMPLEROV_3,
+            0,
+            7,
+            "",
+            "frame: SimpleROV-3 (no lateral thrust)",
+            True,
+        ),
+        ParamSpec(
+            "ARSPD_TYPE",
+            ParamType.INT8,
+            ARSPD_TYPE_NMEA_WATER_SPEED,
+            0,
+            100,
+            "",
+            "airspeed sensor: NMEA water speed",
+            True,
         ),
     )
 
