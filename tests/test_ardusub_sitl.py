@@ -132,6 +132,27 @@ def test_path_mode_beats_auto_in_a_strong_cross_current(tmp_path: Path) -> None:
     assert path.metrics["mission_time_s"] <= auto.metrics["mission_time_s"]
 
 
+@needs_sitl
+def test_the_default_beats_auto_on_the_vectored_frame_in_a_cross_current(tmp_path: Path) -> None:
+    # Issue 16: no --config at all. The companion reads FRAME_CONFIG 1 (Vectored: lateral
+    # thrust) and ARSPD_TYPE 0 (no speed through the water) and picks `path` and the
+    # measured crab; on the lawnmower in a 0.5 m/s current across the lanes it holds the
+    # track better than ArduSub's own AUTO, in RMS and in maximum from engagement on
+    assert SITL is not None
+    specs = variant_specs(SITL, tmp_path, currents=[0.5], variants=["auto", "companion default"])
+    results = run_many(specs, jobs=2)
+    print("\n" + markdown_table(results))
+    runs = _by_label(results)
+    auto, default = runs["auto"], runs["companion default"]
+    assert auto.completed and default.completed
+    assert auto.metrics is not None and default.metrics is not None
+    assert default.metrics["horizontal_rms_m"] < auto.metrics["horizontal_rms_m"]
+    assert default.metrics["horizontal_max_m"] < auto.metrics["horizontal_max_m"]
+    log = (tmp_path / "lawnmower_0.5_companion_default" / "companion.log").read_text()
+    assert "velocity_setpoint path (FRAME_CONFIG 1 Vectored: pushes sideways)" in log
+    assert "crab_source measured (ARSPD_TYPE 0" in log
+
+
 @pytest.fixture(scope="module")
 def depth_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, RunResult]:
     """Issue 9 item 4: the depth mission (-2, -5, -5, -1 m) in a 0.5 m/s cross current,

@@ -34,6 +34,8 @@ water is ARSPD_TYPE 13 (NMEA water speed, a boat's speed log); so
 Measured on ArduSub SITL (`--model vectored`, ARSPD_TYPE 0): held still in a 1 m/s current
 its airspeed reads 0.01-0.03 m/s, drifting disarmed with it 0.995 m/s against a ground
 speed of 0.996-1.04 m/s: the GPS ground speed, not the 1 m/s and 0 m/s through the water.
+With SITL's own simulated pitot (ARSPD_TYPE 100) it read anything from 0.1 to 1.07 m/s held
+still in that current: not a speed through the water either.
 A check of the airspeed against the ground speed over time could not tell them apart in
 still water, where both agree, so the parameter is the evidence. With `NOT_WATER` the
 airspeed is not paired with the samples (`companion.run.navigation`), so the current
