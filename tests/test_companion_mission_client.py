@@ -23,7 +23,8 @@ from companion.mavlink.encode import (
 from companion.mavlink.enums import MissionResult
 from companion.mavlink.mission_client import MissionDownload, MissionUpload, TransferConfig
 from companion.missions.model import Mission, MissionItem
-from sim_bridge.mavlink.codec import encode_reply, new_mavlink, to_event
+from sim_bridge.mavlink.codec import new_mavlink, to_event
+from sim_bridge.mavlink.encode import encode_reply
 from sim_bridge.mavlink.mission import MissionServer
 from sim_bridge.mavlink.types import MissionCount, MissionItemIn, MissionRequestOut, Peer
 

@@ -31,7 +31,8 @@ from companion.logs.rotation import RotatingLog, Rotation, log_files
 from companion.missions.files import read_mission
 from companion.run.runner import Runner
 from companion.settings import CompanionConfig, LogConfig, load_companion_config
-from sim_bridge.mavlink.ardusub import VehicleCore, VehicleOptions
+from sim_bridge.mavlink.ardusub import VehicleCore
+from sim_bridge.mavlink.ardusub_state import VehicleOptions
 from sim_bridge.mavlink.loopback import LoopbackLink
 from sim_bridge.sim.scenario import load_scenario
 

@@ -22,7 +22,13 @@ from companion.missions.model import Mission, MissionItem
 from companion.run.engage import Phase
 from companion.run.params import ENUMS, PARAMS, ParamTable
 from companion.run.runner import Runner
-from companion.settings import CompanionConfig, load_companion_config, param_file_path
+from companion.settings import (
+    AUTO,
+    AUTO_KEYS,
+    CompanionConfig,
+    load_companion_config,
+    param_file_path,
+)
 from sim_bridge.mavlink.ardusub import VehicleCore
 from sim_bridge.mavlink.loopback import LoopbackLink
 from sim_bridge.sim.scenario import Scenario, load_scenario
@@ -80,7 +86,10 @@ def test_ten_sel_names_of_at_most_16_characters_and_value_lists_that_cover_their
         assert (d.choices is None) == (enum_type is None), d.name
         if enum_type is not None:
             assert d.choices is not None
-            assert sorted(d.choices) == sorted(str(m.value) for m in enum_type), d.name
+            # the keys the autopilot may decide have `auto` too, last (companion.settings)
+            extra = [AUTO] if d.key[0] == "guidance" and d.key[1] in AUTO_KEYS else []
+            assert list(d.choices[len(d.choices) - len(extra) :]) == extra, d.name
+            assert sorted(d.choices) == sorted([str(m.value) for m in enum_type] + extra), d.name
             assert d.param_type == UINT8
         else:
             assert d.param_type == REAL32
@@ -114,8 +123,7 @@ def test_the_documented_table_is_the_code() -> None:
 def test_to_data_is_what_build_reads_back(tmp_path: Path) -> None:
     """The validation of a value set rebuilds the configuration from its data: the data of a
     configuration must build that configuration again, enums, nulls and nested sections."""
-    from companion.settings import config_from_data
-    from companion.typed_yaml import to_data
+    from companion.settings import config_from_data, config_to_data
 
     path = tmp_path / "c.yaml"
     path.write_text(
@@ -123,12 +131,15 @@ def test_to_data_is_what_build_reads_back(tmp_path: Path) -> None:
         "end: {action: release, mode: poshold, disarm: true}\n"
         "currents: {policy: warn, estimate: {tau_s: 3.0}}\nlink: {system_id: 7}\n"
     )
+    explicit = tmp_path / "explicit.yaml"
+    explicit.write_text("guidance: {velocity_setpoint: path, crab_source: measured}\n")
     for config in (
         CompanionConfig(),
         load_companion_config(ROOT / "missions" / "companion.yaml"),
         load_companion_config(path),
+        load_companion_config(explicit),  # not auto: kept as given
     ):
-        assert config_from_data(to_data(config), source="x") == config
+        assert config_from_data(config_to_data(config), source="x") == config
 
 
 # --- the protocol ---------------------------------------------------------------------------
@@ -238,7 +249,7 @@ def test_a_refused_value_is_answered_with_the_unchanged_one_and_the_rule(
     assert reply is not None and reply.changed is None and reply.config is None
     assert values(reply) == before  # the unchanged value, as PARAM_VALUE
     assert table.config == CompanionConfig()
-    (level, text), = reply.said
+    ((level, text),) = reply.said
     assert level.name == "WARNING" and rule in text, text
     assert text.endswith(f"; kept {kept}"), text
 
@@ -293,7 +304,7 @@ def test_values_set_are_kept_in_the_file_and_read_back_after_a_restart(tmp_path:
     text = path.read_text()
     assert "guidance:\n  speed_m_s: 0.8  # SEL_SPEED\n" in text
     assert "  water_speed_max_m_s: null  # SEL_TOP_SPD\n" in text
-    assert "currents:\n  policy: \"skip\"  # SEL_CUR_POL\n" in text
+    assert 'currents:\n  policy: "skip"  # SEL_CUR_POL\n' in text
     # a restart: the configuration's defaults, the file's values
     again = ParamTable.load(load_companion_config(config), path)
     assert again.config.guidance.speed_m_s == 0.8
@@ -485,3 +496,43 @@ def test_the_policy_changed_to_skip_gives_up_a_leg_already_held(tmp_path: Path) 
     assert runner.currents.supervisor.max_speed_m_s == 2.0
     assert runner.follower.running_params.water_speed_max_m_s == 2.0
     assert runner.delay.max_lead_s == 0.0 and not runner.delay.enabled
+
+
+def test_the_setpoint_mode_and_crab_source_read_auto_and_a_value_set_over_it_is_kept() -> None:
+    """SEL_VEL_SP and SEL_CRAB_SRC default to `auto` (3 and 2); a value set is explicit,
+    `auto` set again goes back to the autopilot's choice, and the file keeps only what
+    differs from the configuration."""
+    table = ParamTable(CompanionConfig())
+    by_name = {d.name: d for d in PARAMS}
+    assert table.value(by_name["SEL_VEL_SP"]) == AUTO
+    assert by_name["SEL_VEL_SP"].to_wire(AUTO) == 3.0
+    assert by_name["SEL_CRAB_SRC"].to_wire(AUTO) == 2.0
+    reply = table.handle(parsed(param_set("SEL_VEL_SP", 1.0, UINT8)), 1)
+    assert reply is not None and reply.config is not None
+    assert reply.config.guidance.velocity_setpoint.value == "course"
+    assert not reply.config.from_autopilot.velocity_setpoint
+    assert reply.config.from_autopilot.crab_source
+    assert table.overrides() == {"guidance": {"velocity_setpoint": "course"}}
+    reply = table.handle(parsed(param_set("SEL_VEL_SP", 3.0, UINT8)), 1)
+    assert reply is not None and reply.config is not None
+    assert reply.config.from_autopilot.velocity_setpoint
+    assert table.overrides() == {}
+
+
+def test_a_mode_set_over_mavlink_after_the_start_replaces_the_autopilots_choice(paper) -> None:
+    """The bridge says FRAME_CONFIG 4 (no lateral thrust): `auto` is `surge`. SEL_VEL_SP 1
+    makes it `course`, a later SEL_SPEED keeps that, and SEL_VEL_SP 3 gives the
+    autopilot's choice again."""
+    bridge = Bridge(paper)
+    runner = bridge.runner
+    bridge.run(3.0, until=lambda: runner.setup.result is not None)
+    assert runner.setup.result is not None
+    assert runner.follower.params.velocity_setpoint.value == "surge"
+    bridge.gcs(mavlink.MAVLink_param_set_message(1, 191, b"SEL_VEL_SP", 1.0, UINT8))
+    assert runner.follower.params.velocity_setpoint.value == "course"
+    bridge.gcs(mavlink.MAVLink_param_set_message(1, 191, b"SEL_SPEED", 0.7, REAL32))
+    assert runner.follower.params.velocity_setpoint.value == "course"
+    assert runner.follower.params.speed_m_s == 0.7
+    bridge.gcs(mavlink.MAVLink_param_set_message(1, 191, b"SEL_VEL_SP", 3.0, UINT8))
+    assert runner.follower.params.velocity_setpoint.value == "surge"
+    assert runner.follower.params.crab_source.value == "current"  # ARSPD_TYPE 13

@@ -11,19 +11,24 @@ A ground station lists, reads and sets them with the parameter protocol (mavlink
 | SEL_SPEED | guidance.speed_m_s | REAL32 | m/s | (0, 20] (U_d) | at once |
 | SEL_RMIN | guidance.r_min_m | REAL32 | m | > 0 | at once |
 | SEL_ACC_RAD | guidance.acceptance_radius_m | REAL32 | m | > 0 | at once |
-| SEL_CRAB_SRC | guidance.crab_source | UINT8 | - | 0 current, 1 measured | next leg |
-| SEL_VEL_SP | guidance.velocity_setpoint | UINT8 | - | 0 surge, 1 course, 2 path | next leg |
+| SEL_CRAB_SRC | guidance.crab_source | UINT8 | - | 0 current, 1 measured, 2 auto | next leg |
+| SEL_VEL_SP | guidance.velocity_setpoint | UINT8 | - | 0 surge, 1 course, 2 path, ... | next leg |
 | SEL_LEAD | link.max_lead_s | REAL32 | s | [0, 2]; 0: no delay compensation | at once |
 | SEL_CUR_POL | currents.policy | UINT8 | - | 0 hold, 1 skip, 2 warn | at once |
 | SEL_YAW_T | guidance.yaw_time_s | REAL32 | s | > 0; 0: none (null in the file) | at once |
 | SEL_TOP_SPD | guidance.water_speed_max_m_s | REAL32 | m/s | > 0; 0: unbounded (null) | at once |
 
 `LAWS`: 0 selos, 1 selos_continuous, 2 elos, 3 elos_linear, 4 elos_exponential, 5 llos,
-6 ilos, 7 alos.
+6 ilos, 7 alos. `VELOCITY_SETPOINTS`: 0 surge, 1 course, 2 path, 3 auto.
+
+`auto` (SEL_CRAB_SRC 2, SEL_VEL_SP 3, the defaults) is the configuration's `auto`: the
+value the companion chose from the autopilot at start (`companion.run.autosetup`; said on
+STATUSTEXT then). Setting it, or a value, after the start takes effect at the next leg as
+the others of its row do; `auto` then means the start's choice again.
 
 Validation is the configuration file's (`companion.settings.config_from_data`): a new value
-is put into the whole configuration's data (`companion.typed_yaml.to_data`) and the tree is
-built again, so a value is refused exactly when the file would refuse it (SEL_RMIN below
+is put into the whole configuration's data (`companion.settings.config_to_data`) and the
+tree is built again, so a value is refused exactly when the file would refuse it (SEL_RMIN below
 what `a` and `c` allow for selos_continuous, a speed above 20 m/s, ...). A refused value
 is answered with PARAM_VALUE carrying the unchanged value and a STATUSTEXT warning naming
 the rule. Enumerations are integers (the position in the value list; a ground station may
@@ -76,12 +81,13 @@ from companion.mavlink.messages import (
 )
 from companion.run.engage import Level
 from companion.settings import (
+    AUTO,
     CompanionConfig,
     config_from_data,
+    config_to_data,
     load_param_file,
     write_param_file,
 )
-from companion.typed_yaml import to_data
 
 #: The messages of the protocol a ground station sends (the autopilot's PARAM_VALUE is the
 #: run loop's, for the autopilot's own parameters), and MAVFTP, which MAVProxy tries first
@@ -155,8 +161,8 @@ LAWS: Final = (
     "selos", "selos_continuous", "elos", "elos_linear", "elos_exponential", "llos", "ilos",
     "alos",
 )  # fmt: skip
-CRAB_SOURCES: Final = ("current", "measured")
-VELOCITY_SETPOINTS: Final = ("surge", "course", "path")
+CRAB_SOURCES: Final = ("current", "measured", AUTO)
+VELOCITY_SETPOINTS: Final = ("surge", "course", "path", AUTO)
 POLICIES: Final = ("hold", "skip", "warn")
 #: Each enumeration parameter's enum type (for that test).
 ENUMS: Final[dict[str, type[enum.Enum]]] = {
@@ -294,13 +300,13 @@ class ParamTable:
         self.base = base
         self.store = store
         self.where = where
-        self._base_data = to_data(base)
+        self._base_data = config_to_data(base)
         data = self._base_data
         if overrides:
             check_param_file(overrides, source)
             data = _merge(data, overrides)
         self.config = config_from_data(data, source=source)
-        self._data = to_data(self.config)
+        self._data = config_to_data(self.config)
         self._index = {d.name: i for i, d in enumerate(PARAMS)}
 
     @classmethod
@@ -393,7 +399,7 @@ class ParamTable:
         if new == old:
             return ParamReply([self.value_message(index)])
         self.config = config
-        self._data = to_data(config)
+        self._data = config_to_data(config)
         reply = ParamReply([self.value_message(index)], changed=d, config=config)
         kept = "" if self.store is not None else " (not kept: no --config or --params file)"
         reply.said.append(
