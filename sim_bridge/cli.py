@@ -100,8 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     from sim_bridge.lab import sweep
     from sim_bridge.mavlink import serve
+    from sim_bridge.physics import shell
 
     serve.add_parser(sub)
+    shell.add_parser(sub)
     sweep.add_parser(sub)
     return parser
 

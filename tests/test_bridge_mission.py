@@ -450,9 +450,7 @@ def test_random_traffic_never_corrupts_the_stored_mission(data: st.DataObject) -
     for item in paper.all_items():
         clients[GCS].on_item(item)
     for _ in range(data.draw(st.integers(1, 40))):
-        event, peer, dt = data.draw(
-            _events(paper, {p: len(c.taken) for p, c in clients.items()})
-        )
+        event, peer, dt = data.draw(_events(paper, {p: len(c.taken) for p, c in clients.items()}))
         now += dt
         if event == "poll":
             replies = server.poll(now)

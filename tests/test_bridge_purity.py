@@ -1,6 +1,7 @@
-"""The bridge's MAVLink cores are pure (STYLE.md practice 1): neither they nor anything they
-import from the project touches sockets, clocks, files or pymavlink. Only `mavlink.codec`,
-`mavlink.link` and `mavlink.serve` (the shell) may."""
+"""The bridge's MAVLink cores and the JSON physics' cores are pure (STYLE.md practice 1):
+neither they nor anything they import from the project touches sockets, clocks, files or
+pymavlink. Only `mavlink.codec`, `mavlink.link`, `mavlink.serve` and `physics.shell` (the
+shells) may."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PURE = [
     f"mavlink.{name}" for name in ("types", "mission", "params", "telemetry", "control", "ardusub")
-]
+] + [f"physics.{name}" for name in ("protocol", "thrusters", "imu", "lockstep")]
 FORBIDDEN = {
     "socket", "time", "datetime", "logging", "pymavlink", "os", "sys", "subprocess",
     "threading", "asyncio", "mcap", "pathlib", "io", "select", "signal", "selectors", "yaml",

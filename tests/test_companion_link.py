@@ -103,9 +103,7 @@ def test_local_position_and_attitude_decode_to_si_records() -> None:
     pos = decode_local_position(
         wire(mavlink.MAVLink_local_position_ned_message(1500, 4.0, 5.0, -1.0, 0.7, 0.7, 0.0))
     )
-    assert pos == LocalPosition(
-        1500, 4.0, 5.0, -1.0, pytest.approx(0.7), pytest.approx(0.7), 0.0
-    )
+    assert pos == LocalPosition(1500, 4.0, 5.0, -1.0, pytest.approx(0.7), pytest.approx(0.7), 0.0)
     att = decode_attitude(wire(mavlink.MAVLink_attitude_message(1500, 0, 0, -3.5, 0, 0, 0.25)))
     assert att.time_boot_ms == 1500
     assert att.yaw_rad == pytest.approx(2 * math.pi - 3.5, abs=1e-6)  # into (-pi, pi]
@@ -119,14 +117,10 @@ def test_a_nan_position_is_a_peer_error() -> None:
 
 
 def test_heartbeat_tells_autopilot_mode_and_arming() -> None:
-    beat = decode_heartbeat(
-        wire(mavlink.MAVLink_heartbeat_message(12, 3, 81 + 8 + 128, 4, 4, 3))
-    )
+    beat = decode_heartbeat(wire(mavlink.MAVLink_heartbeat_message(12, 3, 81 + 8 + 128, 4, 4, 3)))
     assert beat.is_autopilot and beat.armed and beat.mode == SubMode.GUIDED
     assert beat.guided_and_armed
-    gcs = decode_heartbeat(
-        wire(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), (255, 190))
-    )
+    gcs = decode_heartbeat(wire(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), (255, 190)))
     assert not gcs.is_autopilot
     own = decode_heartbeat(wire(heartbeat_message(active=True), (1, 191)))
     assert not own.is_autopilot  # the companion: onboard controller, autopilot INVALID

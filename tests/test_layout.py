@@ -1,6 +1,7 @@
 """Both packages are rooms that depend one way (docs/ARCHITECTURE.md "Layout").
 
-sim_bridge/: `sim` imports neither `mavlink` nor `lab`, `mavlink` does not import `lab`.
+sim_bridge/: `sim` imports none of the others; `mavlink` and `physics` (the vehicle over MAVLink,
+and as ArduPilot's JSON physics) import `sim` only; `lab` may import them all.
 companion/: `core` imports no other room; `missions` only `core`; `mavlink` `missions`;
 `logs` `core`; the top-level `settings` those three; `run` everything below it; the command
 line (`cli`) sits on top. `errors` and `typed_yaml` are the base every room may import.
@@ -16,7 +17,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 #: subpackage -> the sibling subpackages it must not import
-FORBIDDEN = {"sim": {"mavlink", "lab"}, "mavlink": {"lab"}}
+FORBIDDEN = {
+    "sim": {"mavlink", "physics", "lab"},
+    "mavlink": {"physics", "lab"},
+    "physics": {"mavlink", "lab"},
+}
 
 
 def _project_imports(path: Path) -> set[str]:
@@ -95,9 +100,7 @@ def _room(path: Path) -> str:
 
 
 COMPANION_CASES = [
-    p
-    for p in sorted((ROOT / "companion").rglob("*.py"))
-    if _room(p) in COMPANION_ALLOWED
+    p for p in sorted((ROOT / "companion").rglob("*.py")) if _room(p) in COMPANION_ALLOWED
 ]
 
 

@@ -94,9 +94,7 @@ def test_crab_for_course_hand_derived() -> None:
     # A following current stronger than U_d: the along part is floored at steerage speed.
     assert crab_for_course(p, 0.0, 1.0, 1.5, 0.1) == pytest.approx(math.atan2(0.1, 0.2))
     # A head current: beta = atan2(c_perp, U_d + 1).
-    assert crab_for_course(p, 0.5 * math.pi, 1.0, -0.3, -1.0) == pytest.approx(
-        math.atan2(0.3, 2.0)
-    )
+    assert crab_for_course(p, 0.5 * math.pi, 1.0, -0.3, -1.0) == pytest.approx(math.atan2(0.3, 2.0))
     # No current, no crab.
     assert crab_for_course(p, 1.0, 1.0, 0.0, 0.0) == 0.0
     # The ground speed along the course: U_d when the triangle closes, more with the floor

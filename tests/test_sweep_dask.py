@@ -112,8 +112,9 @@ def test_the_cli_runs_on_a_local_cluster_and_refuses_mixed_options(tmp_path: Pat
     assert len(table(tmp_path / "o" / "results.csv")) == 8
     # not on a terminal: plain progress lines, the last one complete
     assert done.stderr.strip().splitlines()[-1].startswith("8/8 runs")
-    bad = subprocess.run([*cmd, "--dask-local", "2", "--workers", "2"], capture_output=True,
-                         text=True, timeout=60)
+    bad = subprocess.run(
+        [*cmd, "--dask-local", "2", "--workers", "2"], capture_output=True, text=True, timeout=60
+    )
     assert bad.returncode == 2
     expected = "selos-bridge: error: --workers: not with --scheduler or --dask-local"
     assert bad.stderr.strip() == expected

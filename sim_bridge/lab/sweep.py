@@ -180,8 +180,10 @@ def load_grid(path: str | Path) -> Grid:
                     f"got {v!r}"
                 )
             sideslip, label = v.get("sideslip"), v.get("label")
-            if not isinstance(v["law"], str) or not isinstance(sideslip, bool | None) or not (
-                label is None or isinstance(label, str)
+            if (
+                not isinstance(v["law"], str)
+                or not isinstance(sideslip, bool | None)
+                or not (label is None or isinstance(label, str))
             ):
                 raise ConfigError(
                     f"{source}: variants[{i}]: expected law: a name, sideslip: true or false, "
@@ -391,9 +393,8 @@ class Progress:
         elapsed = time.monotonic() - self.t0
         rate = self.done / elapsed if elapsed > 0 else 0.0
         eta = (self.total - self.done) / rate if rate > 0 else 0.0
-        line = (
-            f"{self.done}/{self.total} runs  {rate:.1f}/s  {eta:.0f} s left"
-            + (f"  {self.failed} failed" if self.failed else "")
+        line = f"{self.done}/{self.total} runs  {rate:.1f}/s  {eta:.0f} s left" + (
+            f"  {self.failed} failed" if self.failed else ""
         )
         self.stream.write(line + "\n")
         self.stream.flush()
@@ -487,9 +488,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--workers", type=_workers, default=None, help="worker processes (default: cores)"
     )
-    p.add_argument(
-        "--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster"
-    )
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster")
     p.add_argument(
         "--dask-local", type=_workers, metavar="N", help="run on a local Dask cluster of N workers"
     )
