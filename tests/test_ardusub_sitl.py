@@ -19,15 +19,12 @@ import pytest
 from sim_bridge.lab.sitl_ardusub import (
     ENV_SITL,
     RunResult,
-    depth_mission,
-    depth_reference,
-    lawnmower,
     main,
     markdown_table,
     run_many,
-    track_metrics,
     variant_specs,
 )
+from sim_bridge.lab.sitl_missions import depth_mission, depth_reference, lawnmower, track_metrics
 
 SITL = os.environ.get(ENV_SITL)
 needs_sitl = pytest.mark.skipif(

@@ -55,11 +55,31 @@ def test_each_frame_steps_one_frame_time(girona: VehicleParams) -> None:
     first = _run(ls, range(1), NEUTRAL)
     assert first.stepped and not first.restarted
     assert (first.t_start_s, first.t_s) == (0.0, 0.0025)
-    assert _line(first)["timestamp"] == 0.0025
+    assert _line(first)["timestamp"] == 0.0025 + 1e-9  # TIMESTAMP_BIAS_S
     out = _run(ls, range(1, 400), NEUTRAL)
     assert out.t_s == pytest.approx(1.0) and ls.counters["frames"] == 400
     # 50 Hz frames: 0.02 s each, in RK4 steps of at most 0.01 s
     assert _run(ls, range(400, 450), NEUTRAL, rate=50).t_s == pytest.approx(2.0)
+
+
+def test_ardupilots_clock_keeps_the_physics_time(girona: VehicleParams) -> None:
+    # SIM_JSON.cpp: time_now_us += (timestamp - last_timestamp) * 1e6, into a uint64
+    # (truncated); time_boot_ms is that clock. With the 1 ns per frame it stays on the
+    # physics time to the microsecond; the bare times t1 lose microseconds.
+    ls = _physics(girona)
+    clock_us = bare_us = 0
+    last = bare_last = 0.0
+    lost = 0
+    for k in range(40000):  # 100 s
+        out = ls.handle(servo_packet(400, k, NEUTRAL))
+        assert isinstance(out, Exchange)
+        stamp = float(_line(out)["timestamp"])  # type: ignore[arg-type]
+        clock_us = math.floor(clock_us + (stamp - last) * 1e6)
+        bare_us = math.floor(bare_us + (out.t_s - bare_last) * 1e6)
+        last, bare_last = stamp, out.t_s
+        assert clock_us == 2500 * (k + 1)
+        lost = 2500 * (k + 1) - bare_us
+    assert lost > 0
 
 
 def test_a_resent_frame_gets_the_same_reply_and_no_step(girona: VehicleParams) -> None:

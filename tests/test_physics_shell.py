@@ -138,9 +138,9 @@ def test_a_restarted_ardupilot_restarts_the_vehicle(ardupilot: socket.socket) ->
         again = _exchange(ardupilot, backend.port, servo_packet(400, 0, pwm))
         assert again is not None
         line = json.loads(again)
-        assert line["timestamp"] == 0.0025 and line["position"][:2] == pytest.approx(
-            [4.0, 5.0], abs=0.01
-        )
+        assert line["timestamp"] == pytest.approx(0.0025, abs=1e-8) and line["position"][
+            :2
+        ] == pytest.approx([4.0, 5.0], abs=0.01)
     finally:
         rc, err = backend.stop()
     assert rc == 0, err

@@ -43,6 +43,13 @@ from sim_bridge.sim.vehicle import MAX_STEP_S, VehicleParams, VehicleState, rk4_
 
 #: Half-width of the central difference of a varying current's rate [s].
 CURRENT_RATE_DT_S = 0.05
+#: What each frame's timestamp carries beyond the last one's frame time [s]. SIM_JSON adds
+#: (timestamp - last timestamp) x 1e6 to its integer microsecond clock, truncating, and a
+#: difference of two doubles can fall a hair short of 2500 us: the clock would lose 1 us
+#: in such frames (0.04 % at 400 Hz). 1 ns more per frame keeps every whole microsecond, so
+#: ArduSub's clock (time_boot_ms) is the physics time; the timestamps run 1 ms ahead of it
+#: after 10^6 frames (42 min at 400 Hz).
+TIMESTAMP_BIAS_S = 1e-9
 
 
 @dataclass(slots=True)  # not frozen: PERFORMANCE_NOTE
@@ -98,6 +105,7 @@ class LockStep:
         cfg = self.config
         self.state = cfg.initial
         self.t_s = 0.0
+        self.frames_since_start = 0
         self._noise = None if cfg.noise is None else NavNoise(cfg.noise, cfg.noise_seed)
 
     def handle(self, datagram: bytes) -> Exchange | Rejection:
@@ -144,6 +152,7 @@ class LockStep:
         t1 = t0 + dt
         self.state = s
         self.t_s = t1
+        self.frames_since_start += 1
         current_rate = (0.0, 0.0)
         if cfg.current.varies:
             # the current at the frame's end and its rate, for the IMU (ArduPilot reads the
@@ -162,7 +171,10 @@ class LockStep:
             current_ned_m_s=(cn, ce),
             current_rate_ned_m_s2=current_rate,
         )
-        reply = state_line(self._reported(t1, s, (cn, ce), imu.gyro_rad_s, imu.specific_force_m_s2))
+        stamp = t1 + TIMESTAMP_BIAS_S * self.frames_since_start
+        reply = state_line(
+            self._reported(t1, stamp, s, (cn, ce), imu.gyro_rad_s, imu.specific_force_m_s2)
+        )
         return Exchange(
             reply, True, restarted, packet.frame_count, t0, t1, s, start, forces,
             current_start, packet.pwm_us,
@@ -171,6 +183,7 @@ class LockStep:
     def _reported(
         self,
         t_s: float,
+        timestamp_s: float,
         s: VehicleState,
         current: tuple[float, float],
         gyro: tuple[float, float, float],
@@ -191,7 +204,7 @@ class LockStep:
             if water is not None:
                 water = max(water + e.water_speed_m_s, 0.0)
         return JsonState(
-            timestamp_s=t_s,
+            timestamp_s=timestamp_s,
             gyro_rad_s=gyro,
             accel_body_m_s2=accel,
             position_ned_m=(north, east, s.down_m),
