@@ -225,9 +225,9 @@ def test_noise_moves_what_ardupilot_sees_not_the_truth(girona: VehicleParams) ->
     assert a.state == b.state  # the ground truth
     e = NavNoise(NoiseModel(), 3).error_at(b.t_s)
     la, lb = _line(a), _line(b)
-    assert lb["position"][0] == pytest.approx(la["position"][0] + e.north_m, abs=1e-12)  # type: ignore[index]
-    assert lb["velocity"][1] == pytest.approx(la["velocity"][1] + e.vel_east_m_s, abs=1e-12)  # type: ignore[index]
-    assert lb["attitude"][2] == pytest.approx(la["attitude"][2] + e.yaw_rad, abs=1e-12)  # type: ignore[index]
+    assert lb["position"][0] == pytest.approx(la["position"][0] + e.north_m, abs=1e-9)  # type: ignore[index]
+    assert lb["velocity"][1] == pytest.approx(la["velocity"][1] + e.vel_east_m_s, abs=1e-7)  # type: ignore[index]
+    assert lb["attitude"][2] == pytest.approx(la["attitude"][2] + e.yaw_rad, abs=1e-7)  # type: ignore[index]
     assert lb["imu"]["accel_body"] == la["imu"]["accel_body"]  # type: ignore[index]
     # the same seed, the same errors
     again = _run(

@@ -129,10 +129,17 @@ def test_the_airspeed_is_optional() -> None:
 
 
 @given(st.floats(allow_nan=False, allow_infinity=False, width=64))
-def test_every_finite_number_reads_back_exactly(x: float) -> None:
+def test_every_finite_number_reads_back_as_precisely_as_sim_json_keeps_it(x: float) -> None:
+    # the timestamp exactly (a double), the position (double) to 12 digits, the rest (floats
+    # in SIM_JSON) to 9, which keeps every float32
     s = JsonState(x, (x, x, x), (x, x, x), (x, x, x), (x, x, x), (x, x, x))
     line = json.loads(state_line(s))
-    assert line["timestamp"] == x and line["position"] == [x, x, x]
+    assert line["timestamp"] == x
+    assert line["position"] == pytest.approx([x, x, x], rel=5e-12, abs=0.0)
+    for key in ("velocity", "attitude"):
+        assert line[key] == pytest.approx([x, x, x], rel=5e-9, abs=0.0)
+    assert line["imu"]["gyro"] == pytest.approx([x, x, x], rel=5e-9, abs=0.0)
+    assert line["imu"]["accel_body"] == pytest.approx([x, x, x], rel=5e-9, abs=0.0)
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])

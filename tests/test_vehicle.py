@@ -18,7 +18,14 @@ from sim_bridge.sim.autopilot import (
     sqrt_controller,
 )
 from sim_bridge.sim.plant import closed_loop_stage
-from sim_bridge.sim.vehicle import VehicleParams, VehicleState, derivatives, rk4_step
+from sim_bridge.sim.vehicle import (
+    VehicleParams,
+    VehicleState,
+    derivatives,
+    forced_step,
+    heave_accel,
+    rk4_step,
+)
 
 
 def run_open_loop(vp, s, tau_x, tau_n, cn, ce, seconds, h=0.01):
@@ -197,3 +204,43 @@ def test_the_plants_stage_is_the_inner_loops_then_the_dynamics(
     expected = (*derivatives(vp, y, u, v, r, tx, tn, cn, ce), tx, tn)
     got = closed_loop_stage(vp, g)(y, u, v, r, thrust, vn - cn, ve - ce, yaw_cmd, cn, ce)
     assert got == pytest.approx(expected, rel=1e-12, abs=1e-9)
+
+
+@given(
+    m23=st.sampled_from([0.0, 12.0]),
+    state=st.tuples(
+        st.floats(-4.0, 4.0),
+        st.floats(-2.0, 2.0),
+        st.floats(-1.0, 1.0),
+        st.floats(-2.0, 2.0),
+        st.sampled_from([0.0, 0.001, 3.0]),
+        st.floats(-0.6, 0.6),
+    ),
+    forces=st.tuples(st.floats(-500, 500), st.floats(-500, 500), st.floats(-200, 200)),
+    current=st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)),
+    h=st.sampled_from([0.0025, 1 / 1200, 0.01]),
+)
+def test_the_forced_step_is_rk4_step_with_its_constants_bound(
+    girona, m23, state, forces, current, h
+) -> None:
+    # vehicle.forced_step (ArduPilot's JSON physics) gives rk4_step's numbers, to rounding,
+    # and the rates it returns are `derivatives` and `heave_accel` at the new state
+    vp = dataclasses.replace(girona, m23=m23)
+    y, u, v, r, z, w = state
+    tx, tn, tz = forces
+    cn, ce = current
+    s0 = VehicleState(10.0, -5.0, y, u, v, r, z, w)
+    want = rk4_step(vp, s0, tx, tn, cn, ce, h, tz)
+    dn, de, *rest = forced_step(vp)(y, u, v, r, z, w, tx, tn, tz, cn, ce, h)
+    got = (10.0 + dn, -5.0 + de, *rest[:6])
+    assert got == pytest.approx(
+        (want.north_m, want.east_m, want.yaw_rad, want.u_r_m_s, want.v_r_m_s, want.r_rad_s,
+         want.down_m, want.w_m_s),
+        rel=1e-12, abs=1e-12,
+    )  # fmt: skip
+    sat = (max(-350.0, min(350.0, tx)), max(-350.0, min(350.0, tn)))
+    d = derivatives(vp, want.yaw_rad, want.u_r_m_s, want.v_r_m_s, want.r_rad_s, *sat, cn, ce)
+    dw = heave_accel(vp, want.w_m_s, max(-150.0, min(150.0, tz)))
+    if want.down_m <= 0.0 and want.w_m_s <= 0.0 and dw < 0.0:
+        dw = 0.0
+    assert rest[6:] == pytest.approx((d[3], d[4], dw), rel=1e-12, abs=1e-12)

@@ -83,6 +83,7 @@ ENV_SITL: Final = "SELOS_ARDUSUB_SITL"
 _ENV_IN_NETNS: Final = "SELOS_SITL_IN_NETNS"
 COMPANION_URL: Final = "tcp:127.0.0.1:5762"
 MODELS: Final = ("vectored", "json")
+MODULE: Final = "sim_bridge.lab.sitl_ardusub"
 #: Ground-station telemetry rate (Hz).
 SAMPLE_RATE_HZ: Final = 10.0
 #: Start point held before engagement, local NED (m).
@@ -149,7 +150,7 @@ def sitl_command(spec: RunSpec) -> list[str]:
     ]  # fmt: skip
 
 
-def _set_up(gcs: GroundStation, spec: RunSpec, out_dir: Path) -> None:
+def set_up(gcs: GroundStation, spec: RunSpec, out_dir: Path) -> None:
     """Parameters, telemetry, the EKF origin (json), GUIDED and arming."""
     params: list[tuple[str, float]] = [("WPNAV_SPEED", 100.0)]
     if spec.model == "vectored":
@@ -178,7 +179,7 @@ def _set_up(gcs: GroundStation, spec: RunSpec, out_dir: Path) -> None:
     _progress(out_dir, f"EKF origin {gcs.origin}")
 
 
-def _hold_start(gcs: GroundStation, spec: RunSpec, mission: SitlMission) -> tuple[float, float]:
+def hold_start(gcs: GroundStation, spec: RunSpec, mission: SitlMission) -> tuple[float, float]:
     """Hold the start point at the first depth until still (module docstring, 3); where the
     vehicle then is (json) or the start point (vectored)."""
     still_since: float | None = None
@@ -276,8 +277,8 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
         gcs = GroundStation(speedup=spec.speedup)
         _progress(out_dir, "connected")
         gcs.pump(1.0)
-        _set_up(gcs, spec, out_dir)
-        start_ne = _hold_start(gcs, spec, mission)
+        set_up(gcs, spec, out_dir)
+        start_ne = hold_start(gcs, spec, mission)
         mission = mission.moved(*start_ne)
         _progress(out_dir, f"still at {start_ne[0]:.2f}, {start_ne[1]:.2f} at {gcs.t_s:.1f} s")
         assert gcs.origin is not None
@@ -396,9 +397,14 @@ def companion_config(name: str, model: str) -> dict[str, Any] | None:
     return {**(body or {}), "guidance": guidance}
 
 
-def _in_netns(argv: Sequence[str]) -> int:
-    """Run this module again with `argv` in a new network namespace with loopback up."""
-    if os.environ.get(_ENV_IN_NETNS) == "1":
+def in_own_netns() -> bool:
+    """Whether this process runs in the namespace `in_netns` made."""
+    return os.environ.get(_ENV_IN_NETNS) == "1"
+
+
+def in_netns(module: str, argv: Sequence[str]) -> int:
+    """Run `module` again with `argv` in a new network namespace with loopback up."""
+    if in_own_netns():
         raise SitlError("already in a network namespace")
     if shutil.which("unshare") is None:
         raise SitlError("unshare not found (util-linux)")
@@ -411,7 +417,7 @@ def _in_netns(argv: Sequence[str]) -> int:
         'ip link set lo up && exec "$0" "$@"',
         sys.executable,
         "-m",
-        "sim_bridge.lab.sitl_ardusub",
+        module,
         *argv,
     ]
     return subprocess.run(cmd, env=env, check=False).returncode
@@ -432,7 +438,7 @@ def run_isolated(spec: RunSpec, out_dir: Path) -> RunResult:
         argv += ["--defaults", spec.defaults]
     if spec.water_speed:
         argv.append("--water-speed")
-    rc = _in_netns(argv)
+    rc = in_netns(MODULE, argv)
     result_file = out_dir / "result.json"
     if not result_file.exists():
         return RunResult(
@@ -580,8 +586,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--sitl (or {ENV_SITL}) must name the ardusub binary, got {args.sitl!r}")
     if args.command == "run":
         out = Path(args.out).resolve()
-        if os.environ.get(_ENV_IN_NETNS) != "1":
-            return _in_netns(sys.argv[1:] if argv is None else list(argv))
+        if not in_own_netns():
+            return in_netns(MODULE, sys.argv[1:] if argv is None else list(argv))
         spec = RunSpec(
             sitl=str(Path(args.sitl).resolve()),
             mode=args.mode,

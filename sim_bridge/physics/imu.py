@@ -59,13 +59,33 @@ def imu_reading(
     w_dot = heave_accel(vp, s.w_m_s, tz)
     if s.down_m <= 0.0 and s.w_m_s <= 0.0 and w_dot < 0.0:
         w_dot = 0.0  # at the surface, pushed up: the surface holds it
-    c = math.cos(s.yaw_rad)
-    sn = math.sin(s.yaw_rad)
+    return ImuReading(
+        (0.0, 0.0, s.r_rad_s),
+        specific_force(
+            s.yaw_rad, s.u_r_m_s, s.v_r_m_s, s.r_rad_s, u_dot, v_dot, w_dot, current_rate_ned_m_s2
+        ),
+    )
+
+
+def specific_force(
+    yaw_rad: float,
+    u_r: float,
+    v_r: float,
+    r: float,
+    u_r_dot: float,
+    v_r_dot: float,
+    w_dot: float,
+    current_rate_ned_m_s2: tuple[float, float] = (0.0, 0.0),
+) -> tuple[float, float, float]:
+    """f = a - g in the level body axes, from the state's rates (module docstring)."""
     dcn, dce = current_rate_ned_m_s2
-    r = s.r_rad_s
-    a_x = u_dot - r * s.v_r_m_s + dcn * c + dce * sn
-    a_y = v_dot + r * s.u_r_m_s - dcn * sn + dce * c
-    return ImuReading((0.0, 0.0, r), (a_x, a_y, w_dot - GRAVITY_M_S2))
+    c = math.cos(yaw_rad)
+    sn = math.sin(yaw_rad)
+    return (
+        u_r_dot - r * v_r + dcn * c + dce * sn,
+        v_r_dot + r * u_r - dcn * sn + dce * c,
+        w_dot - GRAVITY_M_S2,
+    )
 
 
 def ground_velocity_ned(

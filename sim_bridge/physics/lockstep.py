@@ -1,8 +1,9 @@
 """The physics in lock-step with ArduPilot's frames (docs/MODEL.md §13.4). Pure.
 
 Each servo packet is one frame: the thrusters' forces of its PWM (`thrusters`) act on the
-scenario's vehicle (`vehicle.rk4_step`: the rigid body, hydrodynamics and heave of MODEL.md
-§2 and §10; the inputs held over the frame, in RK4 steps of at most `MAX_STEP_S`) in the
+scenario's vehicle (`vehicle.forced_step`, `vehicle.rk4_step` with its constants bound: the
+rigid body, hydrodynamics and heave of MODEL.md §2 and §10; the inputs held over the frame,
+in RK4 steps of at most `MAX_STEP_S`) in the
 scenario's current (`current.variation` included, taken at the frame's start, as `serve`
 steps it) for 1 / frame_rate, and the reply is the state at the frame's end
 (`protocol.state_line`). By frame_count:
@@ -28,7 +29,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 
-from sim_bridge.physics.imu import ground_velocity_ned, imu_reading
+from sim_bridge.physics.imu import ground_velocity_ned, specific_force
 from sim_bridge.physics.protocol import (
     JsonState,
     Rejection,
@@ -39,7 +40,7 @@ from sim_bridge.physics.protocol import (
 from sim_bridge.physics.thrusters import Forces, SimpleRov3, girona500_thrusters
 from sim_bridge.sim.current import CurrentModel
 from sim_bridge.sim.navnoise import NavNoise, NoiseModel
-from sim_bridge.sim.vehicle import MAX_STEP_S, VehicleParams, VehicleState, rk4_step
+from sim_bridge.sim.vehicle import MAX_STEP_S, VehicleParams, VehicleState, forced_step
 
 #: Half-width of the central difference of a varying current's rate [s].
 CURRENT_RATE_DT_S = 0.05
@@ -97,6 +98,7 @@ class LockStep:
     def __init__(self, config: PhysicsConfig) -> None:
         self.config = config
         self.thrusters = config.thrusters or girona500_thrusters(config.vehicle)
+        self._forced = forced_step(config.vehicle)
         self.counters: Counter[str] = Counter()
         self._restart()
         self._last: Exchange | None = None
@@ -138,43 +140,42 @@ class LockStep:
 
     def _step(self, packet: ServoPacket, restarted: bool) -> Exchange:
         cfg = self.config
-        vp = cfg.vehicle
+        current = cfg.current
         forces = self.thrusters.forces(packet.pwm_us)
-        dt = packet.step_s
+        tx, tn, tz = forces.tau_x_n, forces.tau_n_nm, forces.tau_z_n
+        dt = 1.0 / packet.frame_rate_hz
         t0 = self.t_s
         start = self.state
-        current_start = cn, ce = cfg.current.ned_at(t0)
-        n = max(1, math.ceil(dt / MAX_STEP_S - 1e-9))
+        current_start = cn, ce = current.ned_at(t0)
+        n = 1 if dt <= MAX_STEP_S else math.ceil(dt / MAX_STEP_S - 1e-9)
         h = dt / n
-        s = start
+        north, east = start.north_m, start.east_m
+        y, u, v, r, z, w = (
+            start.yaw_rad, start.u_r_m_s, start.v_r_m_s, start.r_rad_s, start.down_m, start.w_m_s
+        )  # fmt: skip
+        step = self._forced
         for _ in range(n):
-            s = rk4_step(vp, s, forces.tau_x_n, forces.tau_n_nm, cn, ce, h, forces.tau_z_n)
+            dn, de, y, u, v, r, z, w, du, dv, dw = step(y, u, v, r, z, w, tx, tn, tz, cn, ce, h)
+            north += dn
+            east += de
+        s = VehicleState(north, east, y, u, v, r, z, w)
         t1 = t0 + dt
         self.state = s
         self.t_s = t1
         self.frames_since_start += 1
         current_rate = (0.0, 0.0)
-        if cfg.current.varies:
+        if current.varies:
             # the current at the frame's end and its rate, for the IMU (ArduPilot reads the
-            # state at t1)
-            cn, ce = cfg.current.ned_at(t1)
-            ahead = cfg.current.ned_at(t1 + CURRENT_RATE_DT_S)
-            behind = cfg.current.ned_at(max(t1 - CURRENT_RATE_DT_S, 0.0))
-            span = t1 + CURRENT_RATE_DT_S - max(t1 - CURRENT_RATE_DT_S, 0.0)
+            # state at t1; the dynamics held the frame's start value, as `serve` does)
+            cn, ce = current.ned_at(t1)
+            early = max(t1 - CURRENT_RATE_DT_S, 0.0)
+            ahead = current.ned_at(t1 + CURRENT_RATE_DT_S)
+            behind = current.ned_at(early)
+            span = t1 + CURRENT_RATE_DT_S - early
             current_rate = ((ahead[0] - behind[0]) / span, (ahead[1] - behind[1]) / span)
-        imu = imu_reading(
-            vp,
-            s,
-            tau_x_n=forces.tau_x_n,
-            tau_n_nm=forces.tau_n_nm,
-            tau_z_n=forces.tau_z_n,
-            current_ned_m_s=(cn, ce),
-            current_rate_ned_m_s2=current_rate,
-        )
+        accel = specific_force(y, u, v, r, du, dv, dw, current_rate)
         stamp = t1 + TIMESTAMP_BIAS_S * self.frames_since_start
-        reply = state_line(
-            self._reported(t1, stamp, s, (cn, ce), imu.gyro_rad_s, imu.specific_force_m_s2)
-        )
+        reply = state_line(self._reported(t1, stamp, s, (cn, ce), (0.0, 0.0, r), accel))
         return Exchange(
             reply, True, restarted, packet.frame_count, t0, t1, s, start, forces,
             current_start, packet.pwm_us,

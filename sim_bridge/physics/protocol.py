@@ -54,9 +54,11 @@ class Rejection(enum.Enum):
     FRAME_RATE = "bad_frame_rate"  # 0: no step to take
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen: PERFORMANCE_NOTE
 class ServoPacket:
-    """One decoded frame: `pwm_us` has 16 or 32 entries."""
+    """One decoded frame: `pwm_us` has 16 or 32 entries.
+
+    PERFORMANCE_NOTE: a plain slots dataclass, one per frame (STYLE.md practice 2)."""
 
     frame_rate_hz: int
     frame_count: int
@@ -109,11 +111,15 @@ class JsonState:
     airspeed_m_s: float | None = None
 
 
-#: One reply; %r is the shortest text that reads back to the same double (C's atof and sscanf
-#: read its exponents too).
+#: One reply. SIM_JSON reads the timestamp and the position as doubles, the rest as floats:
+#: the timestamp exactly (%r, the shortest text that reads back to the same double; it carries
+#: the 1 ns per frame of `lockstep.TIMESTAMP_BIAS_S`), the position to 12 digits (1 nm at
+#: 1 km), the floats to 9 (every float32 exactly). C's atof and sscanf read the exponents.
+#: PERFORMANCE_NOTE: %r of 16 full doubles took half the frame's time; this a fifth of it.
 _LINE: Final = (
-    '\n{"timestamp":%r,"imu":{"gyro":[%r,%r,%r],"accel_body":[%r,%r,%r]},'
-    '"position":[%r,%r,%r],"velocity":[%r,%r,%r],"attitude":[%r,%r,%r]%s}\n'
+    '\n{"timestamp":%r,"imu":{"gyro":[%.9g,%.9g,%.9g],"accel_body":[%.9g,%.9g,%.9g]},'
+    '"position":[%.12g,%.12g,%.12g],"velocity":[%.9g,%.9g,%.9g],'
+    '"attitude":[%.9g,%.9g,%.9g]%s}\n'
 )
 
 
@@ -122,7 +128,7 @@ def state_line(s: JsonState) -> bytes:
 
     Raises ValueError for a non-finite number, which SIM_JSON would read as a number: %r
     writes them `nan` and `inf`, which no key contains."""
-    airspeed = "" if s.airspeed_m_s is None else f',"airspeed":{s.airspeed_m_s!r}'
+    airspeed = "" if s.airspeed_m_s is None else f',"airspeed":{s.airspeed_m_s:.9g}'
     text = _LINE % (
         s.timestamp_s,
         *s.gyro_rad_s,

@@ -23,8 +23,8 @@ then start again from 0.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
-import select
 import signal
 import socket
 import time
@@ -134,7 +134,6 @@ class PhysicsServer:
                     f"--port: cannot bind {options.host}:{options.port}: {exc.strerror or exc}"
                 ) from None
         self.sock = sock
-        sock.setblocking(False)
         try:
             if options.log_path is not None:
                 self._open_log(options.log_path)
@@ -199,34 +198,49 @@ class PhysicsServer:
         """Answer frames until `should_stop()`."""
         sock = self.sock
         handle = self.lockstep.handle
+        recvfrom = sock.recvfrom
+        sendto = sock.sendto
+        log = self._log is not None
+        # PERFORMANCE_NOTE: once frames come, a blocking read without a timeout (CPython polls
+        # before each read with one): a system call per frame less, at thousands of frames per
+        # second. A signal wakes it (`wake`: an empty datagram, not counted); until the first
+        # frame the stop is looked at every POLL_S.
+        sock.settimeout(POLL_S)
+        waiting = True
         while not should_stop():
-            ready, _, _ = select.select([sock], [], [], POLL_S)
-            if not ready:
+            try:
+                data, peer = recvfrom(RECV_BYTES)
+            except TimeoutError:
                 continue
-            while True:
-                try:
-                    data, peer = sock.recvfrom(RECV_BYTES)
-                except BlockingIOError:
-                    break
-                except OSError:
-                    self.send_errors += 1  # an ICMP error reported on the socket: carry on
-                    break
-                out = handle(data)
-                if isinstance(out, Rejection):
-                    continue
-                try:
-                    sock.sendto(out.reply, peer)
-                except OSError:
-                    self.send_errors += 1
-                now = clock()
-                if self._wall_first_s is None or out.restarted:
-                    self._wall_first_s = now
-                    self._t_first_s = out.t_start_s
-                    self._frames_timed = 0
-                self._wall_last_s = now
-                self._frames_timed += out.stepped
-                if self._log is not None and out.stepped:
-                    self._log_frame(out)
+            except OSError:
+                self.send_errors += 1  # an ICMP error reported on the socket: carry on
+                continue
+            if not data:
+                continue  # `wake`
+            if waiting:
+                waiting = False
+                sock.settimeout(None)
+            out = handle(data)
+            if isinstance(out, Rejection):
+                continue
+            try:
+                sendto(out.reply, peer)
+            except OSError:
+                self.send_errors += 1
+            now = clock()
+            if self._wall_first_s is None or out.restarted:
+                self._wall_first_s = now
+                self._t_first_s = out.t_start_s
+                self._frames_timed = 0
+            self._wall_last_s = now
+            self._frames_timed += out.stepped
+            if log and out.stepped:
+                self._log_frame(out)
+
+    def wake(self) -> None:
+        """Make a blocked read return (from a signal handler: the loop then sees its stop)."""
+        with contextlib.suppress(OSError):  # closed already: the loop has ended
+            self.sock.sendto(b"", self.address)
 
     def _t_ns(self, t_s: float) -> int:
         return round(t_s * NS_PER_S)
@@ -355,8 +369,12 @@ def run_physics(args: argparse.Namespace) -> int:
     options = options_from_args(args, scenario)
     stop = {"requested": False}
 
+    server: PhysicsServer | None = None
+
     def on_signal(signum: int, frame: FrameType | None) -> None:
         stop["requested"] = True
+        if server is not None:
+            server.wake()
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -32,6 +32,7 @@ for a slightly positive vehicle).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from companion.core.angles import ssa
@@ -240,3 +241,108 @@ def rk4_step(
         v_r_m_s=v0 + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
         r_rad_s=r0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
     )
+
+
+#: (psi, u_r, v_r, r, down, w, tau_X, tau_N, tau_Z, current_north, current_east, dt)
+#: -> (dN, dE, psi, u_r, v_r, r, down, w, u_r', v_r', w') (`forced_step`)
+ForcedStepFn = Callable[
+    [float, float, float, float, float, float, float, float, float, float, float, float],
+    tuple[float, float, float, float, float, float, float, float, float, float, float],
+]
+
+
+def forced_step(p: VehicleParams) -> ForcedStepFn:
+    """`rk4_step` for one vehicle with its constants bound once: the state under forces held
+    over the step (ArduPilot's JSON physics, docs/MODEL.md §13, drives the vehicle by its
+    thrusters' forces, not by `plant`'s inner loops).
+
+    PERFORMANCE_NOTE: it runs once or more per ArduPilot frame (1,200 or 400 per second of
+    vehicle time), so the model's terms are bound here and the state travels as floats. It
+    computes what `rk4_step` does, to rounding (`tests/test_vehicle.py` checks), and returns
+    the position's change (north, east), the new state, and u_r', v_r' and w' at the new state
+    under the same forces (the IMU's, `physics.imu`). The forces are saturated here.
+    """
+    m11, m22, m23, m33 = p.m11, p.m22, p.m23, p.m33
+    x_u, x_uu, y_v, y_vv, n_r, n_rr = p.x_u, p.x_uu, p.y_v, p.y_vv, p.n_r, p.n_rr
+    det = p.det_sway_yaw
+    i22, i23, i33 = m33 / det, -m23 / det, m22 / det
+    m_z, z_w, z_ww, buoyancy = p.m_z, p.z_w, p.z_ww, p.buoyancy_n
+    tx_max, tn_max, tz_max = p.tau_x_max_n, p.tau_n_max_nm, p.tau_z_max_n
+    cos = math.cos
+    sin = math.sin
+
+    def rates(
+        y: float, u: float, v: float, r: float, tx: float, tn: float, cn: float, ce: float
+    ) -> tuple[float, float, float, float, float]:
+        cos_yaw = cos(y)
+        sin_yaw = sin(y)
+        c13 = -(m22 * v + m23 * r)
+        c23 = m11 * u
+        rhs_y = -c23 * r - (y_v + y_vv * abs(v)) * v
+        rhs_n = tn + c13 * u + c23 * v - (n_r + n_rr * abs(r)) * r
+        return (
+            u * cos_yaw - v * sin_yaw + cn,
+            u * sin_yaw + v * cos_yaw + ce,
+            (tx - c13 * r - (x_u + x_uu * abs(u)) * u) / m11,
+            i22 * rhs_y + i23 * rhs_n,
+            i23 * rhs_y + i33 * rhs_n,
+        )
+
+    def step(
+        y0: float,
+        u0: float,
+        v0: float,
+        r0: float,
+        z0: float,
+        w0: float,
+        tau_x: float,
+        tau_n: float,
+        tau_z: float,
+        cn: float,
+        ce: float,
+        h: float,
+    ) -> tuple[float, float, float, float, float, float, float, float, float, float, float]:
+        tx = tx_max if tau_x > tx_max else -tx_max if tau_x < -tx_max else tau_x
+        tn = tn_max if tau_n > tn_max else -tn_max if tau_n < -tn_max else tau_n
+        tz = tz_max if tau_z > tz_max else -tz_max if tau_z < -tz_max else tau_z
+        hh = 0.5 * h
+        dn1, de1, du1, dv1, dr1 = rates(y0, u0, v0, r0, tx, tn, cn, ce)
+        dn2, de2, du2, dv2, dr2 = rates(
+            y0 + hh * r0, u0 + hh * du1, v0 + hh * dv1, r0 + hh * dr1, tx, tn, cn, ce
+        )
+        r2 = r0 + hh * dr1
+        dn3, de3, du3, dv3, dr3 = rates(
+            y0 + hh * r2, u0 + hh * du2, v0 + hh * dv2, r0 + hh * dr2, tx, tn, cn, ce
+        )
+        r3 = r0 + hh * dr2
+        r4 = r0 + h * dr3
+        dn4, de4, du4, dv4, dr4 = rates(y0 + h * r3, u0 + h * du3, v0 + h * dv3, r4, tx, tn, cn, ce)
+        w6 = h / 6.0
+        yaw = ssa(y0 + w6 * (r0 + 2.0 * (r2 + r3) + r4))
+        u1 = u0 + w6 * (du1 + 2.0 * (du2 + du3) + du4)
+        v1 = v0 + w6 * (dv1 + 2.0 * (dv2 + dv3) + dv4)
+        r1 = r0 + w6 * (dr1 + 2.0 * (dr2 + dr3) + dr4)
+        # the heave (heave_rk4_step), then the surface limit
+        a1 = (tz - buoyancy - (z_w + z_ww * abs(w0)) * w0) / m_z
+        w2 = w0 + hh * a1
+        a2 = (tz - buoyancy - (z_w + z_ww * abs(w2)) * w2) / m_z
+        w3 = w0 + hh * a2
+        a3 = (tz - buoyancy - (z_w + z_ww * abs(w3)) * w3) / m_z
+        w4 = w0 + h * a3
+        a4 = (tz - buoyancy - (z_w + z_ww * abs(w4)) * w4) / m_z
+        z1 = z0 + w6 * (w0 + 2.0 * (w2 + w3) + w4)
+        wz1 = w0 + w6 * (a1 + 2.0 * (a2 + a3) + a4)
+        if z1 <= 0.0:
+            z1, wz1 = 0.0, (wz1 if wz1 > 0.0 else 0.0)
+        # the rates at the new state, under the same forces (the IMU's)
+        _, _, du, dv, _ = rates(yaw, u1, v1, r1, tx, tn, cn, ce)
+        dw = (tz - buoyancy - (z_w + z_ww * abs(wz1)) * wz1) / m_z
+        if z1 <= 0.0 and wz1 <= 0.0 and dw < 0.0:
+            dw = 0.0  # at the surface, pushed up: the surface holds it
+        return (
+            w6 * (dn1 + 2.0 * (dn2 + dn3) + dn4),
+            w6 * (de1 + 2.0 * (de2 + de3) + de4),
+            yaw, u1, v1, r1, z1, wz1, du, dv, dw,
+        )  # fmt: skip
+
+    return step
