@@ -341,7 +341,10 @@ def _result(
         else:
             notes.append(f"report: {report.problem}")
     with (out_dir / "samples.json").open("w") as f:
-        json.dump({"t_start_s": t_start, "t_end_s": t_end, "samples": samples}, f)
+        body: dict[str, Any] = {"t_start_s": t_start, "t_end_s": t_end, "samples": samples}
+        if samples is not ekf_samples:
+            body["ekf_samples"] = ekf_samples
+        json.dump(body, f)
     return RunResult(
         spec.label or spec.mode,
         spec.mode,
@@ -388,13 +391,21 @@ DEFAULT_VARIANTS: Final = {
 UNDERACTUATED: Final = {"guidance": {"velocity_setpoint": "surge"}}
 
 
-def companion_config(name: str, model: str) -> dict[str, Any] | None:
-    """The companion's YAML body of a variant (json: with `velocity_setpoint: surge`)."""
-    body = COMPANION_VARIANTS[name]
-    if model != "json":
-        return body
-    guidance = {**UNDERACTUATED["guidance"], **((body or {}).get("guidance") or {})}
-    return {**(body or {}), "guidance": guidance}
+#: Sped up, the link-delay compensation is off: its TIMESYNC round trips are on the wall
+#: clock and the SITL's achieved speedup wanders with the machine's load, so its lead of a
+#: sample flips between 0 and its 1 s cap (measured at --speedup 10); at 1 it stays on.
+SPED_UP: Final = {"link": {"max_lead_s": 0.0}}
+
+
+def companion_config(name: str, model: str, speedup: float = 1.0) -> dict[str, Any] | None:
+    """The companion's YAML body of a variant (json: with `velocity_setpoint: surge`; sped
+    up: without the link-delay compensation, `SPED_UP`)."""
+    body = dict(COMPANION_VARIANTS[name] or {})
+    if model == "json":
+        body["guidance"] = {**UNDERACTUATED["guidance"], **(body.get("guidance") or {})}
+    if speedup != 1.0:
+        body.update(SPED_UP)
+    return body or None
 
 
 def in_own_netns() -> bool:
@@ -480,7 +491,7 @@ def variant_specs(
         for name in names:
             config = None
             if name != "auto":
-                body = companion_config(name, model)
+                body = companion_config(name, model, speedup)
                 if body is not None:
                     slug = name.replace(" ", "_").replace(",", "").replace(":", "")
                     cfg = out / f"{slug}.yaml"
