@@ -92,6 +92,11 @@ START_NE_M: Final = (0.0, 0.0)
 SETTLE_POS_M: Final = 0.15
 SETTLE_SPEED_M_S: Final = 0.05
 SETTLE_S: Final = 3.0
+#: json: heading into the current, a vehicle without lateral thrust drifts sideways with any
+#: heading error (1 m/s x sin 3 deg = 0.05 m/s), so still is slower than this (m/s).
+SETTLE_SPEED_JSON_M_S: Final = 0.15
+#: The autopilot's STATUSTEXTs a run reports as warnings (EKF and failsafe trouble).
+WARNING_WORDS: Final = ("failsafe", "variance", "EKF3 lane switch", "yaw reset", "Bad", "error")
 #: Where the current comes from by default: the west, across the northward first leg [deg].
 CURRENT_FROM_DEG: Final = 270.0
 
@@ -200,7 +205,7 @@ def hold_start(gcs: GroundStation, spec: RunSpec, mission: SitlMission) -> tuple
         on_spot = (
             (json_model or math.hypot(n - START_NE_M[0], e - START_NE_M[1]) < SETTLE_POS_M)
             and abs(d - mission.start_depth_m) < SETTLE_POS_M
-            and speed < SETTLE_SPEED_M_S
+            and speed < (SETTLE_SPEED_JSON_M_S if json_model else SETTLE_SPEED_M_S)
         )
         still_since = (still_since if still_since is not None else t) if on_spot else None
         if still_since is not None and t - still_since >= SETTLE_S:
@@ -293,6 +298,7 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
         gcs.pump(1.0)
         origin = gcs.origin
         samples = gcs.samples
+        warnings = [f"autopilot: {text}" for _, text in gcs.texts if _is_warning(text)]
     finally:
         if gcs is not None:
             gcs.close()
@@ -300,7 +306,15 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
         stop_process(sitl, signal.SIGKILL if json_model else signal.SIGTERM)
         if physics is not None:
             stop_process(physics)
-    return _result(spec, out_dir, mission, samples, origin, (t_start, t_end, completed))
+    result = _result(spec, out_dir, mission, samples, origin, (t_start, t_end, completed))
+    result.notes.extend(warnings)
+    return result
+
+
+def _is_warning(text: str) -> bool:
+    """An EKF or failsafe STATUSTEXT (`WARNING_WORDS`; the companion's own, prefixed
+    `selos:`, are not the autopilot's)."""
+    return "selos:" not in text and any(w.lower() in text.lower() for w in WARNING_WORDS)
 
 
 def _result(

@@ -119,8 +119,8 @@ class GroundStation:
         p = (list(params) + [0.0] * 7)[:7]
         self.conn.mav.command_long_send(1, 1, command, 0, *p)
 
-    def set_param(self, name: str, value: float) -> None:
-        for _ in range(10):
+    def set_param(self, name: str, value: float, attempts: int = 30) -> None:
+        for _ in range(attempts):
             self.conn.mav.param_set_send(1, 1, name.encode(), value, 9)
             self.pump(0.3)
             got = self.params.get(name)

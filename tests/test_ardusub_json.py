@@ -1,0 +1,164 @@
+"""The real ArduSub firmware flying the Girona 500 (`--model JSON`, docs/MODEL.md §13), and the
+harness's own arithmetic for those runs.
+
+The firmware tests are opt-in: they run only when `SELOS_ARDUSUB_SITL` names an `ardusub`
+binary built from ArduPilot's source (README, "On a real ArduSub SITL"). They fly at
+`SELOS_ARDUSUB_SPEEDUP` (default 10; the physics runs in lock-step, so ArduSub and the
+vehicle do the same at any speed, and the companion's link-delay lead is off when sped up,
+`sitl_ardusub.SPED_UP`). The other tests always run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from companion.missions.geodesy import geodetic_from_ned
+from sim_bridge.lab.sitl_ardusub import (
+    ENV_SITL,
+    RunResult,
+    companion_config,
+    markdown_table,
+    parse_currents,
+    run_many,
+    variant_specs,
+)
+from sim_bridge.lab.sitl_json import GIRONA500_PARM, scenario_text
+from sim_bridge.lab.sitl_missions import lawnmower, mission_items, paper_mission, track_metrics
+from sim_bridge.sim.scenario import load_scenario
+
+SITL = os.environ.get(ENV_SITL)
+SPEEDUP = float(os.environ.get("SELOS_ARDUSUB_SPEEDUP", "10"))
+needs_sitl = pytest.mark.skipif(
+    not SITL or not Path(SITL).is_file() or shutil.which("unshare") is None,
+    reason=f"{ENV_SITL} does not name an ardusub binary (or no unshare)",
+)
+
+
+# --- the arithmetic ---------------------------------------------------------------------------
+
+
+def test_the_runs_scenario_is_a_scenario_with_the_current_from_where_it_is_said(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "scenario.yaml"
+    path.write_text(
+        scenario_text(lawnmower(), current_m_s=0.5, current_from_deg=270.0, noise_seed=7)
+    )
+    sc = load_scenario(path)
+    # from the west: towards the east (90 deg)
+    cn, ce = sc.current.ned_at(0.0)
+    assert (cn, ce) == pytest.approx((0.0, 0.5), abs=1e-12)
+    assert sc.initial.north_m == sc.initial.east_m == 0.0 and sc.sim.noise_seed == 7
+    assert sc.vehicle_name == "girona500"
+    assert (sc.origin_lat_deg, sc.origin_lon_deg) == (41.9794, 2.8214)
+
+
+def test_currents_are_speeds_from_the_west_unless_said() -> None:
+    assert parse_currents("0,0.5,1.0,0.5@180") == [
+        (0.0, 270.0), (0.5, 270.0), (1.0, 270.0), (0.5, 180.0),
+    ]  # fmt: skip
+
+
+def test_the_companion_on_a_frame_without_lateral_thrust_says_so() -> None:
+    assert companion_config("companion default", "vectored") is None
+    assert companion_config("companion default", "json") == {
+        "guidance": {"velocity_setpoint": "surge"}
+    }
+    assert companion_config("companion ilos", "json", speedup=10.0) == {
+        "guidance": {"velocity_setpoint": "surge", "law": "ilos"},
+        "link": {"max_lead_s": 0.0},
+    }
+
+
+def test_the_paper_mission_starts_where_the_vehicle_is() -> None:
+    m = paper_mission().moved(2.0, -1.0)
+    assert m.waypoints_ne_m[0] == (8.0, -1.0)  # (10, 5) from the paper's start (4, 5)
+    assert m.waypoints_ne_m[-1] == (30.0, 11.5)
+    items = mission_items(m, (41.9794, 2.8214))
+    assert [i.param2 for i in items[1:]] == [0.8] * 5  # the paper's circle of acceptance
+    lat, lon = geodetic_from_ned(8.0, -1.0, 41.9794, 2.8214)
+    assert (items[1].x, items[1].y) == (round(lat * 1e7), round(lon * 1e7))
+
+
+def test_the_first_seconds_maximum() -> None:
+    mission = lawnmower(lanes=1, length_m=10.0)
+    samples = [
+        (0.0, 0.0, 0.0, 3.0),
+        (5.0, 5.0, 0.8, 3.0),
+        (20.0, 8.0, 0.2, 3.0),
+        (25.0, 10.0, 0.0, 3.0),
+    ]
+    m = track_metrics(samples, mission, t_start_s=0.0, t_end_s=25.0, first_seconds_s=15.0)
+    assert m.first_seconds_max_m == pytest.approx(0.8) and m.horizontal_max_m == pytest.approx(0.8)
+    late = track_metrics(samples, mission, t_start_s=0.0, t_end_s=25.0, first_seconds_s=4.0)
+    assert late.first_seconds_max_m == 0.0
+
+
+def test_the_json_table_has_the_first_seconds_column() -> None:
+    metrics = {
+        "samples": 10, "horizontal_rms_m": 0.1, "horizontal_max_m": 0.5, "depth_rms_m": 0.01,
+        "depth_max_m": 0.02, "mission_time_s": 200.0, "first_seconds_max_m": 0.25,
+    }  # fmt: skip
+    text = markdown_table(
+        [RunResult("auto", "auto", "lawnmower", 0.5, True, metrics, [], 180.0, "json")],
+        first_seconds=True,
+    )
+    assert "| 0.5 from 180 | auto | yes | 0.100 | 0.500 | 0.250 | 0.010 | 200.0 |" in text
+
+
+def test_the_parameter_file_is_for_the_frame_without_lateral_thrust() -> None:
+    params = {}
+    for line in GIRONA500_PARM.read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, value = line.split()
+            params[name] = float(value)
+    assert params["FRAME_CONFIG"] == 4  # SimpleROV-3
+    assert params["WPNAV_SPEED"] == 100
+    assert {params[f"MOT_{n}_DIRECTION"] for n in (1, 2, 3)} == {1.0}
+    # GUIDED slews at its rate until within 5 deg: the vehicle must stop within them at
+    # ATC_ACCEL_Y_MAX (cdeg/s^2) from ATC_RATE_Y_MAX (deg/s)
+    stop_deg = params["ATC_RATE_Y_MAX"] ** 2 / (2 * params["ATC_ACCEL_Y_MAX"] / 100)
+    assert stop_deg < 5.0
+    # and ArduSub cannot ask more yaw acceleration than 350 N m gives 65 kg m^2
+    assert params["ATC_ACCEL_Y_MAX"] / 100 <= math.degrees(350 / 65)
+
+
+# --- the real firmware (opt-in) --------------------------------------------------------------
+
+
+@needs_sitl
+def test_the_girona500_on_ardusub_follows_a_cross_current_lawnmower_twice_as_well(
+    tmp_path: Path,
+) -> None:
+    # issue 15: the lawnmower in 0.5 m/s across the first lane; AUTO and the companion's
+    # default (velocity_setpoint: surge, said explicitly), ground truth from the physics
+    assert SITL is not None
+    specs = variant_specs(
+        SITL,
+        tmp_path,
+        currents=[0.5],
+        variants=["auto", "companion default"],
+        model="json",
+        speedup=SPEEDUP,
+    )
+    results = run_many(specs, jobs=2)
+    print("\n" + markdown_table(results, first_seconds=True))
+    runs = {r.label: r for r in results}
+    for label, run in runs.items():
+        assert run.metrics is not None, f"{label}: {run.notes}"
+        assert run.completed, label
+        warnings = [n for n in run.notes if n.startswith("autopilot:")]
+        assert not warnings, f"{label}: {warnings}"  # no EKF failsafe, no variance warnings
+    auto, default = runs["auto"].metrics, runs["companion default"].metrics
+    assert auto is not None and default is not None
+    assert default["horizontal_rms_m"] <= 0.5 * auto["horizontal_rms_m"]
+    # the run folder is what `report` measures: the same ground truth
+    folder = specs[1][1]
+    assert default["report_xte_rms_m"] == pytest.approx(default["horizontal_rms_m"], rel=0.05)
+    assert json.loads((folder / "report" / "metrics.json").read_text())["completed"]
