@@ -20,9 +20,10 @@ script whatever flies the mission:
    convention on the command line); WPNAV_SPEED 1 m/s; json: SET_GPS_GLOBAL_ORIGIN at the
    scenario's origin before the EKF sets its own, so local NED is the ground truth's;
 3. GUIDED (refused until the EKF has a position, about 40 s), armed, a position target at
-   the start point and its first depth until the vehicle is still there (json: heading into
-   the current, which a vehicle without lateral thrust needs to hold its place; still is
-   then slower than 0.05 m/s at the depth, and the mission starts where it is);
+   the start point and its first depth until the vehicle is still there (json: where the
+   vehicle is, which the current moved while the EKF started, heading into the current,
+   which a vehicle without lateral thrust needs to hold its place; still is then slower
+   than 0.15 m/s at the depth, and the mission starts where it is);
 4. the mission uploaded about the EKF origin (NAV_WAYPOINT, GLOBAL_RELATIVE_ALT_INT, the
    altitude is minus the depth);
 5. `auto`: the ground station switches to AUTO, and the run ends at MISSION_ITEM_REACHED of
@@ -192,8 +193,11 @@ def hold_start(gcs: GroundStation, spec: RunSpec, mission: SitlMission) -> tuple
     json_model = spec.model == "json"
     # into the current: it comes from current_from_deg (json only: vectored holds position)
     yaw = math.radians(spec.current_from_deg) if json_model and spec.current_m_s > 0 else 0.0
-    # sent once: each position target restarts ArduSub's trajectory from rest
-    gcs.position_target(*START_NE_M, mission.start_depth_m, yaw if json_model else None)
+    # sent once: each position target restarts ArduSub's trajectory from rest. json: where
+    # the vehicle is (it drifted with the current while the EKF started; the mission starts
+    # wherever it is still)
+    hold_ne = gcs.samples[-1][1:3] if json_model else START_NE_M
+    gcs.position_target(*hold_ne, mission.start_depth_m, yaw if json_model else None)
     while True:
         gcs.pump(0.2)
         t, n, e, d = gcs.samples[-1]
@@ -298,7 +302,7 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
         gcs.pump(1.0)
         origin = gcs.origin
         samples = gcs.samples
-        warnings = [f"autopilot: {text}" for _, text in gcs.texts if _is_warning(text)]
+        warnings = [f"autopilot: {m}" for t, m in gcs.texts if t <= t_end and _is_warning(m)]
     finally:
         if gcs is not None:
             gcs.close()
