@@ -125,8 +125,10 @@ def test_the_parameter_file_is_for_the_frame_without_lateral_thrust() -> None:
     # ATC_ACCEL_Y_MAX (cdeg/s^2) from ATC_RATE_Y_MAX (deg/s)
     stop_deg = params["ATC_RATE_Y_MAX"] ** 2 / (2 * params["ATC_ACCEL_Y_MAX"] / 100)
     assert stop_deg < 5.0
-    # and ArduSub cannot ask more yaw acceleration than 350 N m gives 65 kg m^2
-    assert params["ATC_ACCEL_Y_MAX"] / 100 <= math.degrees(350 / 65)
+    # and it asks no more deceleration than 350 N m and the yaw damping (20 + 100 |r|) r
+    # give the 65 kg m^2 at that rate
+    r = math.radians(params["ATC_RATE_Y_MAX"])
+    assert math.radians(params["ATC_ACCEL_Y_MAX"] / 100) <= (350 + (20 + 100 * r) * r) / 65
 
 
 # --- the real firmware (opt-in) --------------------------------------------------------------
