@@ -145,8 +145,6 @@ def test_the_simulator_imports_no_companion_run_loop(path: Path) -> None:
 
 #: No module, class or function longer than this many lines (ast: end_lineno - lineno + 1).
 MAX_LINES = {"module": 700, "class": 400, "function": 120}
-#: Being rewritten with the real firmware's harness (issue 15); held to the limits once it lands.
-SIZE_EXEMPT = {"sim_bridge/lab/sitl_ardusub.py"}
 
 
 def _oversized(path: Path) -> list[str]:
@@ -173,7 +171,6 @@ SIZED = [
     p
     for package in ("companion", "sim_bridge")
     for p in sorted((ROOT / package).rglob("*.py"))
-    if str(p.relative_to(ROOT)) not in SIZE_EXEMPT
 ]
 
 
@@ -197,4 +194,3 @@ def test_the_size_checker_measures_with_ast(tmp_path: Path) -> None:
     bad = tmp_path / "x.py"
     bad.write_text(f"def long():\n{body}\n\ndef short():\n    return 1\n")
     assert _oversized(bad) == ["function long: 121 lines"]
-    assert all((ROOT / p).is_file() for p in SIZE_EXEMPT)
