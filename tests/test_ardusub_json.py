@@ -65,13 +65,11 @@ def test_currents_are_speeds_from_the_west_unless_said() -> None:
     ]  # fmt: skip
 
 
-def test_the_companion_on_a_frame_without_lateral_thrust_says_so() -> None:
-    assert companion_config("companion default", "vectored") is None
-    assert companion_config("companion default", "json") == {
-        "guidance": {"velocity_setpoint": "surge"}
-    }
-    assert companion_config("companion ilos", "json", speedup=10.0) == {
-        "guidance": {"velocity_setpoint": "surge", "law": "ilos"},
+def test_the_companion_picks_its_setpoint_mode_itself_on_both_frames() -> None:
+    assert companion_config("companion default") is None
+    assert companion_config("companion default", speedup=1.0) is None  # auto, both frames
+    assert companion_config("companion ilos", speedup=10.0) == {
+        "guidance": {"law": "ilos"},
         "link": {"max_lead_s": 0.0},
     }
 

@@ -405,22 +405,18 @@ DEFAULT_VARIANTS: Final = {
         "companion, no sideslip",
     ),
 }
-#: The frame without lateral thrust (json): every companion variant says so explicitly.
-UNDERACTUATED: Final = {"guidance": {"velocity_setpoint": "surge"}}
-
-
 #: Sped up, the link-delay compensation is off: its TIMESYNC round trips are on the wall
 #: clock and the SITL's achieved speedup wanders with the machine's load, so its lead of a
 #: sample flips between 0 and its 1 s cap (measured at --speedup 10); at 1 it stays on.
 SPED_UP: Final = {"link": {"max_lead_s": 0.0}}
 
 
-def companion_config(name: str, model: str, speedup: float = 1.0) -> dict[str, Any] | None:
-    """The companion's YAML body of a variant (json: with `velocity_setpoint: surge`; sped
-    up: without the link-delay compensation, `SPED_UP`)."""
+def companion_config(name: str, speedup: float = 1.0) -> dict[str, Any] | None:
+    """The companion's YAML body of a variant (sped up: without the link-delay compensation,
+    `SPED_UP`). The setpoint mode is the companion's own choice from FRAME_CONFIG on every
+    model (`velocity_setpoint: auto`: `surge` on the Girona 500's SimpleROV-3, `path` on
+    the vectored frame), unless the variant names one."""
     body = dict(COMPANION_VARIANTS[name] or {})
-    if model == "json":
-        body["guidance"] = {**UNDERACTUATED["guidance"], **(body.get("guidance") or {})}
     if speedup != 1.0:
         body.update(SPED_UP)
     return body or None
@@ -509,7 +505,7 @@ def variant_specs(
         for name in names:
             config = None
             if name != "auto":
-                body = companion_config(name, model, speedup)
+                body = companion_config(name, speedup)
                 if body is not None:
                     slug = name.replace(" ", "_").replace(",", "").replace(":", "")
                     cfg = out / f"{slug}.yaml"
