@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from array import array
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -255,6 +256,8 @@ def _floats(column: Column) -> np.ndarray:
     takes two thirds of `np.asarray`'s time on an offline run's 100,000-step trace)."""
     if isinstance(column, np.ndarray):
         return column.astype(float, copy=False)
+    if isinstance(column, array):  # doubles already: one copy through the buffer
+        return np.array(column, dtype=float)
     return np.fromiter(column, dtype=float, count=len(column))
 
 

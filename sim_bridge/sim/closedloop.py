@@ -19,6 +19,7 @@ ArduSub GUIDED does (`sim_bridge.sim.heave.DepthTarget`); without depths vz = 0,
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass, field
 
 from companion.core.current_estimate import CurrentEstimator
@@ -138,23 +139,30 @@ class ClosedLoopConfig:
         return max(1, round(1.0 / (self.guidance_rate_hz * self.step_s)))
 
 
+def _doubles() -> array[float]:
+    return array("d")
+
+
 @dataclass(slots=True)
 class SimTrace:
-    """Ground truth at every physics step (the fields of `/sim/state`), column-wise."""
+    """Ground truth at every physics step (the fields of `/sim/state`), column-wise, as
+    arrays of doubles (PERFORMANCE_NOTE: lists held 1.1 million float objects for a 1,000 s
+    run, whose release at the end of `simulate` cost about a tenth of the loop's time, and
+    which the metrics then copied one by one)."""
 
-    t_s: list[float] = field(default_factory=list)
-    north_m: list[float] = field(default_factory=list)
-    east_m: list[float] = field(default_factory=list)
-    yaw_rad: list[float] = field(default_factory=list)
-    u_r_m_s: list[float] = field(default_factory=list)
-    v_r_m_s: list[float] = field(default_factory=list)
-    r_rad_s: list[float] = field(default_factory=list)
-    tau_x_n: list[float] = field(default_factory=list)
-    tau_n_nm: list[float] = field(default_factory=list)
-    current_north_m_s: list[float] = field(default_factory=list)
-    current_east_m_s: list[float] = field(default_factory=list)
-    down_m: list[float] = field(default_factory=list)
-    w_m_s: list[float] = field(default_factory=list)
+    t_s: array[float] = field(default_factory=_doubles)
+    north_m: array[float] = field(default_factory=_doubles)
+    east_m: array[float] = field(default_factory=_doubles)
+    yaw_rad: array[float] = field(default_factory=_doubles)
+    u_r_m_s: array[float] = field(default_factory=_doubles)
+    v_r_m_s: array[float] = field(default_factory=_doubles)
+    r_rad_s: array[float] = field(default_factory=_doubles)
+    tau_x_n: array[float] = field(default_factory=_doubles)
+    tau_n_nm: array[float] = field(default_factory=_doubles)
+    current_north_m_s: array[float] = field(default_factory=_doubles)
+    current_east_m_s: array[float] = field(default_factory=_doubles)
+    down_m: array[float] = field(default_factory=_doubles)
+    w_m_s: array[float] = field(default_factory=_doubles)
 
     def append(
         self, t: float, s: VehicleState, tau_x: float, tau_n: float, cn: float, ce: float
