@@ -122,7 +122,7 @@ def compute_figures() -> list[dict[str, Any]]:
         *_real_time_factors(
             "straight 1 km line",
             "straight_1km.yaml",
-            3,
+            9,
             t_plant_np,
             t_guid_np,
             command_target="<= 1.15 x the loop's time",
@@ -142,7 +142,9 @@ def _real_time_factors(
     `repeat` runs) against the same run with the numpy steps (its physics and guidance steps
     at the numpy baselines' per-step times); and the `selos-bridge simulate` command on it
     (scenario loaded, run, metrics, summary printed: what each sweep run does too) against
-    that loop, the two measured in turn."""
+    that loop, the two measured in turn: its ratio is the median of each pair's ratio, the
+    two runs of a pair back to back under the same load, in alternating order (the ratio of
+    the two medians wandered from 1.01x to 1.55x on a shared machine)."""
     from sim_bridge.sim.closedloop import run_closed_loop
     from sim_bridge.sim.scenario import load_scenario
 
@@ -150,18 +152,21 @@ def _real_time_factors(
     cfg = load_scenario(path).closed_loop_config()
     walls, command_walls = [], []
     sim_s = 0.0
-    for _ in range(repeat):
+    for i in range(repeat):
+        if i % 2:  # the command first every other pair: neither always runs warm
+            command_walls.append(_simulate_command_wall_s(path))
         t0 = time.perf_counter()
         res = run_closed_loop(cfg)
         walls.append(time.perf_counter() - t0)
         sim_s = res.t_complete_s or cfg.duration_s
         # each run starts as a `simulate` does, without the previous result in memory (a
-        # 1,000 s run's result holds over a million objects; kept alive, it made the next
-        # run about 6 % slower)
+        # 1,000 s run's result, kept alive, made the next run about 6 % slower)
         del res
-        command_walls.append(_simulate_command_wall_s(path))
+        if not i % 2:
+            command_walls.append(_simulate_command_wall_s(path))
     wall = statistics.median(walls)
     command_wall = statistics.median(command_walls)
+    pair_ratio = statistics.median(c / w for c, w in zip(command_walls, walls, strict=True))
     steps = round(sim_s / cfg.step_s)
     numpy_wall = steps * t_plant_np_s + (steps / cfg.steps_per_guidance) * t_guid_np_s
     return [
@@ -182,7 +187,7 @@ def _real_time_factors(
             ),
             "target": command_target,
             "baseline": sim_s / wall,
-            "ratio": command_wall / wall,
+            "ratio": pair_ratio,
         },
     ]
 
