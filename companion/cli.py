@@ -18,15 +18,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
-from companion.cliutil import Parser, run_main
+from companion.cliutil import Parser, run_main, stop_on_signals
 from companion.errors import LinkError, MissionError
 
 PROG = "selos-companion"
@@ -131,48 +129,41 @@ def _cmd_run(args: argparse.Namespace) -> int:
         source_component=COMPANION_COMPONENT_ID,
         signing_key=_signing_key(args),
     )
-    stop = {"requested": False}
-
-    def request_stop(signum: int, frame: FrameType | None) -> None:
-        stop["requested"] = True
-
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     log = None
-    try:
-        log = _open_log(
-            args,
-            config.log,
-            {
-                "source": "selos-companion run",
-                "connect": args.connect,
-                "config": str(args.config or ""),
-                "law": config.guidance.law.value,
-            },
-        )
+    with stop_on_signals() as stop_requested:
+        try:
+            log = _open_log(
+                args,
+                config.log,
+                {
+                    "source": "selos-companion run",
+                    "connect": args.connect,
+                    "config": str(args.config or ""),
+                    "law": config.guidance.law.value,
+                },
+            )
 
-        def status(fields: dict[str, Any]) -> None:
-            print(json.dumps(fields, allow_nan=False), flush=True)
+            def status(fields: dict[str, Any]) -> None:
+                print(json.dumps(fields, allow_nan=False), flush=True)
 
-        runner = Runner(
-            config,
-            link,
-            auto_engage=args.engage,
-            log=log,
-            report=lambda line: _err(line),
-            status=status if args.status_json else None,
-            params=params,
-        )
-        link.set_raw_sink(runner.log_raw)
-        if link.url != args.connect:  # udpin:HOST:0: say which port the system chose
-            _err(f"listening on {link.url}")
-        stats = runner.run(lambda: stop["requested"])
-    finally:
-        link.set_raw_sink(None)
-        if log is not None:
-            log.close()
-        link.close()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            runner = Runner(
+                config,
+                link,
+                auto_engage=args.engage,
+                log=log,
+                report=lambda line: _err(line),
+                status=status if args.status_json else None,
+                params=params,
+            )
+            link.set_raw_sink(runner.log_raw)
+            if link.url != args.connect:  # udpin:HOST:0: say which port the system chose
+                _err(f"listening on {link.url}")
+            stats = runner.run(stop_requested)
+        finally:
+            link.set_raw_sink(None)
+            if log is not None:
+                log.close()
+            link.close()
     _err(f"stopped: {stats.summary()}")
     return 0
 

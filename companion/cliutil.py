@@ -25,9 +25,12 @@ exceptions through with their traceback, for debugging.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from types import FrameType
 from typing import NoReturn
 
 from companion.errors import SelosError
@@ -119,3 +122,23 @@ def run_main(
             return EXIT_BAD_INPUT if name else EXIT_FAILURE
         err("internal error", f"{type(exc).__name__}: {exc} ({TRACEBACK_ENV}=1 shows where)")
         return EXIT_FAILURE
+
+
+@contextlib.contextmanager
+def stop_on_signals(wake: Callable[[], None] = lambda: None) -> Iterator[Callable[[], bool]]:
+    """SIGINT and SIGTERM ask the process's loop to stop: yields `stop_requested()` for the
+    loop to poll; `wake` is called from the handler (to end a blocking wait). The handlers
+    that were there before are put back on exit, whatever ends the block."""
+    requested = False
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        nonlocal requested
+        requested = True
+        wake()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield lambda: requested
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -35,16 +35,15 @@ from __future__ import annotations
 import argparse
 import math
 import select
-import signal
 import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import Any, Final
 
+from companion.cliutil import stop_on_signals
 from companion.errors import ConfigError, LogError
 from companion.logs.messages import guidance_message, location_message, path_message, pose_message
 from companion.logs.writer import LogWriter
@@ -594,29 +593,19 @@ def run_serve(args: argparse.Namespace) -> int:
     if args.noise_seed is None and scenario.sim.noise_seed is not None:
         args.noise_seed = scenario.sim.noise_seed  # the scenario's `sim.noise_seed`
     options = options_from_args(args)
-    stop = {"requested": False}
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop["requested"] = True
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        with Bridge(scenario, options) as bridge:
-            for ch in bridge.channels:
-                host, port = ch.link.local_address
-                kind = ch.link.spec.kind
-                where = f"bound {host}:{port}" if kind is LinkKind.UDPIN else f"from {host}:{port}"
-                print(f"{PROG}: link {ch.index} {ch.link.name} ({where})", flush=True)
-            print(
-                f"{PROG}: {scenario.name} ready, speedup {options.speedup:g}x"
-                + (f", log {options.log_path}" if options.log_path else ""),
-                flush=True,
-            )
-            bridge.run(lambda: stop["requested"])
-            summary = bridge.summary()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with stop_on_signals() as stop_requested, Bridge(scenario, options) as bridge:
+        for ch in bridge.channels:
+            host, port = ch.link.local_address
+            kind = ch.link.spec.kind
+            where = f"bound {host}:{port}" if kind is LinkKind.UDPIN else f"from {host}:{port}"
+            print(f"{PROG}: link {ch.index} {ch.link.name} ({where})", flush=True)
+        print(
+            f"{PROG}: {scenario.name} ready, speedup {options.speedup:g}x"
+            + (f", log {options.log_path}" if options.log_path else ""),
+            flush=True,
+        )
+        bridge.run(stop_requested)
+        summary = bridge.summary()
     print(summary, flush=True)
     return 0
 

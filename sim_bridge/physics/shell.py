@@ -25,15 +25,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
-import signal
 import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 from typing import Any, Final
 
+from companion.cliutil import stop_on_signals
 from companion.errors import ConfigError, LogError
 from companion.logs.messages import location_message, pose_message
 from companion.logs.writer import LogWriter
@@ -367,28 +366,21 @@ def run_physics(args: argparse.Namespace) -> int:
     """The `physics` handler: 0 after a stop by signal; ConfigError for bad input."""
     scenario = load_scenario(args.scenario)
     options = options_from_args(args, scenario)
-    stop = {"requested": False}
+    running: list[PhysicsServer] = []  # what the signal handler wakes, once it exists
 
-    server: PhysicsServer | None = None
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop["requested"] = True
-        if server is not None:
+    def wake() -> None:
+        for server in running:
             server.wake()
 
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        with PhysicsServer(scenario, options) as server:
-            host, port = server.address
-            print(
-                f"{PROG}: {scenario.name} on udp {host}:{port}"
-                + (f", log {options.log_path}" if options.log_path else ""),
-                flush=True,
-            )
-            server.serve(lambda: stop["requested"])
-            summary = server.summary()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with stop_on_signals(wake) as stop_requested, PhysicsServer(scenario, options) as server:
+        running.append(server)
+        host, port = server.address
+        print(
+            f"{PROG}: {scenario.name} on udp {host}:{port}"
+            + (f", log {options.log_path}" if options.log_path else ""),
+            flush=True,
+        )
+        server.serve(stop_requested)
+        summary = server.summary()
     print(summary, flush=True)
     return 0
