@@ -27,12 +27,18 @@ def measured_crab(
     yaw_rad: float,
     vel_north_m_s: float,
     vel_east_m_s: float,
+    yaw_prev_rad: float = 0.0,
 ) -> tuple[float, float]:
     """The low-pass filtered crab angle (32) and ground sway at this sample.
 
     Positional, for the guidance step's hot path. `first`: the sample initialises the
     filters; `elapsed_s`: time since the previous sample (>= 0), taken whole (exact for
-    any dt: after a long gap the filters forget stale data).
+    any dt: after a long gap the filters forget stale data). With
+    `p.sideslip_turn_rate_rad_s` (None: the paper's filter), a sample taken while the
+    heading turns at r (from `yaw_prev_rad`, the previous sample's) counts
+    1 / (1 + (r / sideslip_turn_rate_rad_s)^2): (32) is the crab of a steady course, and in
+    a turn the ground velocity lags the bow, so beta = chi - psi then reads the turn, not
+    the current (MODEL.md §13.7).
 
     Returns (beta_f rad, sway_f m/s).
     """
@@ -59,7 +65,12 @@ def measured_crab(
     # input, stable for any dt. The first sample initialises the filter.
     if first:
         return beta, v_ground
-    gain = 1.0 - math.exp(-elapsed_s / p.sideslip_tau_s)
+    rate_scale = p.sideslip_turn_rate_rad_s
+    if rate_scale is not None and elapsed_s > 0.0:
+        rate = ssa(yaw_rad - yaw_prev_rad) / elapsed_s / rate_scale
+        gain = 1.0 - math.exp(-elapsed_s / (p.sideslip_tau_s * (1.0 + rate * rate)))
+    else:
+        gain = 1.0 - math.exp(-elapsed_s / p.sideslip_tau_s)
     return (
         ssa(beta_f_prev_rad + gain * ssa(beta - beta_f_prev_rad)),
         sway_f_prev_m_s + gain * (v_ground - sway_f_prev_m_s),

@@ -47,7 +47,7 @@ from companion.core.guidance_params import (
     Law,
     VelocitySetpoint,
 )
-from companion.core.pathtarget import path_target
+from companion.core.pathtarget import leg_end_speed, path_target, profile_speed
 from companion.core.radius import (
     course_offset_rad,
     lookahead_from_radius,
@@ -163,7 +163,7 @@ class GuidanceState:
     | sway_f_m_s | m/s | low-pass filtered ground sway |
     | y_int_s | s | ILOS integral state |
     | beta_hat_rad | rad | ALOS crab-angle estimate |
-    | hold_yaw_rad | rad | heading held after the end of the mission |
+    | hold_yaw_rad | rad | the previous sample's heading; after the end, the heading held |
     """
 
     leg: int = 0
@@ -235,6 +235,22 @@ def _radius(p: GuidanceParams, abs_y_m: float, actuator_radius_m: float = 0.0) -
     return radius_constant(r_min)
 
 
+def _acceptance_radius(path: Path, p: GuidanceParams, leg: int) -> float:
+    """The circle of acceptance of leg `leg`'s end: R_k, at least (A1)/(A2)'s radius at the
+    leg's speed (with `corner_speed_m_s`: at the corner's speed); 0 for `path`."""
+    if p.velocity_setpoint is _SETPOINT_PATH:
+        return 0.0  # the target passes through the waypoint (pathtarget)
+    radius = path.acceptance_radii_m[leg + 1]
+    r_k = p.acceptance_radius_m if radius is None else radius
+    speed = path.speeds_m_s[leg + 1]
+    speed_m_s = p.speed_m_s if speed is None else speed
+    if p.corner_speed_m_s is not None:
+        speed_m_s = leg_end_speed(
+            path.legs, leg, speed_m_s=speed_m_s, corner_speed_m_s=p.corner_speed_m_s
+        )
+    return max(r_k, p.actuator_radius_m(speed_m_s))  # (A1), (A2)
+
+
 def _advance_leg(
     path: Path, p: GuidanceParams, leg: int, north_m: float, east_m: float
 ) -> tuple[int, float, float]:
@@ -246,19 +262,12 @@ def _advance_leg(
     Returns (active leg, along-track, cross-track on it); the errors are 0 when finished.
     """
     legs = path.legs
-    radii = path.acceptance_radii_m
     while leg < len(legs):
         current = legs[leg]
         if current.length_m < MIN_LEG_LENGTH_M:
             leg += 1
             continue
-        radius = radii[leg + 1]
-        r_k = p.acceptance_radius_m if radius is None else radius
-        if p.velocity_setpoint is _SETPOINT_PATH:
-            r_k = 0.0  # the target passes through the waypoint (pathtarget)
-        else:
-            speed = path.speeds_m_s[leg + 1]
-            r_k = max(r_k, p.actuator_radius_m(p.speed_m_s if speed is None else speed))  # (A1)
+        r_k = _acceptance_radius(path, p, leg)
         dn = north_m - current.end_north_m
         de = east_m - current.end_east_m
         along, cross = current.track_errors(north_m, east_m)
@@ -304,7 +313,7 @@ def guidance_step(
     # filters take it whole; the ILOS / ALOS integrators take at most MAX_GUIDANCE_DT_S.
     elapsed = 0.0 if first else max(t - state.t_prev_s, 0.0)  # type: ignore[operator]
     beta_f, sway_f = measured_crab(
-        p, state.beta_f_rad, state.sway_f_m_s, first, elapsed, yaw, vn, ve
+        p, state.beta_f_rad, state.sway_f_m_s, first, elapsed, yaw, vn, ve, state.hold_yaw_rad
     )
 
     leg_index, along, cross = _advance_leg(path, p, state.leg, north, east)
@@ -321,6 +330,19 @@ def guidance_step(
         beta_hat = state.beta_hat_rad
     speed = path.speeds_m_s[leg_index + 1]
     speed_cmd = p.speed_m_s if speed is None else speed
+    corner_speed = p.corner_speed_m_s if p.velocity_setpoint is not _SETPOINT_PATH else None
+    if corner_speed is not None:
+        # slow into the corner, by its circle of acceptance less the autopilot's lag
+        # (path_corner_lead_m), and out of it again
+        speed_cmd = profile_speed(
+            legs,
+            leg_index,
+            along,
+            speed_m_s=speed_cmd,
+            accel_m_s2=p.path_accel_m_s2,
+            corner_speed_m_s=corner_speed,
+            corner_lead_m=_acceptance_radius(path, p, leg_index) + p.path_corner_lead_m,
+        )
     dt = min(elapsed, MAX_GUIDANCE_DT_S)
     course, radius, lookahead, y_int, beta_hat = _course(
         p, legs[leg_index].alpha_rad, cross, speed_cmd, dt, y_int, beta_hat
@@ -328,6 +350,16 @@ def guidance_step(
     heading, surge, sway_cmd, sideslip = _heading_and_surge(
         p, course, speed_cmd, beta_f, sway_f, beta_hat, current_ned_m_s
     )
+    if corner_speed is not None:
+        # and turn before speeding up: above the corner speed only as far as the bow points
+        # where it is told, v_c + (U - v_c) max(cos(psi_cmd - psi), 0)
+        v_c = min(corner_speed, speed_cmd)
+        capped = v_c + (speed_cmd - v_c) * max(math.cos(heading - yaw), 0.0)
+        if capped < speed_cmd:
+            speed_cmd = capped
+            heading, surge, sway_cmd, sideslip = _heading_and_surge(
+                p, course, speed_cmd, beta_f, sway_f, beta_hat, current_ned_m_s
+            )
     heading, surge, vel_north, vel_east, target_north, target_east = _setpoint_velocity(
         p, legs, leg_index, along, cross, speed_cmd, course, heading, surge, sway_cmd
     )

@@ -102,6 +102,7 @@ class GuidanceParams:
     | sideslip | bool | crab-angle feedback, paper (33) (ELOS family, LLOS) |
     | sideslip_tau_s | s | low-pass time constant of beta (MODEL.md §3) |
     | sideslip_min_speed_m_s | m/s | below this ground speed beta is 0; full from twice it |
+    | sideslip_turn_rate_rad_s | rad/s | at yaw rate r beta's tau grows 1 + (r / this)^2 times |
     | steerage_speed_m_s | m/s | floor of the surge command (MODEL.md §3) |
     | velocity_setpoint | - | `surge`, `course` or `path` (`VelocitySetpoint`) |
     | path_accel_m_s2 | m/s^2 | `path`: acceleration of the speed profile into / out of corners |
@@ -112,11 +113,20 @@ class GuidanceParams:
     | water_speed_max_m_s | m/s | the vehicle's top speed through the water (None: unbounded) |
     | yaw_time_s | s | the vehicle's yaw time sqrt(m33 / tau_N_max) (None: no scaling) |
     | radius_yaw_gain | 1 | R_min and R_k are at least this x U_d x yaw_time_s (A1) |
+    | yaw_rate_max_rad_s | rad/s | the autopilot's yaw rate limit (None: none); (A2) |
+    | corner_speed_m_s | m/s | `surge`, `course`: speed at a right-angle corner (None: U_d) |
 
     The defaults of `water_speed_max_m_s` and `yaw_time_s` are the paper's Girona 500
     (350 N, 350 N m: 1.43 m/s, sqrt(65 / 350) = 0.431 s), for which (A1) gives the paper's
     R_min = 0.8 m; a scenario derives both from its vehicle file, a companion on another
-    vehicle sets them in its configuration.
+    vehicle sets them in its configuration. (A2): R_min and R_k are at least the turn radius
+    U_d / yaw_rate_max_rad_s, for an autopilot that limits the yaw rate below what the
+    vehicle could turn at (ArduSub's ATC_RATE_Y_MAX, GUIDED's 60 deg/s slew).
+    `corner_speed_m_s`: in `surge` and `course` the desired ground speed follows `path`'s
+    profile (companion/core/pathtarget.py: down to the corner's speed at `path_accel_m_s2`
+    by the circle of acceptance, up again after it), and (A1)/(A2) take the corner's speed
+    for the circle of acceptance: a vehicle whose autopilot turns it slowly turns slowly
+    moving, not wide (MODEL.md §13.7).
     """
 
     law: Law = Law.SELOS_CONTINUOUS
@@ -133,6 +143,7 @@ class GuidanceParams:
     sideslip: bool = True
     sideslip_tau_s: float = 1.0
     sideslip_min_speed_m_s: float = 0.05
+    sideslip_turn_rate_rad_s: float | None = None
     steerage_speed_m_s: float = 0.2
     first_leg_from: FirstLeg = FirstLeg.VEHICLE
     velocity_setpoint: VelocitySetpoint = VelocitySetpoint.SURGE
@@ -140,6 +151,8 @@ class GuidanceParams:
     water_speed_max_m_s: float | None = 1.4308
     yaw_time_s: float | None = 0.43095
     radius_yaw_gain: float = 1.856
+    yaw_rate_max_rad_s: float | None = None
+    corner_speed_m_s: float | None = None
     path_accel_m_s2: float = 0.5
     path_corner_speed_m_s: float = 0.2
     path_cross_gain_1_s: float = 1.5
@@ -151,10 +164,15 @@ class GuidanceParams:
             raise ValueError("; ".join(problems))
 
     def actuator_radius_m(self, speed_m_s: float) -> float:
-        """(A1): the radius the yaw authority needs at this speed (0 without a yaw time)."""
-        if self.yaw_time_s is None:
-            return 0.0
-        return self.radius_yaw_gain * speed_m_s * self.yaw_time_s
+        """The radius the yaw needs at this speed: (A1) from the yaw authority (0 without a
+        yaw time) and (A2) the turn radius at the autopilot's yaw rate limit (0 without one),
+        the larger (MODEL.md §8, §13.7)."""
+        radius = 0.0
+        if self.yaw_time_s is not None:
+            radius = self.radius_yaw_gain * speed_m_s * self.yaw_time_s
+        if self.yaw_rate_max_rad_s is not None:
+            radius = max(radius, speed_m_s / self.yaw_rate_max_rad_s)
+        return radius
 
     @property
     def sideslip_feedback(self) -> bool:
@@ -207,6 +225,9 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
     for name, bound in (
         ("water_speed_max_m_s", p.water_speed_max_m_s),
         ("yaw_time_s", p.yaw_time_s),
+        ("yaw_rate_max_rad_s", p.yaw_rate_max_rad_s),
+        ("corner_speed_m_s", p.corner_speed_m_s),
+        ("sideslip_turn_rate_rad_s", p.sideslip_turn_rate_rad_s),
     ):
         if bound is not None and not (math.isfinite(bound) and bound > 0.0):
             problems.append(f"{name} must be a finite number > 0 or null, got {bound!r}")

@@ -92,6 +92,39 @@ def _neighbour(legs: tuple[Leg, ...], index: int, step: int) -> Leg | None:
     return None
 
 
+def leg_end_speed(
+    legs: tuple[Leg, ...], index: int, *, speed_m_s: float, corner_speed_m_s: float
+) -> float:
+    """The speed at the end of leg `index` (`corner_speed` with its next leg)."""
+    after = _neighbour(legs, index, +1)
+    return corner_speed(legs[index], after, speed_m_s=speed_m_s, corner_speed_m_s=corner_speed_m_s)
+
+
+def profile_speed(
+    legs: tuple[Leg, ...],
+    index: int,
+    along_m: float,
+    *,
+    speed_m_s: float,
+    accel_m_s2: float,
+    corner_speed_m_s: float,
+    corner_lead_m: float = 0.0,
+) -> float:
+    """The speed profile's speed at along-track `along_m` of leg `index` (module docstring):
+    up from the corner speed at its start, down to the corner speed `corner_lead_m` before
+    its end, at `accel_m_s2`; never above `speed_m_s`."""
+    leg = legs[index]
+    s = min(max(along_m, 0.0), leg.length_m)
+    before = _neighbour(legs, index, -1)
+    v_in = corner_speed(before, leg, speed_m_s=speed_m_s, corner_speed_m_s=corner_speed_m_s)
+    v_out = leg_end_speed(legs, index, speed_m_s=speed_m_s, corner_speed_m_s=corner_speed_m_s)
+    return min(
+        speed_m_s,
+        math.sqrt(v_in * v_in + 2.0 * accel_m_s2 * s),
+        math.sqrt(v_out * v_out + 2.0 * accel_m_s2 * max(leg.length_m - corner_lead_m - s, 0.0)),
+    )
+
+
 def path_target(
     legs: tuple[Leg, ...],
     index: int,
@@ -118,14 +151,14 @@ def path_target(
             f"{corner_speed_m_s!r} must be > 0"
         )
     s = min(max(along_m, 0.0), leg.length_m)
-    before = _neighbour(legs, index, -1)
-    after = _neighbour(legs, index, +1)
-    v_in = corner_speed(before, leg, speed_m_s=speed_m_s, corner_speed_m_s=corner_speed_m_s)
-    v_out = corner_speed(leg, after, speed_m_s=speed_m_s, corner_speed_m_s=corner_speed_m_s)
-    speed = min(
-        speed_m_s,
-        math.sqrt(v_in * v_in + 2.0 * accel_m_s2 * s),
-        math.sqrt(v_out * v_out + 2.0 * accel_m_s2 * max(leg.length_m - corner_lead_m - s, 0.0)),
+    speed = profile_speed(
+        legs,
+        index,
+        s,
+        speed_m_s=speed_m_s,
+        accel_m_s2=accel_m_s2,
+        corner_speed_m_s=corner_speed_m_s,
+        corner_lead_m=corner_lead_m,
     )
     across = -cross_gain_1_s * cross_m  # towards the track, along the starboard normal
     return PathTarget(
