@@ -19,16 +19,24 @@ from pathlib import Path
 import pytest
 
 from companion.missions.geodesy import geodetic_from_ned
+from companion.settings import load_companion_config
 from sim_bridge.lab.sitl_ardusub import (
     ENV_SITL,
     RunResult,
+    RunSpec,
     companion_config,
     markdown_table,
     parse_currents,
+    parse_param,
     run_many,
     variant_specs,
 )
-from sim_bridge.lab.sitl_json import GIRONA500_PARM, scenario_text
+from sim_bridge.lab.sitl_json import (
+    GIRONA500_COMPANION,
+    GIRONA500_PARM,
+    parm_values,
+    scenario_text,
+)
 from sim_bridge.lab.sitl_missions import lawnmower, mission_items, paper_mission, track_metrics
 from sim_bridge.sim.scenario import load_scenario
 
@@ -72,6 +80,66 @@ def test_the_companion_picks_its_setpoint_mode_itself_on_both_frames() -> None:
         "guidance": {"law": "ilos"},
         "link": {"max_lead_s": 0.0},
     }
+
+
+def test_on_the_json_model_the_companion_is_told_what_it_cannot_read(tmp_path: Path) -> None:
+    # the shipped companion file says girona500.parm's ATC_RATE_Y_MAX (40 deg/s, below
+    # GUIDED's 60 deg/s slew), a corner speed and the crab's turn rate
+    guidance = load_companion_config(GIRONA500_COMPANION).guidance
+    limit_deg_s = min(parm_values(GIRONA500_PARM)["ATC_RATE_Y_MAX"], 60.0)
+    assert guidance.yaw_rate_max_rad_s == pytest.approx(math.radians(limit_deg_s))
+    assert guidance.corner_speed_m_s == 0.3
+    assert guidance.sideslip_turn_rate_rad_s == pytest.approx(math.radians(10.0))
+    vehicle = {
+        "yaw_rate_max_rad_s": guidance.yaw_rate_max_rad_s,
+        "corner_speed_m_s": 0.3,
+        "sideslip_turn_rate_rad_s": guidance.sideslip_turn_rate_rad_s,
+    }
+    body = companion_config("companion ilos", speedup=10.0, model="json")
+    assert body == {"guidance": {**vehicle, "law": "ilos"}, "link": {"max_lead_s": 0.0}}
+    # the variant's own table is not changed by it, and the vectored model gets none of it
+    assert companion_config("companion ilos", speedup=10.0) == {
+        "guidance": {"law": "ilos"},
+        "link": {"max_lead_s": 0.0},
+    }
+    specs = variant_specs("/bin/true", tmp_path, currents=[0.5], model="json",
+                          variants=["companion default"], speedup=10.0)  # fmt: skip
+    assert json.loads(Path(specs[0][0].config or "").read_text())["guidance"] == vehicle
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [("ATC_RATE_Y_MAX=30", ("ATC_RATE_Y_MAX", 30.0)), ("psc_velxy_p=1.5", ("PSC_VELXY_P", 1.5))],
+)
+def test_a_parameter_on_the_command_line(text: str, expected: tuple[str, float]) -> None:
+    assert parse_param(text) == expected
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("ATC_RATE_Y_MAX", "want NAME=VALUE"),
+        ("=30", "want NAME=VALUE"),
+        ("A_VERY_LONG_PARAMETER=1", "want NAME=VALUE"),
+        ("ATC_RATE_Y_MAX=fast", "'fast' is not a number"),
+        ("ATC_RATE_Y_MAX=nan", "'nan' is not finite"),
+    ],
+)
+def test_a_bad_parameter_is_a_usage_error(text: str, message: str, capsys) -> None:
+    from sim_bridge.lab.sitl_ardusub import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", "--mode", "auto", "--out", "x", "--sitl", "/bin/true", "--param", text])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_parameters_go_to_the_isolated_run_and_the_table(tmp_path: Path) -> None:
+    spec = RunSpec("/bin/true", "auto", 0.5, params=(("ATC_RATE_Y_MAX", 45.0),))
+    specs = variant_specs("/bin/true", tmp_path, currents=[0.5], variants=["auto"],
+                          params=spec.params)  # fmt: skip
+    assert specs[0][0].params == (("ATC_RATE_Y_MAX", 45.0),)
 
 
 def test_the_paper_mission_starts_where_the_vehicle_is() -> None:
@@ -127,6 +195,10 @@ def test_the_parameter_file_is_for_the_frame_without_lateral_thrust() -> None:
     # give the 65 kg m^2 at that rate
     r = math.radians(params["ATC_RATE_Y_MAX"])
     assert math.radians(params["ATC_ACCEL_Y_MAX"] / 100) <= (350 + (20 + 100 * r) * r) / 65
+    # ... and half of it, the rest of the two horizontal thrusters pushing the vehicle
+    # forward (at 60 deg/s it took 360 deg/s^2: the yaw limit-cycled, docs/MODEL.md §13.7)
+    assert math.radians(params["ATC_ACCEL_Y_MAX"] / 100) <= (175 + (20 + 100 * r) * r) / 65
+    assert parm_values(GIRONA500_PARM) == params
 
 
 # --- the real firmware (opt-in) --------------------------------------------------------------
@@ -137,7 +209,9 @@ def test_the_girona500_on_ardusub_follows_a_cross_current_lawnmower_twice_as_wel
     tmp_path: Path,
 ) -> None:
     # issue 15: the lawnmower in 0.5 m/s across the first lane; AUTO and the companion's
-    # default (velocity_setpoint: surge, said explicitly), ground truth from the physics
+    # default (it picks velocity_setpoint: surge itself; girona500_companion.yaml tells it
+    # the yaw rate limit, the corner speed and the crab's turn rate), ground truth from the
+    # physics
     assert SITL is not None
     specs = variant_specs(
         SITL,
@@ -162,3 +236,23 @@ def test_the_girona500_on_ardusub_follows_a_cross_current_lawnmower_twice_as_wel
     folder = specs[1][1]
     assert default["report_xte_rms_m"] == pytest.approx(default["horizontal_rms_m"], rel=0.05)
     assert json.loads((folder / "report" / "metrics.json").read_text())["completed"]
+
+
+@needs_sitl
+def test_the_girona500_on_ardusub_completes_the_lawnmower_in_a_1_m_s_cross_current(
+    tmp_path: Path,
+) -> None:
+    # issue 15: a current of 70 % of the vehicle's top speed through the water across the
+    # lanes; ArduSub's AUTO is carried off (README), the companion's default completes and
+    # stays within 2.5 m of the path (1.97-2.34 m measured, at its corners; README)
+    assert SITL is not None
+    specs = variant_specs(
+        SITL, tmp_path, currents=[1.0], variants=["companion default"], model="json",
+        speedup=SPEEDUP,
+    )  # fmt: skip
+    (run,) = run_many(specs, jobs=1)
+    print("\n" + markdown_table([run], first_seconds=True))
+    assert run.metrics is not None, run.notes
+    assert run.completed
+    assert not [n for n in run.notes if n.startswith("autopilot:")]
+    assert run.metrics["horizontal_max_m"] < 2.5

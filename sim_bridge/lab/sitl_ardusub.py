@@ -62,6 +62,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from companion.typed_yaml import load_yaml
 from sim_bridge.lab.sitl_gcs import (
     MODE_AUTO,
     MODE_GUIDED,
@@ -71,6 +72,7 @@ from sim_bridge.lab.sitl_gcs import (
     stop_process,
 )
 from sim_bridge.lab.sitl_json import (
+    GIRONA500_COMPANION,
     GIRONA500_PARM,
     HOME_LAT_DEG,
     HOME_LON_DEG,
@@ -115,6 +117,8 @@ class RunSpec:
     defaults: str | None = None
     model: str = "vectored"  # vectored | json
     water_speed: bool = False  # json: the physics sends the speed through the water
+    #: ArduPilot parameters set over MAVLink after the parameter files (tuning experiments)
+    params: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(slots=True)
@@ -167,7 +171,7 @@ def set_up(gcs: GroundStation, spec: RunSpec, out_dir: Path) -> None:
             ("SIM_WIND_TURB", 0.0),
             *params,
         ]
-    for name, value in params:
+    for name, value in (*params, *spec.params):
         gcs.set_param(name, value)
     _progress(out_dir, "parameters set")
     gcs.command(511, 32, 1e6 / SAMPLE_RATE_HZ)  # SET_MESSAGE_INTERVAL LOCAL_POSITION_NED
@@ -411,12 +415,21 @@ DEFAULT_VARIANTS: Final = {
 SPED_UP: Final = {"link": {"max_lead_s": 0.0}}
 
 
-def companion_config(name: str, speedup: float = 1.0) -> dict[str, Any] | None:
+def companion_config(
+    name: str, speedup: float = 1.0, model: str = "vectored"
+) -> dict[str, Any] | None:
     """The companion's YAML body of a variant (sped up: without the link-delay compensation,
     `SPED_UP`). The setpoint mode is the companion's own choice from FRAME_CONFIG on every
     model (`velocity_setpoint: auto`: `surge` on the Girona 500's SimpleROV-3, `path` on
-    the vectored frame), unless the variant names one."""
-    body = dict(COMPANION_VARIANTS[name] or {})
+    the vectored frame), unless the variant names one. On the json model the guidance keys
+    of `GIRONA500_COMPANION` come first, as a user gives them for this vehicle, and the
+    variant's over them."""
+    variant = COMPANION_VARIANTS[name] or {}
+    body: dict[str, Any] = {}
+    if model == "json":
+        body["guidance"] = dict(load_yaml(GIRONA500_COMPANION)["guidance"])
+    for key, value in variant.items():
+        body[key] = {**body.get(key, {}), **value}
     if speedup != 1.0:
         body.update(SPED_UP)
     return body or None
@@ -463,6 +476,8 @@ def run_isolated(spec: RunSpec, out_dir: Path) -> RunResult:
         argv += ["--defaults", spec.defaults]
     if spec.water_speed:
         argv.append("--water-speed")
+    for name, value in spec.params:
+        argv += ["--param", f"{name}={value!r}"]
     rc = in_netns(MODULE, argv)
     result_file = out_dir / "result.json"
     if not result_file.exists():
@@ -484,6 +499,21 @@ def parse_currents(text: str) -> list[tuple[float, float]]:
     return out
 
 
+def parse_param(text: str) -> tuple[str, float]:
+    """`NAME=VALUE`, an ArduPilot parameter (argparse type: a bad one is a usage error)."""
+    name, sep, value = text.partition("=")
+    name = name.strip().upper()
+    if not sep or not name or len(name) > 16 or not name.replace("_", "").isalnum():
+        raise argparse.ArgumentTypeError(f"{text!r}: want NAME=VALUE (NAME up to 16 characters)")
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: {value!r} is not a number") from None
+    if not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"{text!r}: {value!r} is not finite")
+    return name, number
+
+
 def variant_specs(
     sitl: str,
     out: Path,
@@ -494,6 +524,7 @@ def variant_specs(
     variants: Sequence[str] | None = None,
     model: str = "vectored",
     water_speed: bool = False,
+    params: tuple[tuple[str, float], ...] = (),
 ) -> list[tuple[RunSpec, Path]]:
     """The comparison runs: AUTO and each companion variant at each current (a speed from
     the west, or (speed, where from in deg))."""
@@ -505,7 +536,7 @@ def variant_specs(
         for name in names:
             config = None
             if name != "auto":
-                body = companion_config(name, speedup)
+                body = companion_config(name, speedup, model)
                 if body is not None:
                     slug = name.replace(" ", "_").replace(",", "").replace(":", "")
                     cfg = out / f"{slug}.yaml"
@@ -526,6 +557,7 @@ def variant_specs(
                         current_from_deg=origin,
                         model=model,
                         water_speed=water_speed,
+                        params=params,
                     ),
                     out / slug.replace(":", ""),
                 )
@@ -601,6 +633,14 @@ def _parser() -> argparse.ArgumentParser:
             action="store_true",
             help="json: the physics sends the speed through the water as ArduPilot's airspeed",
         )
+        p.add_argument(
+            "--param",
+            action="append",
+            default=[],
+            type=parse_param,
+            metavar="NAME=VALUE",
+            help="an ArduPilot parameter set after the parameter files (repeatable)",
+        )
     return parser
 
 
@@ -625,6 +665,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             defaults=args.defaults,
             model=args.model,
             water_speed=args.water_speed,
+            params=tuple(args.param),
         )
         try:
             result = run_once(spec, out)
@@ -644,6 +685,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         variants=variants,
         model=args.model,
         water_speed=args.water_speed,
+        params=tuple(args.param),
     )
     results = run_many(specs, args.jobs)
     print(markdown_table(results, first_seconds=args.model == "json"))

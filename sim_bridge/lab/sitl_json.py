@@ -28,6 +28,9 @@ PHYSICS_PORT: Final = 9002
 ROOT: Final = Path(__file__).resolve().parents[2]
 #: ArduSub's parameters for the Girona 500 (docs/MODEL.md §13.5).
 GIRONA500_PARM: Final = ROOT / "missions" / "ardusub" / "girona500.parm"
+#: The companion's configuration beside ArduSub flying the Girona 500: what it cannot read
+#: from the autopilot (the yaw rate limit, a corner speed, the crab in turns; MODEL.md §13.7).
+GIRONA500_COMPANION: Final = GIRONA500_PARM.parent / "girona500_companion.yaml"
 
 
 def scenario_text(
@@ -79,3 +82,13 @@ def truth_samples(
         (m["t_s"], m["north_m"] - dn, m["east_m"] - de, m.get("down_m", 0.0))
         for _, m in run.topic("/sim/state")
     ]
+
+
+def parm_values(path: Path) -> dict[str, float]:
+    """NAME -> value of an ArduPilot parameter file (`#` comments)."""
+    out = {}
+    for line in path.read_text().splitlines():
+        body = line.split("#", 1)[0].split()
+        if body:
+            out[body[0]] = float(body[1])
+    return out

@@ -39,6 +39,7 @@ from sim_bridge.lab.sitl_ardusub import (
     hold_start,
     in_netns,
     in_own_netns,
+    parse_param,
     set_up,
     sitl_command,
 )
@@ -193,14 +194,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--sitl", default=os.environ.get(ENV_SITL))
     parser.add_argument("--out", required=True)
     parser.add_argument("--speedup", type=float, default=1.0)
-    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    parser.add_argument(
+        "--param", action="append", default=[], type=parse_param, metavar="NAME=VALUE"
+    )
     args = parser.parse_args(argv)
     if not args.sitl or not Path(args.sitl).is_file():
         parser.error(f"--sitl (or {ENV_SITL}) must name the ardusub binary, got {args.sitl!r}")
-    params = []
-    for item in args.param:
-        name, _, value = item.partition("=")
-        params.append((name, float(value)))
+    params = list(args.param)
     if not in_own_netns():
         return in_netns("sim_bridge.lab.sitl_steps", sys.argv[1:] if argv is None else list(argv))
     spec = RunSpec(
