@@ -244,7 +244,7 @@ def test_the_girona500_on_ardusub_completes_the_lawnmower_in_a_1_m_s_cross_curre
 ) -> None:
     # issue 15: a current of 70 % of the vehicle's top speed through the water across the
     # lanes; ArduSub's AUTO is carried off (README), the companion's default completes and
-    # stays within 2.5 m of the path (1.97-2.34 m measured, at its corners; README)
+    # stays within 2.5 m of the path (1.80 and 1.82 m measured, at its corners; README)
     assert SITL is not None
     specs = variant_specs(
         SITL, tmp_path, currents=[1.0], variants=["companion default"], model="json",
