@@ -17,6 +17,8 @@ A ground station lists, reads and sets them with the parameter protocol (mavlink
 | SEL_CUR_POL | currents.policy | UINT8 | - | 0 hold, 1 skip, 2 warn | at once |
 | SEL_YAW_T | guidance.yaw_time_s | REAL32 | s | > 0; 0: none (null in the file) | at once |
 | SEL_TOP_SPD | guidance.water_speed_max_m_s | REAL32 | m/s | > 0; 0: unbounded (null) | at once |
+| SEL_YAW_RATE | guidance.yaw_rate_max_rad_s | REAL32 | rad/s | > 0; 0: none (null) | at once |
+| SEL_CRN_SPD | guidance.corner_speed_m_s | REAL32 | m/s | > 0; 0: none (null) | at once |
 
 `LAWS`: 0 selos, 1 selos_continuous, 2 elos, 3 elos_linear, 4 elos_exponential, 5 llos,
 6 ilos, 7 alos. `VELOCITY_SETPOINTS`: 0 surge, 1 course, 2 path, 3 auto.
@@ -192,6 +194,20 @@ PARAMS: Final[tuple[ParamDef, ...]] = (
     ParamDef(
         "SEL_TOP_SPD",
         ("guidance", "water_speed_max_m_s"),
+        "m/s",
+        Effect.AT_ONCE,
+        zero_is_null=True,
+    ),
+    ParamDef(
+        "SEL_YAW_RATE",
+        ("guidance", "yaw_rate_max_rad_s"),
+        "rad/s",
+        Effect.AT_ONCE,
+        zero_is_null=True,
+    ),
+    ParamDef(
+        "SEL_CRN_SPD",
+        ("guidance", "corner_speed_m_s"),
         "m/s",
         Effect.AT_ONCE,
         zero_is_null=True,
