@@ -34,7 +34,6 @@ from sim_bridge.lab.sitl_ardusub import (
 from sim_bridge.lab.sitl_json import (
     GIRONA500_COMPANION,
     GIRONA500_PARM,
-    parm_values,
     scenario_text,
 )
 from sim_bridge.lab.sitl_missions import lawnmower, mission_items, paper_mission, track_metrics
@@ -46,6 +45,17 @@ needs_sitl = pytest.mark.skipif(
     not SITL or not Path(SITL).is_file() or shutil.which("unshare") is None,
     reason=f"{ENV_SITL} does not name an ardusub binary (or no unshare)",
 )
+
+
+def girona500_parm() -> dict[str, float]:
+    """NAME -> value of missions/ardusub/girona500.parm (one `NAME VALUE` per line, `#`
+    comments on lines of their own)."""
+    params = {}
+    for line in GIRONA500_PARM.read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, value = line.split()
+            params[name] = float(value)
+    return params
 
 
 # --- the arithmetic ---------------------------------------------------------------------------
@@ -86,7 +96,7 @@ def test_on_the_json_model_the_companion_is_told_what_it_cannot_read(tmp_path: P
     # the shipped companion file says girona500.parm's ATC_RATE_Y_MAX (40 deg/s, below
     # GUIDED's 60 deg/s slew), a corner speed and the crab's turn rate
     guidance = load_companion_config(GIRONA500_COMPANION).guidance
-    limit_deg_s = min(parm_values(GIRONA500_PARM)["ATC_RATE_Y_MAX"], 60.0)
+    limit_deg_s = min(girona500_parm()["ATC_RATE_Y_MAX"], 60.0)
     assert guidance.yaw_rate_max_rad_s == pytest.approx(math.radians(limit_deg_s))
     assert guidance.corner_speed_m_s == 0.3
     assert guidance.sideslip_turn_rate_rad_s == pytest.approx(math.radians(10.0))
@@ -179,11 +189,7 @@ def test_the_json_table_has_the_first_seconds_column() -> None:
 
 
 def test_the_parameter_file_is_for_the_frame_without_lateral_thrust() -> None:
-    params = {}
-    for line in GIRONA500_PARM.read_text().splitlines():
-        if line.strip() and not line.startswith("#"):
-            name, value = line.split()
-            params[name] = float(value)
+    params = girona500_parm()
     assert params["FRAME_CONFIG"] == 4  # SimpleROV-3
     assert params["WPNAV_SPEED"] == 100
     assert {params[f"MOT_{n}_DIRECTION"] for n in (1, 2, 3)} == {1.0}
@@ -198,7 +204,6 @@ def test_the_parameter_file_is_for_the_frame_without_lateral_thrust() -> None:
     # ... and half of it, the rest of the two horizontal thrusters pushing the vehicle
     # forward (at 60 deg/s it took 360 deg/s^2: the yaw limit-cycled, docs/MODEL.md §13.7)
     assert math.radians(params["ATC_ACCEL_Y_MAX"] / 100) <= (175 + (20 + 100 * r) * r) / 65
-    assert parm_values(GIRONA500_PARM) == params
 
 
 # --- the real firmware (opt-in) --------------------------------------------------------------

@@ -253,13 +253,14 @@ def _acceptance_radius(path: Path, p: GuidanceParams, leg: int) -> float:
 
 def _advance_leg(
     path: Path, p: GuidanceParams, leg: int, north_m: float, east_m: float
-) -> tuple[int, float, float]:
+) -> tuple[int, float, float, float]:
     """The waypoint manager (MODEL.md §3): skip zero-length legs; end leg k inside the
     circle of acceptance of p_{k+1} (at least the actuators' radius (A1): a slow yaw must
     start its turn earlier), or once past the perpendicular through p_{k+1}
     (a 0.8 m circle is missed in a 1 m/s crossflow).
 
-    Returns (active leg, along-track, cross-track on it); the errors are 0 when finished.
+    Returns (active leg, along-track, cross-track on it, its circle of acceptance); the
+    errors and the circle are 0 when finished.
     """
     legs = path.legs
     while leg < len(legs):
@@ -274,8 +275,8 @@ def _advance_leg(
         if dn * dn + de * de <= r_k * r_k or along >= current.length_m:
             leg += 1
             continue
-        return leg, along, cross
-    return leg, 0.0, 0.0
+        return leg, along, cross, r_k
+    return leg, 0.0, 0.0, 0.0
 
 
 def guidance_step(
@@ -316,7 +317,7 @@ def guidance_step(
         p, state.beta_f_rad, state.sway_f_m_s, first, elapsed, yaw, vn, ve, state.hold_yaw_rad
     )
 
-    leg_index, along, cross = _advance_leg(path, p, state.leg, north, east)
+    leg_index, along, cross, r_k = _advance_leg(path, p, state.leg, north, east)
     legs = path.legs
     if leg_index >= len(legs):
         return _finished(p, path, state, sample, leg_index, beta_f, sway_f, first)
@@ -341,7 +342,7 @@ def guidance_step(
             speed_m_s=speed_cmd,
             accel_m_s2=p.path_accel_m_s2,
             corner_speed_m_s=corner_speed,
-            corner_lead_m=_acceptance_radius(path, p, leg_index) + p.path_corner_lead_m,
+            corner_lead_m=r_k + p.path_corner_lead_m,
         )
     dt = min(elapsed, MAX_GUIDANCE_DT_S)
     course, radius, lookahead, y_int, beta_hat = _course(

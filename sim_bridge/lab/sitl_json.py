@@ -82,13 +82,3 @@ def truth_samples(
         (m["t_s"], m["north_m"] - dn, m["east_m"] - de, m.get("down_m", 0.0))
         for _, m in run.topic("/sim/state")
     ]
-
-
-def parm_values(path: Path) -> dict[str, float]:
-    """NAME -> value of an ArduPilot parameter file (`#` comments)."""
-    out = {}
-    for line in path.read_text().splitlines():
-        body = line.split("#", 1)[0].split()
-        if body:
-            out[body[0]] = float(body[1])
-    return out
