@@ -92,6 +92,15 @@ AUTO_KEYS: Final[dict[str, type[enum.Enum]]] = {
     "velocity_setpoint": VelocitySetpoint,
     "crab_source": CrabSource,
 }
+#: The guidance keys sized by the vehicle's yaw, which may be `auto` too: then from the
+#: autopilot's yaw limits and the vehicle's own turns (companion/core/turning.py); a number
+#: or null in the file is used as it is.
+TURNING_KEYS: Final = (
+    "yaw_rate_max_rad_s",
+    "yaw_accel_max_rad_s2",
+    "corner_speed_m_s",
+    "sideslip_turn_rate_rad_s",
+)
 
 
 class EndMode(enum.Enum):
@@ -236,6 +245,15 @@ class FromAutopilot:
 
     velocity_setpoint: bool = True
     crab_source: bool = True
+    yaw_rate_max_rad_s: bool = True
+    yaw_accel_max_rad_s2: bool = True
+    corner_speed_m_s: bool = True
+    sideslip_turn_rate_rad_s: bool = True
+
+    @property
+    def turning(self) -> tuple[str, ...]:
+        """The `TURNING_KEYS` that are `auto`."""
+        return tuple(key for key in TURNING_KEYS if getattr(self, key))
 
 
 @dataclass(frozen=True, slots=True)
@@ -277,6 +295,10 @@ def _take_auto(data: dict[str, Any], source: str) -> tuple[dict[str, Any], FromA
                 f"{source}: guidance.{key}: expected one of {AUTO}, {', '.join(names)}, "
                 f"got {value!r}"
             )
+    for key in TURNING_KEYS:
+        flags[key] = kept.get(key, AUTO) == AUTO
+        if flags[key]:
+            kept.pop(key, None)
     return {**data, "guidance": kept}, FromAutopilot(**flags)
 
 
@@ -285,7 +307,7 @@ def config_to_data(config: CompanionConfig) -> dict[str, Any]:
     guidance keys the autopilot decides: `config_from_data(config_to_data(c)) == c`."""
     data: dict[str, Any] = to_data(config)
     guidance = dict(data["guidance"])
-    for key in AUTO_KEYS:
+    for key in (*AUTO_KEYS, *TURNING_KEYS):
         if getattr(config.from_autopilot, key):
             guidance[key] = AUTO
     return {**data, "guidance": guidance}

@@ -13,8 +13,9 @@ guidance:
   acceptance_radius_m: 0.8     # SEL_ACC_RAD: circle of acceptance (NAV_WAYPOINT param2 overrides)
   sideslip: true               # crab-angle feedback, paper (33)
   sideslip_tau_s: 1.0          # low-pass of the measured crab angle
-  sideslip_turn_rate_rad_s: null  # turning at r, that low-pass is 1 + (r / this)^2 times
-                               # slower: a turn's sway is not a crab (null: never)
+  sideslip_turn_rate_rad_s: auto  # SEL_CRAB_TRN: turning at r, that low-pass is 1 + (r /
+                               # this)^2 times slower: a turn's sway is not a crab (null:
+                               # never; auto: a quarter of the yaw rate limit)
   first_leg_from: vehicle      # vehicle: the position at engagement is waypoint 0 (paper)
   velocity_setpoint: auto      # SEL_VEL_SP: auto: from the autopilot's frame at start
                                # (ArduSub's FRAME_CONFIG: path if it pushes sideways, else
@@ -38,11 +39,17 @@ guidance:
                                # 100 N m of yaw torque: 0.806
   radius_yaw_gain: 1.856       # (A1): R_min and the circle of acceptance are at least
                                # radius_yaw_gain x U_d x yaw_time_s (0.8 m for the paper's)
-  yaw_rate_max_rad_s: null     # (A2): the autopilot's yaw rate limit, rad/s (null: none); R_min
-                               # and the circle of acceptance are at least U_d / this, the turn
-                               # radius (ArduSub: ATC_RATE_Y_MAX, at most GUIDED's 60 deg/s)
-  corner_speed_m_s: null       # surge / course: ground speed at a right-angle corner, m/s
-                               # (null: U_d throughout); slows into it at path_accel_m_s2
+  # The four yaw-sized keys: auto (the default) sizes them from ArduSub's ATC_RATE_Y_MAX and
+  # ATC_ACCEL_Y_MAX and the vehicle's own turns (docs/MODEL.md §13.8); a number fixes one,
+  # null switches it off. With an autopilot that has no ATC_RATE_Y_MAX, auto is null.
+  yaw_rate_max_rad_s: auto     # SEL_YAW_RATE (A2): the yaw rate limit, rad/s; R_min and the
+                               # circle of acceptance are at least U_d / this, the turn radius
+                               # (ArduSub: ATC_RATE_Y_MAX, at most GUIDED's 60 deg/s)
+  yaw_accel_max_rad_s2: auto   # SEL_YAW_ACC (A2): the yaw acceleration limit, rad/s^2; adds
+                               # U_d r_max / (2 this), the run while the yaw rate ramps up
+  corner_speed_m_s: auto       # SEL_CRN_SPD, surge / course: ground speed at a right-angle
+                               # corner, m/s (null: U_d throughout; auto: r_max R_min / 2);
+                               # slows into it at path_accel_m_s2
 link:
   system_id: null              # null: the first autopilot heard
   telemetry_rate_hz: 20        # LOCAL_POSITION_NED and ATTITUDE; one setpoint per sample

@@ -20,7 +20,7 @@ from companion.errors import ConfigError
 from companion.missions.geodesy import geodetic_from_ned
 from companion.missions.model import Mission, MissionItem
 from companion.run.engage import Phase
-from companion.run.params import ENUMS, PARAMS, ParamTable
+from companion.run.params import ENUMS, NAMES, PARAMS, ParamTable
 from companion.run.runner import Runner
 from companion.settings import (
     AUTO,
@@ -77,9 +77,10 @@ def values(reply: Any) -> list[tuple[str, float, int, int, int]]:
 # --- the table ------------------------------------------------------------------------------
 
 
-def test_twelve_sel_names_of_at_most_16_characters_and_value_lists_that_cover_their_enums() -> None:
+def test_eighteen_sel_names_of_at_most_16_characters_and_value_lists_that_cover_their_enums() -> None:
     names = [d.name for d in PARAMS]
-    assert len(names) == len(set(names)) == 12
+    assert len(names) == len(set(names)) == 14  # settable; then the four read-only SEL_AU_*
+    assert len(NAMES) == len(set(NAMES)) == 18 and NAMES[:14] == tuple(names)
     assert all(n.startswith("SEL_") and len(n) <= 16 and n.isascii() for n in names)
     for d in PARAMS:
         enum_type = ENUMS.get(d.name)
@@ -151,7 +152,7 @@ def test_the_list_gives_every_parameter_with_its_count_index_type_and_value() ->
     assert reply is not None
     got = values(reply)
     assert [(name, count, index) for name, _, _, count, index in got] == [
-        (d.name, 12, i) for i, d in enumerate(PARAMS)
+        (name, 18, i) for i, name in enumerate(NAMES)
     ]
     by_name = {name: (value, ptype) for name, value, ptype, _, _ in got}
     assert by_name["SEL_LAW"] == (1.0, UINT8)  # LAWS[1]: selos_continuous, the default
@@ -178,7 +179,7 @@ def test_a_request_is_answered_when_addressed_to_the_companion_or_broadcast(
 ) -> None:
     table = ParamTable(CompanionConfig())
     reply = table.handle(request_list(*target), own_system=1)
-    assert (reply is not None and len(reply.messages) == len(PARAMS)) is answered
+    assert (reply is not None and len(reply.messages) == len(NAMES)) is answered
     # nor does the companion answer itself (its own request looped back by a router)
     own = parsed(mavlink.MAVLink_param_request_list_message(1, 0), sysid=1, compid=191)
     assert table.handle(own, own_system=1) is None
@@ -189,8 +190,8 @@ def test_read_by_name_and_by_index_and_nothing_for_an_unknown_one() -> None:
     by_name = table.handle(request_read("SEL_CUR_POL"), own_system=1)
     by_index = table.handle(request_read(index=7), own_system=1)
     assert by_name is not None and by_index is not None
-    assert values(by_name) == values(by_index) == [("SEL_CUR_POL", 0.0, UINT8, 12, 7)]
-    for unknown in (request_read("WPNAV_SPEED"), request_read(index=12)):
+    assert values(by_name) == values(by_index) == [("SEL_CUR_POL", 0.0, UINT8, 18, 7)]
+    for unknown in (request_read("WPNAV_SPEED"), request_read(index=18)):
         reply = table.handle(unknown, own_system=1)
         assert reply is not None and reply.messages == [] and reply.said == []
 
@@ -199,7 +200,7 @@ def test_a_set_answers_the_new_value_and_changes_the_configuration() -> None:
     table = ParamTable(CompanionConfig())
     reply = table.handle(param_set("SEL_SPEED", 0.8), own_system=1)
     assert reply is not None and reply.changed is not None and reply.config is not None
-    assert values(reply) == [("SEL_SPEED", pytest.approx(0.8), REAL32, 12, 1)]
+    assert values(reply) == [("SEL_SPEED", pytest.approx(0.8), REAL32, 18, 1)]
     assert reply.config.guidance.speed_m_s == 0.8  # the float32 0.800000011920929 as 0.8
     assert table.config.guidance.speed_m_s == 0.8
     # no parameter file (no --config or --params): the change says it is not kept
@@ -424,14 +425,14 @@ def paper() -> Scenario:
 
 
 def test_the_companion_answers_its_own_requests_and_still_reads_the_autopilots(paper) -> None:
-    """A broadcast list gets the companion's 12; one addressed to the autopilot none from
+    """A broadcast list gets the companion's 18; one addressed to the autopilot none from
     it; the autopilot's own PARAM_VALUE (compid 1) is the autopilot's, even named SEL_."""
     bridge = Bridge(paper)
     bridge.run(1.0)
-    assert len(bridge.gcs(mavlink.MAVLink_param_request_list_message(1, 0))) == len(PARAMS)
+    assert len(bridge.gcs(mavlink.MAVLink_param_request_list_message(1, 0))) == len(NAMES)
     assert bridge.gcs(mavlink.MAVLink_param_request_list_message(1, 1)) == []
     answers = bridge.gcs(mavlink.MAVLink_param_request_list_message(1, 191))
-    assert [m.param_index for m in answers] == list(range(len(PARAMS)))
+    assert [m.param_index for m in answers] == list(range(len(NAMES)))
     assert {m.get_srcComponent() for m in answers} == {191}
     # the autopilot's parameters: WPNAV_SPEED_UP set on the autopilot reaches the depth law
     bridge.link.inject(mavlink.MAVLink_param_value_message(b"WPNAV_SPEED_UP", 120.0, 9, 30, 5))

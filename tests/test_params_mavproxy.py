@@ -134,8 +134,8 @@ def test_mavproxy_lists_reads_sets_and_the_values_survive_a_restart(tmp_path: Pa
         mavproxy.expect(r"Detected vehicle 1:191\b", 15.0)  # the companion's heartbeat
         mavproxy.send("set target_component 191")
         mavproxy.send("param fetch")
-        # MAVFTP first (the companion NAKs it), then PARAM_REQUEST_LIST: its 12 parameters
-        mavproxy.expect(r"Received 12 parameters", 15.0)
+        # MAVFTP first (the companion NAKs it), then PARAM_REQUEST_LIST: its 18 parameters
+        mavproxy.expect(r"Received 18 parameters", 15.0)
         mavproxy.send("param show SEL_SPEED")
         mavproxy.expect(r"^(\S+> )*SEL_SPEED\s+1\.2")  # the configuration's value
         mavproxy.send("param set SEL_SPEED 0.8")

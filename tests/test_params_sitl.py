@@ -131,10 +131,10 @@ def test_ardusub_routes_the_companions_parameters(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr[-2000:]
     seen = json.loads(done.stdout.strip().splitlines()[-1])
     listed = seen["list"]
-    assert [index for _, _, _, index in listed] == list(range(12))
-    assert {count for _, _, count, _ in listed} == {12}
+    assert [index for _, _, _, index in listed] == list(range(18))
+    assert {count for _, _, count, _ in listed} == {18}
     ours, theirs = seen["broadcast"]
-    assert ours == 12 and theirs > 100  # both answer a broadcast, each with its own
+    assert ours == 18 and theirs > 100  # both answer a broadcast, each with its own
     sets = {name: value for name, value, _, _ in seen["sets"]}
     assert sets["SEL_SPEED"] == pytest.approx(0.7) and sets["SEL_LEAD"] == 1.0  # kept
     assert "max_lead_s must be in [0, 2] s" in "".join(seen["texts"])  # chunks, in order

@@ -114,6 +114,7 @@ class GuidanceParams:
     | yaw_time_s | s | the vehicle's yaw time sqrt(m33 / tau_N_max) (None: no scaling) |
     | radius_yaw_gain | 1 | R_min and R_k are at least this x U_d x yaw_time_s (A1) |
     | yaw_rate_max_rad_s | rad/s | the autopilot's yaw rate limit (None: none); (A2) |
+    | yaw_accel_max_rad_s2 | rad/s^2 | the autopilot's yaw acceleration limit (None: none); (A2) |
     | corner_speed_m_s | m/s | `surge`, `course`: speed at a right-angle corner (None: U_d) |
 
     The defaults of `water_speed_max_m_s` and `yaw_time_s` are the paper's Girona 500
@@ -121,7 +122,10 @@ class GuidanceParams:
     R_min = 0.8 m; a scenario derives both from its vehicle file, a companion on another
     vehicle sets them in its configuration. (A2): R_min and R_k are at least the turn radius
     U_d / yaw_rate_max_rad_s, for an autopilot that limits the yaw rate below what the
-    vehicle could turn at (ArduSub's ATC_RATE_Y_MAX, GUIDED's 60 deg/s slew).
+    vehicle could turn at (ArduSub's ATC_RATE_Y_MAX, GUIDED's 60 deg/s slew), plus, with
+    `yaw_accel_max_rad_s2` (ATC_ACCEL_Y_MAX), the U_d r_max / (2 alpha_max) the vehicle runs
+    on while its yaw rate ramps up (MODEL.md §13.8). With no configuration they come from the
+    autopilot (companion/core/turning.py).
     `corner_speed_m_s`: in `surge` and `course` the desired ground speed follows `path`'s
     profile (companion/core/pathtarget.py: down to the corner's speed at `path_accel_m_s2`
     by the circle of acceptance, up again after it), and (A1)/(A2) take the corner's speed
@@ -152,6 +156,7 @@ class GuidanceParams:
     yaw_time_s: float | None = 0.43095
     radius_yaw_gain: float = 1.856
     yaw_rate_max_rad_s: float | None = None
+    yaw_accel_max_rad_s2: float | None = None
     corner_speed_m_s: float | None = None
     path_accel_m_s2: float = 0.5
     path_corner_speed_m_s: float = 0.2
@@ -170,8 +175,12 @@ class GuidanceParams:
         radius = 0.0
         if self.yaw_time_s is not None:
             radius = self.radius_yaw_gain * speed_m_s * self.yaw_time_s
-        if self.yaw_rate_max_rad_s is not None:
-            radius = max(radius, speed_m_s / self.yaw_rate_max_rad_s)
+        rate = self.yaw_rate_max_rad_s
+        if rate is not None:
+            turn = speed_m_s / rate
+            if self.yaw_accel_max_rad_s2 is not None:
+                turn += speed_m_s * rate / (2.0 * self.yaw_accel_max_rad_s2)  # the ramp's run
+            radius = max(radius, turn)
         return radius
 
     @property
@@ -226,6 +235,7 @@ def admissibility_problems(p: GuidanceParams) -> list[str]:
         ("water_speed_max_m_s", p.water_speed_max_m_s),
         ("yaw_time_s", p.yaw_time_s),
         ("yaw_rate_max_rad_s", p.yaw_rate_max_rad_s),
+        ("yaw_accel_max_rad_s2", p.yaw_accel_max_rad_s2),
         ("corner_speed_m_s", p.corner_speed_m_s),
         ("sideslip_turn_rate_rad_s", p.sideslip_turn_rate_rad_s),
     ):

@@ -189,7 +189,9 @@ class AutopilotSetup:
         send: Send,
         wait_s: float = SETUP_WAIT_S,
         resend_s: float = RESEND_S,
+        also_request: tuple[str, ...] = (),
     ) -> None:
+        self.also_request = also_request
         self.guidance = guidance
         self.auto = auto
         self.send = send
@@ -238,6 +240,10 @@ class AutopilotSetup:
 
     def _request(self, now: float) -> None:
         assert self._target is not None
+        # the yaw limits first (companion.run.turnsetup takes their answers): ArduPilot
+        # answers in order, so they are in by the time the setup is decided
+        for name in self.also_request:
+            self.send(param_request_read_message(*self._target, name))
         for name in SETUP_PARAMS:
             if name not in self.values:
                 self.send(param_request_read_message(*self._target, name))

@@ -54,11 +54,17 @@ UNKNOWN_MODE: Final = -1
 RESTART_JUMP_S: Final = 1.0
 #: Wall time between two of our HEARTBEATs (s).
 HEARTBEAT_PERIOD_S: Final = 1.0
-#: The autopilot's vertical speed limits (cm/s) the depth law keeps to (docs/MODEL.md §10).
+#: The autopilot's vertical speed limits the depth law keeps to (docs/MODEL.md §10): name ->
+#: (DepthParams field, metres per the parameter's unit). ArduPilot 4.7 renames WPNAV_SPEED_UP
+#: and _DN (cm/s) to WP_SPD_UP and WP_SPD_DN (m/s); an autopilot answers the names it has.
 VERTICAL_SPEED_PARAMS: Final = {
-    "WPNAV_SPEED_UP": "speed_up_m_s",
-    "WPNAV_SPEED_DN": "speed_down_m_s",
+    "WPNAV_SPEED_UP": ("speed_up_m_s", 0.01),
+    "WPNAV_SPEED_DN": ("speed_down_m_s", 0.01),
+    "WP_SPD_UP": ("speed_up_m_s", 1.0),
+    "WP_SPD_DN": ("speed_down_m_s", 1.0),
 }
+#: The autopilot's horizontal waypoint speed (AUTO's), by name -> metres per its unit.
+WP_SPEED_PARAMS: Final = {"WPNAV_SPEED": 0.01, "WP_SPD": 1.0}
 _END_MODES: Final = {
     EndMode.POSHOLD: SubMode.POSHOLD,
     EndMode.ALT_HOLD: SubMode.ALT_HOLD,
@@ -275,10 +281,11 @@ class Connection:
             self.submit(set_message_interval(msg_id, rate, label), now)
 
     def request_params(self) -> None:
-        """The depth law's vertical speed limits (`VERTICAL_SPEED_PARAMS`)."""
+        """The depth law's vertical speed limits and AUTO's speed (`VERTICAL_SPEED_PARAMS`,
+        `WP_SPEED_PARAMS`: both generations' names)."""
         ap = self.autopilot
         assert ap is not None
-        for name in VERTICAL_SPEED_PARAMS:
+        for name in (*VERTICAL_SPEED_PARAMS, *WP_SPEED_PARAMS):
             self.send(param_request_read_message(ap.system_id, ap.component_id, name))
 
     def request_engagement(self, now: float, *, retry_s: float) -> None:

@@ -48,8 +48,18 @@ import math
 from dataclasses import dataclass, replace
 from typing import Final
 
+from companion.core.angles import ssa
+from companion.core.crab import current_triangle
 from companion.core.depth import DepthOutput, DepthParams, DepthProfile, along_speed, depth_step
-from companion.core.guidance import Guidance, GuidanceOutput, NavSample, Path, build_path
+from companion.core.geometry import MIN_LEG_LENGTH_M
+from companion.core.guidance import (
+    Guidance,
+    GuidanceOutput,
+    GuidanceState,
+    NavSample,
+    Path,
+    build_path,
+)
 from companion.core.guidance_params import FirstLeg, GuidanceParams, VelocitySetpoint
 from companion.errors import MissionError
 from companion.missions.model import MAV_CMD_NAV_WAYPOINT, Mission
@@ -214,6 +224,30 @@ class Step:
     route: Route | None = None
     target_seq: int | None = None
     depth: DepthOutput | None = None
+
+
+def seed_crab(
+    params: GuidanceParams, path: Path, sample: NavSample, current_ned_m_s: tuple[float, float]
+) -> GuidanceState:
+    """The guidance's first state when it engages with the current known (docs/MODEL.md
+    §13.8): the measured crab (32)-(33) and ground sway filters start at the current
+    triangle's (C2)-(C3) for the first leg's course at its speed, as if the vehicle had
+    been on that leg already; the first sample then takes no filter step (its time is the
+    state's). Without this the filters start from the drift, a ground velocity across a
+    bow that is not yet turned into the current (a crab of 90 deg and no surge). With
+    `crab_source: current` the heading comes from the triangle anyway and this only
+    starts the fallback right."""
+    leg = next((g for g in path.legs if g.length_m >= MIN_LEG_LENGTH_M), None)
+    if leg is None:
+        return GuidanceState()
+    speed = path.speeds_m_s[1] if path.speeds_m_s[1] is not None else params.speed_m_s
+    crab, along_m_s = current_triangle(params, leg.alpha_rad, speed, *current_ned_m_s)
+    return GuidanceState(
+        t_prev_s=sample.t_s,
+        beta_f_rad=crab,
+        sway_f_m_s=along_m_s * math.sin(crab),
+        hold_yaw_rad=ssa(sample.yaw_rad),
+    )
 
 
 class Follower:
@@ -396,7 +430,7 @@ class Follower:
         if self._guidance is None or self.phase in (Phase.READY, Phase.SUSPENDED):
             if self._waits_for_rest(sample, events):
                 return Step(events=tuple(events))
-            route = self._engage(sample, events, depth_m)
+            route = self._engage(sample, events, depth_m, current_ned_m_s)
         assert self._guidance is not None and self.route is not None
         out = self._guidance.update(sample, current_ned_m_s)
         if out.leg != self._leg_seen:
@@ -488,8 +522,15 @@ class Follower:
             return False
         return True
 
-    def _engage(self, sample: NavSample, events: list[Event], depth_m: float | None) -> Route:
-        """Plan the route from the vehicle's position and start steering along it."""
+    def _engage(
+        self,
+        sample: NavSample,
+        events: list[Event],
+        depth_m: float | None,
+        current_ned_m_s: tuple[float, float] | None = None,
+    ) -> Route:
+        """Plan the route from the vehicle's position and start steering along it, the
+        measured crab starting from the current's (`seed_crab`) when the current is known."""
         assert self.plan is not None
         first = not self._ever_engaged_plan
         route = plan_route(
@@ -501,6 +542,8 @@ class Follower:
         )
         self.route = route
         self._guidance = Guidance(self.params, route.path)
+        if current_ned_m_s is not None:
+            self._guidance.state = seed_crab(self.params, route.path, sample, current_ned_m_s)
         self._leg_seen = -1
         self._profile = None
         depths = self.plan.depths_m

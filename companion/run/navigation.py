@@ -12,6 +12,12 @@ reordered positions (a `time_boot_ms` not after the last one) are dropped.
 | a short gap | a vehicle-time gap too short in wall time to be stale | info, rate-limited |
 | a slow stream | under half `telemetry_rate_hz` over `RATE_CHECK_S` | warning; asked again |
 
+A vehicle disarmed for `DRIFT_SETTLE_S` of vehicle time has no thrust and has lost the way
+it had: it drifts with the water, so its speed through the water is 0 and its ground
+velocity is the current (docs/MODEL.md §13.8). Its samples carry a water speed of 0 (`on_armed`),
+whatever VFR_HUD says, and the current estimator's water track then knows the current
+exactly before the vehicle moves off: the follower starts its crab from it.
+
 Times arrive as arguments (`now`: wall, `t_s`: the companion's vehicle clock).
 """
 
@@ -32,6 +38,8 @@ RATE_CHECK_S: Final = 2.0
 #: VFR_HUD's groundspeed must be within this of the sample's ground speed for its airspeed
 #: to be paired with the sample (m/s; sensor noise is ~0.03, a tick's acceleration ~0.05).
 WATER_MATCH_M_S: Final = 0.1
+#: Disarmed this long (s of vehicle time), the vehicle drifts with the water (docstring).
+DRIFT_SETTLE_S: Final = 5.0
 
 
 class Navigation:
@@ -52,6 +60,20 @@ class Navigation:
         self._next_rate_check_s = math.inf
         self._samples_since_check = 0
         self._t_at_check_s: float | None = None
+        #: vehicle time the autopilot was first seen disarmed (None: armed, or not known)
+        self._disarmed_since_s: float | None = None
+
+    def on_armed(self, armed: bool, t_s: float) -> None:
+        """The autopilot's arming state (HEARTBEAT) at vehicle time `t_s`."""
+        if armed:
+            self._disarmed_since_s = None
+        elif self._disarmed_since_s is None:
+            self._disarmed_since_s = t_s
+
+    def drifting(self, t_s: float) -> bool:
+        """Whether the vehicle has been disarmed long enough to drift with the water."""
+        since = self._disarmed_since_s
+        return since is not None and t_s - since >= DRIFT_SETTLE_S
 
     def on_attitude(self, att: Attitude) -> None:
         self.attitude = att
@@ -64,6 +86,7 @@ class Navigation:
         self._last_position_ms = None
         self.attitude = None
         self._water_speed = None
+        self._disarmed_since_s = None
         self.watchdog.reset()
 
     def is_new(self, pos: LocalPosition) -> bool:
@@ -96,9 +119,9 @@ class Navigation:
             yaw_rad=att.yaw_rad,
             vel_north_m_s=pos.vel_north_m_s,
             vel_east_m_s=pos.vel_east_m_s,
-            water_speed_m_s=self._paired_water_speed(
-                pos.vel_north_m_s, pos.vel_east_m_s, clock_t_s
-            ),
+            water_speed_m_s=0.0
+            if self.drifting(t_s)
+            else self._paired_water_speed(pos.vel_north_m_s, pos.vel_east_m_s, clock_t_s),
         )
 
     def _paired_water_speed(

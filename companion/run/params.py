@@ -17,8 +17,10 @@ A ground station lists, reads and sets them with the parameter protocol (mavlink
 | SEL_CUR_POL | currents.policy | UINT8 | - | 0 hold, 1 skip, 2 warn | at once |
 | SEL_YAW_T | guidance.yaw_time_s | REAL32 | s | > 0; 0: none (null in the file) | at once |
 | SEL_TOP_SPD | guidance.water_speed_max_m_s | REAL32 | m/s | > 0; 0: unbounded (null) | at once |
-| SEL_YAW_RATE | guidance.yaw_rate_max_rad_s | REAL32 | rad/s | > 0; 0: none (null) | at once |
-| SEL_CRN_SPD | guidance.corner_speed_m_s | REAL32 | m/s | > 0; 0: none (null) | at once |
+| SEL_YAW_RATE | guidance.yaw_rate_max_rad_s | REAL32 | rad/s | > 0; 0 null; -1 auto | at once |
+| SEL_CRN_SPD | guidance.corner_speed_m_s | REAL32 | m/s | > 0; 0 null; -1 auto | at once |
+| SEL_YAW_ACC | guidance.yaw_accel_max_rad_s2 | REAL32 | rad/s^2 | > 0; 0 null; -1 auto | at once |
+| SEL_CRAB_TRN | guidance.sideslip_turn_rate_rad_s | REAL32 | rad/s | > 0; 0 null; -1 auto | now |
 
 `LAWS`: 0 selos, 1 selos_continuous, 2 elos, 3 elos_linear, 4 elos_exponential, 5 llos,
 6 ilos, 7 alos. `VELOCITY_SETPOINTS`: 0 surge, 1 course, 2 path, 3 auto.
@@ -27,6 +29,13 @@ A ground station lists, reads and sets them with the parameter protocol (mavlink
 value the companion chose from the autopilot at start (`companion.run.autosetup`; said on
 STATUSTEXT then). Setting it, or a value, after the start takes effect at the next leg as
 the others of its row do; `auto` then means the start's choice again.
+
+The four yaw-sized keys (SEL_YAW_RATE, SEL_YAW_ACC, SEL_CRN_SPD, SEL_CRAB_TRN) read -1
+while `auto` (their default): the values then in use, from the autopilot's yaw limits and
+the vehicle's own turns (companion/core/turning.py, `companion.run.turnsetup`), are the
+read-only SEL_AU_YAWR, SEL_AU_YAWA, SEL_AU_CRN and SEL_AU_CTRN (`DERIVED`, 0: none), and
+are said when they change. A PARAM_SET of a read-only one is answered with its value and a
+warning.
 
 Validation is the configuration file's (`companion.settings.config_from_data`): a new value
 is put into the whole configuration's data (`companion.settings.config_to_data`) and the
@@ -46,7 +55,7 @@ PARAM_REQUEST_READ by name or index, that one (an unknown name or index: no answ
 PARAM_SET, the parameter's PARAM_VALUE after the change or the refusal (an unknown name:
 no answer, and a STATUSTEXT when the request was addressed to the companion alone).
 PARAM_VALUE has no target, so every ground station on the link sees a change. Each carries
-param_count (10) and the parameter's own param_index (ArduPilot sends -1 after PARAM_SET;
+param_count (20) and the parameter's own param_index (ArduPilot sends -1 after PARAM_SET;
 clients accept both). Requests are taken when addressed to (our sysid, 191) or broadcast
 (target_component 0, as QGroundControl asks for every component's parameters at once).
 MAVProxy asks a component for its parameters with MAVFTP first (`@PARAM/param.pck`); the
@@ -118,6 +127,8 @@ class ParamDef:
     effect: Effect
     choices: tuple[str, ...] | None = None
     zero_is_null: bool = False
+    #: -1 on the wire is the file's `auto` (the yaw-sized keys)
+    minus_one_is_auto: bool = False
 
     @property
     def path(self) -> str:
@@ -132,12 +143,16 @@ class ParamDef:
         wire = self.to_wire(data_value)
         if self.choices is not None:
             return f"{wire:g} {data_value}"
+        if data_value == AUTO:
+            return f"{wire:g} (auto)"
         return f"{wire:g}" + (" (none)" if data_value is None else "")
 
     def to_wire(self, data_value: Any) -> float:
         """The value of the file's data (`to_data`) as PARAM_VALUE's float."""
         if self.choices is not None:
             return float(self.choices.index(data_value))
+        if self.minus_one_is_auto and data_value == AUTO:
+            return -1.0
         return 0.0 if data_value is None else float(data_value)
 
     def from_wire(self, sent: ParamSet) -> Any:
@@ -153,6 +168,8 @@ class ParamDef:
         if not math.isfinite(sent.value):
             raise ValueError(f"expected a finite number, got {sent.value!r}")
         value = _shortest_float32(sent.value)
+        if self.minus_one_is_auto and value == -1.0:
+            return AUTO
         return None if self.zero_is_null and value == 0.0 else value
 
 
@@ -204,6 +221,7 @@ PARAMS: Final[tuple[ParamDef, ...]] = (
         "rad/s",
         Effect.AT_ONCE,
         zero_is_null=True,
+        minus_one_is_auto=True,
     ),
     ParamDef(
         "SEL_CRN_SPD",
@@ -211,8 +229,36 @@ PARAMS: Final[tuple[ParamDef, ...]] = (
         "m/s",
         Effect.AT_ONCE,
         zero_is_null=True,
+        minus_one_is_auto=True,
+    ),
+    ParamDef(
+        "SEL_YAW_ACC",
+        ("guidance", "yaw_accel_max_rad_s2"),
+        "rad/s^2",
+        Effect.AT_ONCE,
+        zero_is_null=True,
+        minus_one_is_auto=True,
+    ),
+    ParamDef(
+        "SEL_CRAB_TRN",
+        ("guidance", "sideslip_turn_rate_rad_s"),
+        "rad/s",
+        Effect.AT_ONCE,
+        zero_is_null=True,
+        minus_one_is_auto=True,
     ),
 )
+#: The read-only parameters: the values the yaw-sized keys take while `auto`
+#: (module docstring), in index order after `PARAMS`, by the guidance field each shows.
+DERIVED: Final = (
+    ("SEL_AU_YAWR", "yaw_rate_max_rad_s"),
+    ("SEL_AU_YAWA", "yaw_accel_max_rad_s2"),
+    ("SEL_AU_CRN", "corner_speed_m_s"),
+    ("SEL_AU_CTRN", "sideslip_turn_rate_rad_s"),
+)
+#: Every parameter's name, in index order.
+NAMES: Final = (*(d.name for d in PARAMS), *(name for name, _ in DERIVED))
+
 #: The guidance fields the running guidance keeps until its leg changes.
 NEXT_LEG_GUIDANCE_FIELDS: Final = tuple(
     d.key[1] for d in PARAMS if d.effect is Effect.NEXT_LEG and d.key[0] == "guidance"
@@ -323,7 +369,9 @@ class ParamTable:
             data = _merge(data, overrides)
         self.config = config_from_data(data, source=source)
         self._data = config_to_data(self.config)
-        self._index = {d.name: i for i, d in enumerate(PARAMS)}
+        self._index = {name: i for i, name in enumerate(NAMES)}
+        #: The values in use of the yaw-sized keys (`DERIVED`; None: none), the run's.
+        self.derived: dict[str, float | None] = {key: None for _, key in DERIVED}
 
     @classmethod
     def load(cls, base: CompanionConfig, path: Path | None) -> ParamTable:
@@ -345,9 +393,19 @@ class ParamTable:
         return self._data[d.key[0]][d.key[1]]
 
     def value_message(self, index: int) -> Any:
+        if index >= len(PARAMS):
+            name, key = DERIVED[index - len(PARAMS)]
+            value = self.derived[key]
+            return param_value_message(
+                name,
+                0.0 if value is None else value,
+                MavParamType.REAL32,
+                count=len(NAMES),
+                index=index,
+            )
         d = PARAMS[index]
         return param_value_message(
-            d.name, d.to_wire(self.value(d)), d.param_type, count=len(PARAMS), index=index
+            d.name, d.to_wire(self.value(d)), d.param_type, count=len(NAMES), index=index
         )
 
     def overrides(self) -> dict[str, dict[str, Any]]:
@@ -370,13 +428,13 @@ class ParamTable:
             return None
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":
-            return ParamReply([self.value_message(i) for i in range(len(PARAMS))])
+            return ParamReply([self.value_message(i) for i in range(len(NAMES))])
         if kind == "PARAM_REQUEST_READ":
             name, index = decode_param_request_read(msg)
             if index < 0:
                 found = self._index.get(name)
                 index = -1 if found is None else found
-            if not 0 <= index < len(PARAMS):
+            if not 0 <= index < len(NAMES):
                 return ParamReply()
             return ParamReply([self.value_message(index)])
         if kind == "PARAM_SET":
@@ -392,11 +450,24 @@ class ParamTable:
         if index is None:
             reply = ParamReply()
             if only_us:
-                names = ", ".join(d.name for d in PARAMS)
+                names = ", ".join(NAMES)
                 reply.said.append(
                     (Level.WARNING, f"PARAM_SET {sent.name!r}: no such parameter ({names})")
                 )
             return reply
+        if index >= len(PARAMS):
+            name, key = DERIVED[index - len(PARAMS)]
+            source = next(d.name for d in PARAMS if d.key == ("guidance", key))
+            return ParamReply(
+                [self.value_message(index)],
+                [
+                    (
+                        Level.WARNING,
+                        f"{name} is read-only: the value in use while {source} is -1 "
+                        f"(auto); set {source} to fix it",
+                    )
+                ],
+            )
         d = PARAMS[index]
         old = self.value(d)
         try:

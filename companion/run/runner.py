@@ -76,6 +76,7 @@ from dataclasses import replace
 from typing import Any, Final
 
 from companion.core.guidance import GuidanceOutput
+from companion.core.guidance_params import GuidanceParams
 from companion.core.latency import predict
 from companion.errors import LinkError
 from companion.logs.writer import LogSink
@@ -95,8 +96,14 @@ from companion.mavlink.messages import (
     decode_timesync,
     decode_vfr_hud_speeds,
 )
-from companion.run.autosetup import AutopilotSetup, Setup
-from companion.run.connection import VERTICAL_SPEED_PARAMS, Connection, Contact, VehicleClock
+from companion.run.autosetup import FRAME_CONFIG, AutopilotSetup, Setup
+from companion.run.connection import (
+    VERTICAL_SPEED_PARAMS,
+    WP_SPEED_PARAMS,
+    Connection,
+    Contact,
+    VehicleClock,
+)
 from companion.run.engage import Event, Follower, Level, Phase
 from companion.run.linkdelay import LinkDelay
 from companion.run.missionsync import MissionSync
@@ -105,6 +112,7 @@ from companion.run.operator import Operator, Reporter, StatusSink, progress_fiel
 from companion.run.params import NEXT_LEG_GUIDANCE_FIELDS, PARAM_REQUESTS, ParamTable
 from companion.run.runlog import RunLog, RunStats
 from companion.run.supervision import CurrentWatch
+from companion.run.turnsetup import TURN_PARAMS, TurnSetup
 from companion.settings import CompanionConfig
 
 #: Longest sleep between two passes of the timers (s, wall).
@@ -146,7 +154,11 @@ class Runner:
         self.operator = Operator(report=report, status=status, send=send, log=self.runlog)
         self.connection = Connection(lc, send=send, say=self._say)
         self.navigation = Navigation(lc, say=self._say)
-        self.setup = AutopilotSetup(config.guidance, config.from_autopilot, send=send)
+        self.setup = AutopilotSetup(
+            config.guidance, config.from_autopilot, send=send, also_request=TURN_PARAMS
+        )
+        self.turns = TurnSetup(config.from_autopilot, r_min_m=config.guidance.r_min_m)
+        self._heading_cmd_rad: float | None = None  # the last setpoint's, while steering
         self.delay = LinkDelay(lc.max_lead_s, send=send)
         # one current estimate for the guidance's crab angle, the supervisor, the progress
         # and the plans, and the ground station
@@ -280,6 +292,7 @@ class Runner:
             return
         if contact is Contact.BACK:
             self._reconnect(now)
+        self.navigation.on_armed(beat.armed, self.t_s)
         self._events(
             self.follower.on_vehicle(
                 guided_and_armed=beat.guided_and_armed, mode=mode_name(beat.mode), armed=beat.armed
@@ -313,10 +326,30 @@ class Runner:
         steers with them from its first engagement on, and it is said once."""
         if setup is None:
             return
-        config = self.config
-        self.follower.params = self.setup.guidance_for(config.guidance, config.from_autopilot)
+        self.follower.params = self._steering(self.config)
+        self._show_turning()
         self.navigation.airspeed_paired = setup.airspeed.paired
         self._say(setup.level, setup.text)
+        turning = self.turns.announce()
+        if turning is not None:
+            self._say(Level.INFO, turning)
+
+    def _steering(self, config: CompanionConfig) -> GuidanceParams:
+        """The guidance parameters the follower steers by: the configuration's, with its
+        `auto` keys as the setup and the yaw (`companion.run.turnsetup`) decide them."""
+        return self.turns.apply(self.setup.guidance_for(config.guidance, config.from_autopilot))
+
+    def _show_turning(self) -> None:
+        """The yaw-sized keys in use, as the read-only SEL_AU_* parameters show them."""
+        self.params.derived.update(self.turns.in_use(self.config.guidance))
+
+    def _retune(self, line: str | None) -> None:
+        """The yaw-sized keys changed (`line` says how): the follower steers by them now."""
+        if line is None:
+            return
+        self.follower.set_params(self._steering(self.config), keep=NEXT_LEG_GUIDANCE_FIELDS)
+        self._show_turning()
+        self._say(Level.INFO, line)
 
     def _engagement_wanted(self) -> bool:
         """`--engage`: set up, a mission ready, fresh telemetry, the autopilot heard, an
@@ -330,17 +363,41 @@ class Runner:
         )
 
     def _on_param_value(self, name: str, value: float) -> None:
-        """WPNAV_SPEED_UP / WPNAV_SPEED_DN (cm/s): the depth law's vertical speed limits."""
-        field_name = VERTICAL_SPEED_PARAMS.get(name)
-        if field_name is None:
+        """The autopilot's parameters the companion reads: the yaw limits and the frame
+        (`companion.run.turnsetup`), the vertical speed limits (the depth law's) and AUTO's
+        speed, under both generations' names (`VERTICAL_SPEED_PARAMS`, `WP_SPEED_PARAMS`)."""
+        if name in TURN_PARAMS:
+            frame_known = FRAME_CONFIG in self.setup.values
+            self._retune(self.turns.on_param(name, value, frame_known=frame_known))
             return
+        if name == FRAME_CONFIG:
+            self._retune(self.turns.on_frame())
+            return
+        speed = WP_SPEED_PARAMS.get(name)
+        if speed is not None and math.isfinite(value):
+            own = self.config.guidance.speed_m_s
+            self._say(
+                Level.INFO,
+                f"{name} {value:g}: AUTO flies at {value * speed:g} m/s, the companion at "
+                f"{own:g} m/s (SEL_SPEED)",
+                send=False,
+                key=name,
+            )
+            return
+        vertical = VERTICAL_SPEED_PARAMS.get(name)
+        if vertical is None:
+            return
+        field_name, scale = vertical
         if not value > 0.0:
             self._say(Level.WARNING, f"ignored {name} = {value:g}: not a speed", key=name)
             return
         params = self.follower.depth_params
-        self.follower.depth_params = replace(params, **{field_name: value / 100.0})
+        self.follower.depth_params = replace(params, **{field_name: value * scale})
         self._say(
-            Level.INFO, f"{name} {value:g} cm/s: vz limit of the depth law", send=False, key=name
+            Level.INFO,
+            f"{name} {value:g}: vz limit of the depth law {value * scale:g} m/s",
+            send=False,
+            key=name,
         )
 
     def _on_param_request(self, msg: Any) -> None:
@@ -358,7 +415,9 @@ class Runner:
     def _apply_params(self, config: CompanionConfig) -> None:
         """A parameter changed: every part takes its new values (module docstring)."""
         self.config = config
-        guidance = self.setup.guidance_for(config.guidance, config.from_autopilot)
+        self.turns.reconfigure(config.from_autopilot, r_min_m=config.guidance.r_min_m)
+        guidance = self._steering(config)
+        self._show_turning()
         if not self.follower.set_params(guidance, keep=NEXT_LEG_GUIDANCE_FIELDS):
             self._say(Level.NOTICE, "the new value waits for the next leg (running gains)")
         supervisor = self.currents.supervisor
@@ -394,6 +453,12 @@ class Runner:
             depth_m=pos.down_m,
         )
         step, supervision = self.currents.supervise(sample, step, self.follower)
+        # the vehicle's own turns against the heading it was last told (turnsetup)
+        self._retune(
+            self.turns.observe(t_s, sample.yaw_rad, att.yaw_rate_rad_s, self._heading_cmd_rad)
+        )
+        steering = step.setpoint is not None and self.follower.phase is Phase.ENGAGED
+        self._heading_cmd_rad = step.setpoint.yaw_rad if steering and step.setpoint else None
         if step.route is not None or self._hold_down_m is None:
             # A position setpoint (`path`) holds the depth of the engagement, as vz = 0
             # does, unless the mission has depths: then it is the profile's depth here.
