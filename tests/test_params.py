@@ -77,7 +77,7 @@ def values(reply: Any) -> list[tuple[str, float, int, int, int]]:
 # --- the table ------------------------------------------------------------------------------
 
 
-def test_eighteen_sel_names_of_at_most_16_characters_and_value_lists_that_cover_their_enums() -> None:
+def test_eighteen_sel_names_of_at_most_16_characters_and_value_lists_covering_their_enums() -> None:
     names = [d.name for d in PARAMS]
     assert len(names) == len(set(names)) == 14  # settable; then the four read-only SEL_AU_*
     assert len(NAMES) == len(set(NAMES)) == 18 and NAMES[:14] == tuple(names)
