@@ -145,11 +145,61 @@ def test_a_bad_parameter_is_a_usage_error(text: str, message: str, capsys) -> No
     assert message in err and "Traceback" not in err
 
 
-def test_parameters_go_to_the_isolated_run_and_the_table(tmp_path: Path) -> None:
-    spec = RunSpec("/bin/true", "auto", 0.5, params=(("ATC_RATE_Y_MAX", 45.0),))
-    specs = variant_specs("/bin/true", tmp_path, currents=[0.5], variants=["auto"],
-                          params=spec.params)  # fmt: skip
-    assert specs[0][0].params == (("ATC_RATE_Y_MAX", 45.0),)
+#: Parameters whose values a `--param` must carry exactly: an integer, a float32-unfriendly
+#: decimal and a value `{:g}` would round (1.0000001 is "1" in six digits).
+PARAMS = (("ATC_RATE_Y_MAX", 45.0), ("PSC_VELXY_P", 0.1), ("WPNAV_ACCEL", 1.0000001))
+
+
+def test_parameters_go_to_the_isolated_run_and_the_table(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`table --param` gives every run of the matrix the parameters, and each isolated run
+    gets them as `--param NAME=VALUE` that the module's own parser reads back to the same
+    values (the namespace is not made: `in_netns` is replaced, no SITL starts)."""
+    import sim_bridge.lab.sitl_ardusub as lab
+
+    calls: list[tuple[str, list[str]]] = []
+
+    def in_netns(module: str, argv: list[str]) -> int:
+        calls.append((module, list(argv)))
+        return 3  # no result.json: the run is "exit 3"
+
+    monkeypatch.setattr(lab, "in_netns", in_netns)
+    monkeypatch.delenv(lab._ENV_IN_NETNS, raising=False)
+    sitl = tmp_path / "ardusub"
+    sitl.write_bytes(b"")  # `main` only checks that it is a file
+    out = tmp_path / "table"
+    params = [f"--param={name.lower()}={value!r}" for name, value in PARAMS]
+    # WHEN a table of 2 currents x 2 variants is asked for with three parameters
+    code = lab.main(
+        ["table", "--out", str(out), "--sitl", str(sitl), "--currents", "0,0.5@180",
+         "--variants", "auto,companion ilos", "--model", "json", *params]
+    )  # fmt: skip
+    # THEN no run had a result (exit 1), and each of the four was started once, in its
+    # own folder, with every parameter as given
+    assert code == 1
+    assert len(calls) == 4 and {module for module, _ in calls} == {lab.MODULE}
+    parsed = [lab._parser().parse_args(argv) for _, argv in calls]
+    assert sorted((a.current, a.current_from, a.label) for a in parsed) == [
+        (0.0, 270.0, "auto"), (0.0, 270.0, "companion ilos"),
+        (0.5, 180.0, "auto"), (0.5, 180.0, "companion ilos"),
+    ]  # fmt: skip
+    assert len({a.out for a in parsed}) == 4
+    for args in parsed:
+        assert args.command == "run" and args.model == "json"
+        assert args.param == list(PARAMS), args.param
+    # AND a single isolated run passes them on too, as does `run` itself (which goes into
+    # its namespace with its own command line)
+    calls.clear()
+    spec = RunSpec(str(sitl), "auto", 0.5, params=PARAMS)
+    result = lab.run_isolated(spec, tmp_path / "one")
+    assert result.notes == ["exit 3"] and result.metrics is None
+    ((_, argv),) = calls
+    assert lab._parser().parse_args(argv).param == list(PARAMS)
+    calls.clear()
+    run = ["run", "--mode", "auto", "--out", str(tmp_path / "r"), "--sitl", str(sitl), *params]
+    assert lab.main(run) == 3
+    assert calls == [(lab.MODULE, run)]
 
 
 def test_the_paper_mission_starts_where_the_vehicle_is() -> None:
