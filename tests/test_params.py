@@ -536,3 +536,116 @@ def test_a_mode_set_over_mavlink_after_the_start_replaces_the_autopilots_choice(
     bridge.gcs(mavlink.MAVLink_param_set_message(1, 191, b"SEL_VEL_SP", 3.0, UINT8))
     assert runner.follower.params.velocity_setpoint.value == "surge"
     assert runner.follower.params.crab_source.value == "current"  # ARSPD_TYPE 13
+
+
+# --- the yaw rate limit and the corner speed ----------------------------------------------------
+
+#: (name, index in PARAMS, configuration field, a value a ground station sends, in the
+#: parameter's unit): 30 deg/s is pi/6 = 0.5236 rad/s (ArduSub's ATC_RATE_Y_MAX says deg/s,
+#: SEL_YAW_RATE rad/s); the corner speed 0.3 m/s.
+LIMITS = [
+    ("SEL_YAW_RATE", 10, "yaw_rate_max_rad_s", 0.5236),
+    ("SEL_CRN_SPD", 11, "corner_speed_m_s", 0.3),
+]
+
+
+@pytest.mark.parametrize(("name", "index", "field", "value"), LIMITS)
+def test_the_yaw_rate_limit_and_the_corner_speed_are_none_at_0_and_set_in_their_unit(
+    name: str, index: int, field: str, value: float
+) -> None:
+    table = ParamTable(CompanionConfig())
+    # none by default: 0 on the wire, None in the configuration
+    assert getattr(table.config.guidance, field) is None
+    assert values(table.handle(request_read(name), own_system=1)) == [
+        (name, 0.0, REAL32, 12, index)
+    ]
+    # a value: the configuration has it as sent (the float32 read as its shortest decimal),
+    # and a read by name or by index answers it
+    reply = table.handle(param_set(name, value), own_system=1)
+    assert reply is not None and reply.changed is not None and reply.config is not None
+    assert getattr(reply.config.guidance, field) == value
+    assert getattr(table.config.guidance, field) == value
+    for read in (request_read(name), request_read(index=index)):
+        assert values(table.handle(read, own_system=1)) == [
+            (name, pytest.approx(value, rel=1e-7), REAL32, 12, index)
+        ]
+    assert reply.said[0][1] == (
+        f"{name} = {value:g} (guidance.{field}): at once (not kept: no --config or --params file)"
+    )
+    # 0 again: none
+    reply = table.handle(param_set(name, 0.0), own_system=1)
+    assert reply is not None and reply.config is not None
+    assert getattr(table.config.guidance, field) is None
+    assert values(table.handle(request_read(name), own_system=1)) == [
+        (name, 0.0, REAL32, 12, index)
+    ]
+    assert reply.said[0][1].startswith(f"{name} = 0 (none) (guidance.{field}): at once")
+
+
+def test_a_yaw_rate_limit_is_in_rad_s() -> None:
+    """SEL_YAW_RATE 0.5236 (30 deg/s) at the default 1 m/s: the radius the yaw needs is the
+    turn radius of (A2), 1 / 0.5236 = 1.9099 m, above (A1)'s 0.8 m (the paper's R_min for
+    its Girona 500, the defaults); read as deg/s, 0.5236 would give 109 m."""
+    table = ParamTable(CompanionConfig())
+    assert table.config.guidance.actuator_radius_m(1.0) == pytest.approx(0.8, rel=1e-3)
+    table.handle(param_set("SEL_YAW_RATE", 0.5236), own_system=1)
+    assert table.config.guidance.actuator_radius_m(1.0) == pytest.approx(1.9099, abs=1e-4)
+
+
+@pytest.mark.parametrize(("name", "index", "field", "value"), LIMITS)
+@pytest.mark.parametrize(
+    ("bad", "rule"),
+    [
+        (-1.0, "guidance: {field} must be a finite number > 0 or null, got -1.0"),
+        (-0.0001, "guidance: {field} must be a finite number > 0 or null, got -0.0001"),
+        (math.nan, "expected a finite number, got nan"),
+        (math.inf, "expected a finite number, got inf"),
+        (-math.inf, "expected a finite number, got -inf"),
+    ],
+)
+def test_a_negative_or_non_finite_limit_is_refused_in_one_line_and_the_old_value_kept(
+    name: str, index: int, field: str, value: float, bad: float, rule: str
+) -> None:
+    table = ParamTable(CompanionConfig())
+    table.handle(param_set(name, value), own_system=1)  # the old value: not the default
+    before = table.config
+    reply = table.handle(param_set(name, bad), own_system=1)
+    assert reply is not None and reply.changed is None and reply.config is None
+    # PARAM_VALUE answers the old value, and the configuration still has it
+    assert values(reply) == [(name, pytest.approx(value, rel=1e-7), REAL32, 12, index)]
+    assert table.config == before and getattr(table.config.guidance, field) == value
+    ((level, text),) = reply.said
+    assert level.name == "WARNING" and "\n" not in text
+    assert text == f"{name}: {rule.format(field=field)}; kept {value:g}", text
+
+
+def test_the_yaw_rate_limit_and_the_corner_speed_take_effect_at_once(paper) -> None:
+    """Mid-leg on the bridge's vehicle: both reach the running guidance at the next sample,
+    on the same leg; 0 takes them away again; a refused value leaves the running one and
+    says why on STATUSTEXT."""
+    bridge = Bridge(paper)
+    runner = bridge.runner
+    bridge.run(20.0, until=lambda: runner.follower._leg_seen == 1)
+    assert runner.follower.phase is Phase.ENGAGED
+    leg = runner.follower._leg_seen
+    running = runner.follower.running_params
+    assert running.yaw_rate_max_rad_s is None and running.corner_speed_m_s is None
+    (answer,) = bridge.gcs(mavlink.MAVLink_param_set_message(1, 191, b"SEL_YAW_RATE", 0.5236, 9))
+    assert answer.param_value == pytest.approx(0.5236, rel=1e-7)
+    bridge.gcs(mavlink.MAVLink_param_set_message(1, 191, b"SEL_CRN_SPD", 0.3, 9))
+    running = runner.follower.running_params
+    assert (running.yaw_rate_max_rad_s, running.corner_speed_m_s) == (0.5236, 0.3)
+    assert runner.follower._leg_seen == leg  # at once, not at the next leg
+    (answer,) = bridge.gcs(mavlink.MAVLink_param_set_message(1, 191, b"SEL_CRN_SPD", -0.3, 9))
+    assert answer.param_value == pytest.approx(0.3, rel=1e-7)
+    assert runner.follower.running_params.corner_speed_m_s == 0.3
+    refusal = (
+        "SEL_CRN_SPD: guidance: corner_speed_m_s must be a finite number > 0 or null, "
+        "got -0.3; kept 0.3"
+    )
+    assert any(refusal in line for line in bridge.said), bridge.said
+    bridge.gcs(mavlink.MAVLink_param_set_message(1, 191, b"SEL_YAW_RATE", 0.0, 9))
+    bridge.gcs(mavlink.MAVLink_param_set_message(1, 191, b"SEL_CRN_SPD", 0.0, 9))
+    running = runner.follower.running_params
+    assert running.yaw_rate_max_rad_s is None and running.corner_speed_m_s is None
+    assert runner.follower._leg_seen == leg
