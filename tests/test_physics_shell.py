@@ -1,9 +1,10 @@
 """`selos-bridge physics` as a process on loopback UDP: frames in, state lines out, garbage
 counted, SIGTERM ends it with a complete log that `report` reads, bad input is one line.
 
-The ArduPilot side here is a stand-in socket sending `protocol.servo_packet`s (it does what
-SIM_JSON.cpp does: send a frame, wait for the reply, resend after a silence); the opt-in
-tests in test_ardusub_json.py fly the real firmware against the same process.
+The ArduPilot side here is a stand-in socket sending `protocol.servo_packet`s
+(`ArduPilotStandIn`: what SIM_JSON.cpp does, send a frame, wait for the reply, resend it
+after a second of silence), so a stall of the loaded machine costs a resend, not the test;
+the opt-in tests in test_ardusub_json.py fly the real firmware against the same process.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -30,6 +32,15 @@ pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "missions" / "paper.yaml"
 WAIT_S = 30.0
+#: SIM_JSON resends its last servo packet after this long without a reply (s).
+RESEND_S = 1.0
+#: The bound on a test's frames, resends included (s): generous for a loaded machine (the
+#: 2,000 frames take a second or two), only there so that a physics that never answers
+#: fails the test instead of hanging it.
+FRAMES_DEADLINE_S = 120.0
+#: How long a datagram that must get no reply is listened after (s): a reply coming later
+#: would pass unseen, none can fail the test.
+QUIET_S = 1.0
 
 
 class PhysicsProcess:
@@ -70,50 +81,133 @@ class PhysicsProcess:
         return rc, err
 
 
-def _exchange(sock: socket.socket, port: int, data: bytes) -> bytes | None:
-    """Send one datagram and wait (bounded) for one reply; None if none comes."""
-    sock.sendto(data, ("127.0.0.1", port))
-    ready, _, _ = select.select([sock], [], [], 2.0)
-    if not ready:
-        return None
-    reply, _ = sock.recvfrom(4096)
-    return reply
+class ArduPilotStandIn:
+    """ArduPilot's side of the JSON link as SIM_JSON.cpp plays it: a servo packet sent, its
+    reply awaited, the same packet sent again after each `RESEND_S` of silence, until the
+    deadline. The physics answers a resent frame with the reply it gave (no step), so a late
+    reply to a resend is that same line again: it is dropped, as SIM_JSON keeps only the
+    newest line it has read."""
+
+    def __init__(self, sock: socket.socket, backend: PhysicsProcess) -> None:
+        self.sock = sock
+        self.backend = backend
+        self.resent = 0  # packets sent again: after a silence, or by `resend`
+        self.reply: bytes | None = None  # the last reply read
+        self._packet = b""  # the last servo packet sent
+        self._owed = 0  # servo packets sent whose replies have not been read
+
+    def _send(self, data: bytes) -> None:
+        self.sock.sendto(data, ("127.0.0.1", self.backend.port))
+
+    def _recv(self, timeout_s: float) -> bytes | None:
+        ready, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
+        if not ready:
+            return None
+        data, _ = self.sock.recvfrom(4096)
+        return data
+
+    def frame(
+        self,
+        frame_count: int,
+        pwm: tuple[int, ...],
+        deadline: float,
+        on_silence: Callable[[], None] = lambda: None,
+    ) -> bytes:
+        """The reply to one frame; fails the test if the physics exits or the deadline
+        passes first. `on_silence` runs after each resend."""
+        self._packet = servo_packet(400, frame_count, pwm)
+        self._send(self._packet)
+        self._owed += 1
+        while True:
+            reply = self._recv(min(RESEND_S, deadline - time.monotonic()))
+            if reply is None:
+                proc = self.backend.proc
+                assert proc.poll() is None, f"the physics exited: {proc.returncode}"
+                if time.monotonic() >= deadline:
+                    pytest.fail(f"no reply to frame {frame_count} ({self.resent} resent)")
+                self._send(self._packet)
+                self._owed += 1
+                self.resent += 1
+                on_silence()
+                continue
+            self._owed -= 1
+            if reply != self.reply:  # else: late, for a resend of the frame before
+                self.reply = reply
+                return reply
+
+    def resend(self, deadline: float) -> list[bytes]:
+        """The last packet again, as after a silence: the replies still owed (every one a
+        repeat of the last frame's reply, if the physics does what it says)."""
+        self._send(self._packet)
+        self._owed += 1
+        self.resent += 1
+        replies = []
+        while self._owed:
+            reply = self._recv(deadline - time.monotonic())
+            if reply is None:
+                pytest.fail(f"{self._owed} replies still owed at the deadline")
+            self._owed -= 1
+            replies.append(reply)
+        return replies
+
+    def quiet(self, data: bytes) -> bytes | None:
+        """A datagram that must get no reply: what came back within `QUIET_S` (None)."""
+        self._send(data)
+        return self._recv(QUIET_S)
 
 
 @pytest.fixture
-def ardupilot() -> socket.socket:
+def sock() -> socket.socket:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     yield sock  # type: ignore[misc]
     sock.close()
 
 
-def test_lock_step_over_udp_with_a_log_report_reads(
-    tmp_path: Path, ardupilot: socket.socket
-) -> None:
+def test_lock_step_over_udp_with_a_log_report_reads(tmp_path: Path, sock: socket.socket) -> None:
     log = tmp_path / "physics.mcap"
     backend = PhysicsProcess("--log", str(log))
+    ardupilot = ArduPilotStandIn(sock, backend)
+    deadline = time.monotonic() + FRAMES_DEADLINE_S
     try:
         pwm = (1900, 1900, 1700) + (1500,) * 13
         replies = []
         for k in range(2000):  # 5 s at 400 Hz
-            reply = _exchange(ardupilot, backend.port, servo_packet(400, k, pwm))
-            assert reply is not None, f"no reply to frame {k}"
-            replies.append(reply)
+            if k == 1000:
+                # a stall (SIGSTOP): nothing can come back until the stand-in has resent the
+                # frame; then the physics wakes to the frame twice and answers both
+                backend.proc.send_signal(signal.SIGSTOP)
+                cont = lambda: backend.proc.send_signal(signal.SIGCONT)  # noqa: E731
+                replies.append(ardupilot.frame(k, pwm, deadline, on_silence=cont))
+                assert ardupilot.resent >= 1  # more if the woken physics is slow to answer
+            else:
+                replies.append(ardupilot.frame(k, pwm, deadline))
+        # every frame stepped once, whatever was resent: the times run on by 1/400 s and
+        # the 1 ns a frame of `lockstep.TIMESTAMP_BIAS_S`
+        times = [json.loads(r)["timestamp"] for r in replies]
+        assert times == pytest.approx([(k + 1) * (1 / 400 + 1e-9) for k in range(2000)], abs=1e-9)
         # a resend gets the same line; garbage gets nothing and is counted
-        assert _exchange(ardupilot, backend.port, servo_packet(400, 1999, pwm)) == replies[-1]
-        assert _exchange(ardupilot, backend.port, b"not a servo packet") is None
-        assert _exchange(ardupilot, backend.port, b"\x1a") is None
+        again = ardupilot.resend(deadline)
+        assert again and set(again) == {replies[-1]}
+        assert ardupilot.quiet(b"not a servo packet") is None
+        assert ardupilot.quiet(b"\x1a") is None
         last = json.loads(replies[-1])
         assert last["timestamp"] == pytest.approx(5.0)
         assert last["position"][0] > 4.0 + 3.0  # from (4, 5), full ahead for 5 s
         assert last["position"][2] > 0.0  # the vertical thruster pushed it down
     finally:
+        backend.proc.send_signal(signal.SIGCONT)  # if it failed stalled
         rc, err = backend.stop()
     assert rc == 0, err
+    # every resend was seen as one (the stall's and the last frame's at least)
+    resent = ardupilot.resent
+    assert resent >= 2
     summary = backend.lines[-1]
-    assert re.search(r"5\.0 s of physics time, 2000 frames \(\d+ frames/s, [\d.]+x real time\); "
-                     r"1 resent, 0 restarts, 2 datagrams ignored$", summary), summary  # fmt: skip
+    assert re.search(
+        r"5\.0 s of physics time, 2000 frames \(\d+ frames/s, [\d.]+x real time\); "
+        rf"{resent} resent, 0 restarts, 2 datagrams ignored$",
+        summary,
+    ), summary
     run = read_log(log)
     states = [m for _, m in run.topic("/sim/state")]
     assert len(states) == pytest.approx(250, abs=2)  # 50 Hz over 5 s
@@ -121,7 +215,7 @@ def test_lock_step_over_udp_with_a_log_report_reads(
     thrusters = [m for _, m in run.topic("/physics/thrusters")]
     assert thrusters[-1]["pwm_us"] == [1900, 1900, 1700]
     stats = [m for _, m in run.topic("/physics/stats")][-1]
-    assert stats["frames"] == 2000 and stats["repeated"] == 1 and stats["bad_magic"] == 1
+    assert stats["frames"] == 2000 and stats["repeated"] == resent and stats["bad_magic"] == 1
     assert stats["short"] == 1
     info = run.topic("/run/info")[0][1]
     assert info["tau_x_max_n"] == 350.0 and info["origin_lat_deg"] == 41.9794
@@ -129,15 +223,15 @@ def test_lock_step_over_udp_with_a_log_report_reads(
     assert len(data.sim_states) == len(states)  # `report` takes it as ground truth
 
 
-def test_a_restarted_ardupilot_restarts_the_vehicle(ardupilot: socket.socket) -> None:
+def test_a_restarted_ardupilot_restarts_the_vehicle(sock: socket.socket) -> None:
     backend = PhysicsProcess()
+    ardupilot = ArduPilotStandIn(sock, backend)
+    deadline = time.monotonic() + FRAMES_DEADLINE_S
     try:
         pwm = (1900, 1900, 1500) + (1500,) * 13
         for k in range(400):
-            assert _exchange(ardupilot, backend.port, servo_packet(400, k, pwm)) is not None
-        again = _exchange(ardupilot, backend.port, servo_packet(400, 0, pwm))
-        assert again is not None
-        line = json.loads(again)
+            ardupilot.frame(k, pwm, deadline)
+        line = json.loads(ardupilot.frame(0, pwm, deadline))
         assert line["timestamp"] == pytest.approx(0.0025, abs=1e-8) and line["position"][
             :2
         ] == pytest.approx([4.0, 5.0], abs=0.01)
