@@ -283,6 +283,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
     logs = [Path(p) for p in args.logs]
     out = Path(args.out) if args.out is not None else logs[0].parent
     result = make_report(logs, out, figures=not args.no_figures)
+    for note in result.skipped:
+        _err(f"note: {note}")
     if args.json and result.metrics is not None:
         print(json.dumps(result.metrics, allow_nan=False))
     elif result.metrics is not None:

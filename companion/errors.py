@@ -25,3 +25,10 @@ class LinkError(SelosError, ConnectionError):
 
 class LogError(SelosError, ValueError):
     """A log cannot be written as asked, or a file is not a readable selos MCAP log."""
+
+
+class HeaderlessLogError(LogError):
+    """A log file that ends before its header: empty, or cut inside its magic or header.
+    A writer killed between creating a file and flushing its header leaves it so (the last
+    file of a rotated log after a SIGKILL): nothing was logged in it, and `report` skips it
+    with a note."""

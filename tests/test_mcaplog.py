@@ -21,7 +21,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from companion.errors import LogError, SelosError
+from companion.errors import HeaderlessLogError, LogError, SelosError
 from companion.logs.messages import (
     enu_yaw_from_ned_heading,
     foxglove_time,
@@ -518,18 +518,26 @@ def test_reading_a_missing_file_names_it(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("content", "message"),
+    ("content", "message", "headerless"),
     [
-        (b"", r"x\.mcap: not an MCAP log: it ends before its header"),
-        (b"\x89MCAP0\r\n", r"x\.mcap: not an MCAP log: it ends before its header"),
-        (b"QGC WPL 110\n0 1 0 16\n", r"x\.mcap: not an MCAP file \(bad magic\)"),
+        # what a writer stopped before its header leaves: empty, cut in the magic, in the
+        # header record (opcode 1, then its length)
+        (b"", r"x\.mcap: not an MCAP log: it ends before its header", True),
+        (b"\x89MC", r"x\.mcap: not an MCAP log: it ends before its header", True),
+        (b"\x89MCAP0\r\n", r"x\.mcap: not an MCAP log: it ends before its header", True),
+        (b"\x89MCAP0\r\n\x01\x20\0", r"x\.mcap: not an MCAP log: it ends before its header", True),
+        (b"QGC WPL 110\n0 1 0 16\n", r"x\.mcap: not an MCAP file \(bad magic\)", False),
+        (b"QGC", r"x\.mcap: not an MCAP file \(bad magic\)", False),  # shorter than the magic
     ],
 )
-def test_reading_a_file_that_is_not_mcap(tmp_path: Path, content: bytes, message: str) -> None:
+def test_reading_a_file_that_is_not_mcap(
+    tmp_path: Path, content: bytes, message: str, headerless: bool
+) -> None:
     path = tmp_path / "x.mcap"
     path.write_bytes(content)
-    with pytest.raises(LogError, match=message):
+    with pytest.raises(LogError, match=message) as raised:
         read_log(path)
+    assert isinstance(raised.value, HeaderlessLogError) is headerless
 
 
 def test_reading_a_corrupt_chunk_fails_naming_the_file(tmp_path: Path) -> None:

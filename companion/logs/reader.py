@@ -2,7 +2,8 @@
 
 `read_log` returns every JSON topic's messages in the order written and every raw MAVLink
 frame with its direction and link; a file that ends before its footer is read up to its last
-whole record (`LoggedRun.complete` is False).
+whole record (`LoggedRun.complete` is False). A file that ends before its header (empty:
+its writer was killed as it created it) raises `HeaderlessLogError`, which `report` skips.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from companion.errors import LogError
+from companion.errors import HeaderlessLogError, LogError
 from companion.logs.schemas import (
     MAVLINK_ENCODING,
     MESSAGE_ENCODING,
@@ -34,6 +35,8 @@ from companion.logs.schemas import (
 
 #: The 8 bytes that open and close every MCAP file.
 MCAP_MAGIC: Final = b"\x89MCAP0\r\n"
+#: What `HeaderlessLogError` says of a file.
+ENDS_BEFORE_HEADER: Final = "it ends before its header"
 #: Every MCAP record starts with its opcode (uint8) and body length (uint64, little-endian).
 _RECORD_PREFIX: Final = struct.Struct("<BQ")
 
@@ -85,17 +88,20 @@ def read_log(path: str | os.PathLike[str]) -> LoggedRun:
     instead of falling back (and its linear fallback sorts, so it raises before yielding
     anything when the file ends mid-record). The pass stops at the last whole top-level
     record, so a file that simply ends early (mid-chunk, mid-summary, without its footer or
-    closing magic) is returned with `complete=False`. A file that is not MCAP, ends before
-    its header, or is inconsistent within its whole records (bad CRC, undecodable chunk or
-    JSON, message on an unknown channel) raises `LogError`. The whole file is read into
-    memory (the decoded messages are larger anyway).
+    closing magic) is returned with `complete=False`. A file that ends before its header
+    (empty, or cut inside its magic or header) raises `HeaderlessLogError`; one that is not
+    MCAP, or is inconsistent within its whole records (bad CRC, undecodable chunk or JSON,
+    message on an unknown channel), `LogError`. The whole file is read into memory (the
+    decoded messages are larger anyway).
     """
     source = os.fspath(path)
     try:
         data = Path(source).read_bytes()
     except OSError as exc:
         raise LogError(f"{source}: cannot read log: {exc.strerror or exc}") from None
-    if len(data) >= len(MCAP_MAGIC) and not data.startswith(MCAP_MAGIC):
+    if not data.startswith(MCAP_MAGIC):
+        if MCAP_MAGIC.startswith(data):  # empty, or cut inside the magic
+            raise HeaderlessLogError(f"{source}: not an MCAP log: {ENDS_BEFORE_HEADER}")
         raise LogError(f"{source}: not an MCAP file (bad magic)")
     return _read_records(data, source)
 
@@ -131,7 +137,9 @@ def _read_records(data: bytes, source: str) -> LoggedRun:
             record = next(records)
         except EndOfFile:
             if header is None:
-                raise LogError(f"{source}: not an MCAP log: it ends before its header") from None
+                raise HeaderlessLogError(
+                    f"{source}: not an MCAP log: {ENDS_BEFORE_HEADER}"
+                ) from None
             if stream.tell() != end:  # a record's content overran its own length
                 raise LogError(
                     f"{source}: corrupt MCAP log: a record overruns its length"

@@ -18,6 +18,10 @@ Several routes in one log (a resume after a pilot takeover re-plans the current 
 mission starts over): the metrics are those of the last mission, measured against the route
 planned when it was first engaged.
 
+A file that ends before its header (`HeaderlessLogError`: empty, the last file of a rotated
+log whose writer was killed as it created it) holds nothing: it is skipped, and the report
+says so in one line (`Report.skipped`); given nothing else, it is the error it was.
+
 Figures (PNG, matplotlib): `track.png` (track against path), `cross_track.png`,
 `heading.png` (heading against heading and course commands), `speeds.png` (ground speed,
 surge and sway against the surge command), `depth.png` (depth against the depth command:
@@ -42,8 +46,9 @@ from typing import Any
 
 import numpy as np
 
+from companion.errors import HeaderlessLogError
 from companion.logs.metrics import distances_to_polyline, metrics_from_messages
-from companion.logs.reader import LoggedRun, read_log
+from companion.logs.reader import ENDS_BEFORE_HEADER, LoggedRun, read_log
 
 JsonDict = dict[str, Any]
 
@@ -60,6 +65,7 @@ class RunData:
     positions: list[tuple[float, float, float]] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
     events: list[JsonDict] = field(default_factory=list)  # /guidance/event
+    skipped: list[str] = field(default_factory=list)  # one line per file left out
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,6 +75,7 @@ class Report:
     figures: tuple[Path, ...]
     metrics_path: Path | None
     segments: int
+    skipped: tuple[str, ...] = ()  # one line per file left out (module docstring)
 
 
 def _messages(run: LoggedRun, topic: str) -> list[tuple[int, JsonDict]]:
@@ -76,11 +83,24 @@ def _messages(run: LoggedRun, topic: str) -> list[tuple[int, JsonDict]]:
 
 
 def load_runs(paths: Sequence[str | Path]) -> RunData:
-    """Read and merge logs (LogError for a file that is not a selos MCAP log)."""
-    logs = [read_log(p) for p in paths]
+    """Read and merge logs (LogError for a file that is not a selos MCAP log); a file that
+    ends before its header is skipped (`RunData.skipped`), unless no file is left."""
+    logs: list[LoggedRun] = []
+    skipped: list[str] = []
+    headerless: HeaderlessLogError | None = None
+    for p in paths:
+        try:
+            logs.append(read_log(p))
+        except HeaderlessLogError as exc:
+            headerless = headerless or exc
+            skipped.append(
+                f"skipped {p}: {ENDS_BEFORE_HEADER} (its writer stopped as it created it)"
+            )
+    if not logs and headerless is not None:
+        raise headerless
     # The log with the guidance decides the path; the first with ground truth the track.
     logs.sort(key=lambda r: 0 if r.topic("/guidance/state") else 1)
-    data = RunData(sources=[r.path for r in logs])
+    data = RunData(sources=[r.path for r in logs], skipped=skipped)
     for run in logs:
         for _, info in _messages(run, "/run/info"):
             for key, value in info.items():
@@ -172,7 +192,7 @@ def make_report(logs: Sequence[str | Path], out_dir: str | Path, *, figures: boo
     written: tuple[Path, ...] = ()
     if figures:
         written = tuple(write_figures(data, out))
-    return Report(metrics, problem, written, metrics_path, segments)
+    return Report(metrics, problem, written, metrics_path, segments, tuple(data.skipped))
 
 
 # --- figures ----------------------------------------------------------------------------------

@@ -17,7 +17,10 @@
   `keep` (the open one counts) are deleted, oldest first by the time in their names; no
   other file is touched.
 - **A kill** (SIGKILL, power) leaves the closed files whole and the open one readable up
-  to its last flushed chunk (`LogWriter`, `companion.logs.reader.read_log`).
+  to its last flushed chunk (`LogWriter`, `companion.logs.reader.read_log`). Killed
+  between creating a new file and flushing its header, that last file is empty (cut in
+  its header, after a power cut) and the one before it whole: the reader raises
+  `HeaderlessLogError` for it, and `report` skips it with a one-line note.
 
 Memory: what a `LogWriter` keeps for its summary grows with its file (about 0.5 KB per
 chunk, one chunk per second of log time) and is released when the file closes, so a
