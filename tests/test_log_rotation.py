@@ -2,13 +2,16 @@
 
 Size rotation with the real companion against the bridge's in-process vehicle (each closed
 file is a complete MCAP that `report` measures); time rotation on the log's own clock,
-driven by the test (no sleeping); the keep count in a folder with other files in it; and
-a real child process killed with SIGKILL while it writes.
+driven by the test (no sleeping); the keep count in a folder with other files in it; a
+real child process killed with SIGKILL while it writes; and the file such a kill leaves
+when it lands between a new file's creation and its header (made here byte for byte, not
+left to the kill's timing), which `report` skips with a note.
 """
 
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import select
 import signal
@@ -24,10 +27,10 @@ from mcap.reader import make_reader
 
 from companion.cli import _log_config, build_parser
 from companion.cli import main as companion_main
-from companion.errors import LogError
-from companion.logs.reader import read_log
+from companion.errors import HeaderlessLogError, LogError
+from companion.logs.reader import MCAP_MAGIC, LoggedRun, read_log
 from companion.logs.report import make_report
-from companion.logs.rotation import RotatingLog, Rotation, log_files
+from companion.logs.rotation import RotatingLog, Rotation, log_files, timestamped_log_path
 from companion.missions.files import read_mission
 from companion.run.runner import Runner
 from companion.settings import CompanionConfig, LogConfig, load_companion_config
@@ -293,15 +296,76 @@ def test_sigkill_leaves_the_closed_files_whole_and_the_open_one_readable(
     assert child.returncode == -signal.SIGKILL, errors
     files = log_files(tmp_path)
     assert len(files) >= 4
-    runs = [read_log(p) for p in files]
+    runs = [read_or_headerless(p) for p in files]
+    read = [run for run in runs if run is not None]
     # THEN every file closed before the kill is whole, the open one cut short but readable
     # (with its flushed chunks: the 4th had one before the kill, whether or not the child
-    # opened a 5th in between)
-    assert [run.complete for run in runs] == [True] * (len(runs) - 1) + [False]
-    assert all(run.topic("/t") for run in runs[:4])
+    # opened a 5th in between) ...
+    if runs[-1] is not None:
+        assert [run.complete for run in read] == [True] * (len(runs) - 1) + [False]
+    else:
+        # ... or, killed between creating a 5th or later file and flushing its header, that
+        # file holds nothing and the one before it was closed whole (the next test)
+        assert len(read) == len(runs) - 1 >= 4
+        assert [run.complete for run in read] == [True] * len(read)
+    assert all(run.topic("/t") for run in read[:4])
     # AND the messages run on without a gap to the open file's last flushed chunk
-    numbers = [m["n"] for run in runs for _, m in run.topic("/t")]
+    numbers = [m["n"] for run in read for _, m in run.topic("/t")]
     assert numbers == list(range(len(numbers)))
+
+
+def read_or_headerless(path: Path) -> LoggedRun | None:
+    """The log, or None for a file that ends before its header."""
+    try:
+        return read_log(path)
+    except HeaderlessLogError:
+        return None
+
+
+def test_a_file_killed_before_its_header_is_skipped_by_report_with_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # GIVEN a rotated companion log of complete files (the paper mission, 300 kB a file)
+    folder = tmp_path / "logs"
+    wall = Counter()
+    log = RotatingLog(folder, Rotation(max_bytes=300_000, max_span_ns=None, keep=100), wall_s=wall)
+    assert run_companion(log, until_complete_s=120.0).follower.phase.value == "complete"
+    log.close()
+    whole = log_files(folder)
+    assert len(whole) >= 2 and all(read_log(p).complete for p in whole)
+    # AND after them the two files a writer stopped before its header leaves: empty (a
+    # SIGKILL between creating the file and the header's one write) and cut inside the
+    # header record (a power cut: the magic, the header's opcode and length, 5 of its bytes)
+    empty = timestamped_log_path(folder, wall())
+    empty.write_bytes(b"")
+    cut = timestamped_log_path(folder, wall())
+    cut.write_bytes(whole[0].read_bytes()[: len(MCAP_MAGIC) + 1 + 8 + 5])
+    files = log_files(folder)
+    assert files == [*whole, empty, cut]
+    # THEN the reader says what they are, a LogError of its own kind
+    for path in (empty, cut):
+        with pytest.raises(HeaderlessLogError, match=rf"{path.name}: .*ends before its header"):
+            read_log(path)
+    # AND report measures the complete files as it does without them, and says in one line
+    # each which it skipped
+    alone = make_report(whole, tmp_path / "alone", figures=False)
+    report = make_report(files, tmp_path / "all", figures=False)
+    assert alone.metrics is not None and alone.skipped == ()
+    assert report.metrics == alone.metrics and report.problem is None
+    notes = [f"skipped {p}: it ends before its header (its writer stopped as it created it)"
+             for p in (empty, cut)]  # fmt: skip
+    assert list(report.skipped) == notes
+    # AND so does the command line: the metrics, exit 0, the notes on stderr, no traceback
+    args = ["report", *map(str, files), "--out", str(tmp_path / "cli"), "--json", "--no-figures"]
+    assert companion_main(args) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out) == json.loads(json.dumps(alone.metrics))
+    assert err.splitlines()[:2] == [f"selos-companion: note: {n}" for n in notes], err
+    assert "Traceback" not in err
+    # AND given only such files there is nothing to report: one line, exit 2
+    assert companion_main(["report", str(empty), str(cut), "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert err == f"selos-companion: error: {empty}: not an MCAP log: it ends before its header\n"
 
 
 # --- the command line -------------------------------------------------------------------------
