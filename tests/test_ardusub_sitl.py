@@ -8,6 +8,7 @@ namespace). The metric tests below always run.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import shutil
@@ -76,6 +77,38 @@ def test_depth_reference_is_interpolated_along_each_leg() -> None:
     east = np.array([0.0, 5.0, 7.5, 10.2, 15.0, 20.0])
     ref = depth_reference(north, east, poly, depths)
     assert ref == pytest.approx([2.0, 3.5, 4.25, 5.0, 3.0, 1.0])
+
+
+def test_the_legs_are_counted_from_waypoint_1_by_hand() -> None:
+    # lanes of 10 m, 5 m apart, 2 m deep, from the surface (the drifting start): start
+    # (0, 0) at 0 m, then (10, 0), (10, 5), (0, 5), each 2 m
+    mission = dataclasses.replace(
+        lawnmower(lanes=2, length_m=10.0, spacing_m=5.0, depth_m=2.0), start_depth_m=0.0
+    )
+    samples = [
+        (0.0, 0.0, 0.0, 0.0),  # engagement, on the path at the surface
+        (1.0, 5.0, 0.6, 1.0),  # 0.6 m off the first leg, halfway down it: 1 m is the depth
+        (2.0, 9.5, 0.3, 2.0),  # 0.58 m from waypoint 1: reached; 0.3 m off, 1.9 m expected
+        (3.0, 10.4, 2.5, 2.0),  # 0.4 m off the connector
+        (4.0, 5.0, 5.2, 2.0),  # 0.2 m off the lane back
+    ]
+    m = track_metrics(samples, mission, t_start_s=0.0, t_end_s=4.0, wp1_radius_m=1.0)
+    assert m.t_wp1_s == 2.0
+    assert m.legs_rms_m == pytest.approx(math.sqrt((0.09 + 0.16 + 0.04) / 3))
+    assert m.legs_max_m == pytest.approx(0.4)
+    # the whole run has the first leg's 0.6 m too
+    assert m.horizontal_rms_m == pytest.approx(math.sqrt((0.36 + 0.09 + 0.16 + 0.04) / 5))
+    assert m.horizontal_max_m == m.first_seconds_max_m == pytest.approx(0.6)
+    # the depth from the start's 0 m at engagement down to waypoint 1's 2 m along the leg
+    assert m.depth_max_m == pytest.approx(0.1)  # at (9.5, 0.3): 2.0 against 1.9
+    assert m.depth_rms_m == pytest.approx(math.sqrt(0.01 / 5))
+    # by default waypoint 1's circle is ArduSub's WPNAV_RADIUS (2 m): the same sample
+    default = track_metrics(samples, mission, t_start_s=0.0, t_end_s=4.0)
+    assert (default.t_wp1_s, default.legs_max_m) == (2.0, m.legs_max_m)
+    # never within 0.5 m of it: no legs to measure
+    never = track_metrics(samples, mission, t_start_s=0.0, t_end_s=4.0, wp1_radius_m=0.5)
+    assert math.isnan(never.t_wp1_s) and math.isnan(never.legs_rms_m)
+    assert math.isnan(never.legs_max_m)
 
 
 def test_markdown_table_lists_every_run() -> None:

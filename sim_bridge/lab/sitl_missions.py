@@ -5,6 +5,7 @@ mission items ArduSub takes, and the distance-to-path metrics every run is measu
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
@@ -18,6 +19,11 @@ from companion.missions.model import MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MissionI
 #: The span after engagement whose maximum is reported on its own (issue: the first seconds
 #: in a strong current) [s].
 FIRST_SECONDS_S: Final = 15.0
+#: Waypoint 1 is reached, for the legs' metrics, within this of it unless the mission gives
+#: its own circle of acceptance: ArduSub's WPNAV_RADIUS default (200 cm), AUTO's own [m].
+WP1_RADIUS_M: Final = 2.0
+#: The drifting start's lawnmower depth [m] (it starts at the surface, 0 m).
+DRIFT_DEPTH_M: Final = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +91,15 @@ def paper_mission(*, depth_m: float = 3.0) -> SitlMission:
 MISSIONS: Final = {"lawnmower": lawnmower, "depths": depth_mission, "paper": paper_mission}
 
 
+def start_mission(name: str, start: str = "hold") -> SitlMission:
+    """The mission `name` for a start (`sitl_start.STARTS`): as it is for `hold`; for
+    `drift` from the surface (start depth 0 m), the lawnmower `DRIFT_DEPTH_M` deep."""
+    if start == "hold":
+        return MISSIONS[name]()
+    mission = lawnmower(depth_m=DRIFT_DEPTH_M) if name == "lawnmower" else MISSIONS[name]()
+    return dataclasses.replace(mission, start_depth_m=0.0)
+
+
 def mission_items(mission: SitlMission, origin: tuple[float, float]) -> list[MissionItem]:
     """NAV_WAYPOINTs about the EKF origin (GLOBAL_RELATIVE_ALT_INT, altitude -depth), home
     first."""
@@ -117,6 +132,11 @@ class TrackMetrics:
     depth_max_m: float
     mission_time_s: float
     first_seconds_max_m: float
+    #: The mission's own legs: from `t_wp1_s` (vehicle time waypoint 1 is first within its
+    #: circle of acceptance; NaN, and NaN legs, if it never is) to the end.
+    t_wp1_s: float
+    legs_rms_m: float
+    legs_max_m: float
 
 
 def depth_reference(
@@ -144,6 +164,23 @@ def depth_reference(
     return ref
 
 
+def first_within_s(rows: np.ndarray, point_ne_m: tuple[float, float], radius_m: float) -> float:
+    """The time of the first row (t_s, north_m, east_m, ...) within `radius_m` (horizontal)
+    of `point_ne_m`; NaN if none is."""
+    near = np.hypot(rows[:, 1] - point_ne_m[0], rows[:, 2] - point_ne_m[1]) <= radius_m
+    return float(rows[np.argmax(near), 0]) if near.any() else math.nan
+
+
+def legs_metrics(
+    times_s: np.ndarray, distances_m: np.ndarray, t_wp1_s: float
+) -> tuple[float, float]:
+    """RMS and max of the distances from `t_wp1_s` on (NaN, NaN when it is NaN)."""
+    legs = distances_m[times_s >= t_wp1_s] if math.isfinite(t_wp1_s) else distances_m[:0]
+    if not len(legs):
+        return math.nan, math.nan
+    return float(np.sqrt(np.mean(legs * legs))), float(legs.max())
+
+
 def track_metrics(
     samples: Sequence[tuple[float, float, float, float]],
     mission: SitlMission,
@@ -151,11 +188,17 @@ def track_metrics(
     t_start_s: float,
     t_end_s: float,
     first_seconds_s: float = FIRST_SECONDS_S,
+    wp1_radius_m: float | None = None,
 ) -> TrackMetrics:
     """Metrics of the samples (t_s, north_m, east_m, down_m) from `t_start_s` to `t_end_s`
     (`sitl_ardusub`'s docstring); the first sample is the engagement point. RMS over the
     samples (evenly spaced: 10 Hz telemetry, 50 Hz ground truth); `first_seconds_max_m` is the
-    maximum over the first `first_seconds_s`."""
+    maximum over the first `first_seconds_s`. The legs' metrics are the same distances from
+    the first sample within `wp1_radius_m` of waypoint 1 on (default: the mission's circle
+    of acceptance, else `WP1_RADIUS_M`): the same geometric test for AUTO and the companion,
+    whose own acceptances differ (ArduSub's WPNAV_RADIUS, the companion's R_k). The depth
+    reference starts at `mission.start_depth_m` at the engagement point (0 m for the drifting
+    start) and is interpolated along each leg to the waypoints' depths."""
     rows = np.asarray([s for s in samples if t_start_s <= s[0] <= t_end_s], dtype=float)
     if len(rows) < 2:
         raise ValueError("fewer than two samples between engagement and completion")
@@ -166,6 +209,9 @@ def track_metrics(
     dist = distances_to_polyline(rows[:, 1], rows[:, 2], corners)
     depth_err = rows[:, 3] - depth_reference(rows[:, 1], rows[:, 2], polyline, depths)
     early = rows[:, 0] <= t_start_s + first_seconds_s
+    radius = wp1_radius_m or mission.acceptance_radius_m or WP1_RADIUS_M
+    t_wp1 = first_within_s(rows, mission.waypoints_ne_m[0], radius)
+    legs_rms, legs_max = legs_metrics(rows[:, 0], dist, t_wp1)
     return TrackMetrics(
         samples=len(rows),
         horizontal_rms_m=float(np.sqrt(np.mean(dist * dist))),
@@ -174,4 +220,7 @@ def track_metrics(
         depth_max_m=float(np.abs(depth_err).max()),
         mission_time_s=t_end_s - t_start_s,
         first_seconds_max_m=float(dist[early].max()),
+        t_wp1_s=t_wp1,
+        legs_rms_m=legs_rms,
+        legs_max_m=legs_max,
     )
