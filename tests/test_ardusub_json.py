@@ -176,16 +176,17 @@ def test_the_first_seconds_maximum() -> None:
     assert late.first_seconds_max_m == 0.0
 
 
-def test_the_json_table_has_the_first_seconds_column() -> None:
+def test_the_json_table_says_where_the_current_comes_from() -> None:
     metrics = {
         "samples": 10, "horizontal_rms_m": 0.1, "horizontal_max_m": 0.5, "depth_rms_m": 0.01,
         "depth_max_m": 0.02, "mission_time_s": 200.0, "first_seconds_max_m": 0.25,
+        "t_wp1_s": 60.0, "legs_rms_m": 0.08, "legs_max_m": 0.3,
     }  # fmt: skip
     text = markdown_table(
-        [RunResult("auto", "auto", "lawnmower", 0.5, True, metrics, [], 180.0, "json")],
-        first_seconds=True,
+        [RunResult("auto", "auto", "lawnmower", 0.5, True, metrics, [], 180.0, "json")]
     )
-    assert "| 0.5 from 180 | auto | yes | 0.100 | 0.500 | 0.250 | 0.010 | 200.0 |" in text
+    row = "| 0.5 from 180 | auto | yes | 0.250 | 0.080 | 0.300 | 0.100 | 0.500 | 0.010 | 200.0 |"
+    assert row in text
 
 
 def test_the_parameter_file_is_for_the_frame_without_lateral_thrust() -> None:
@@ -227,7 +228,7 @@ def test_the_girona500_on_ardusub_follows_a_cross_current_lawnmower_twice_as_wel
         speedup=SPEEDUP,
     )
     results = run_many(specs, jobs=2)
-    print("\n" + markdown_table(results, first_seconds=True))
+    print("\n" + markdown_table(results))
     runs = {r.label: r for r in results}
     for label, run in runs.items():
         assert run.metrics is not None, f"{label}: {run.notes}"
@@ -256,7 +257,7 @@ def test_the_girona500_on_ardusub_completes_the_lawnmower_in_a_1_m_s_cross_curre
         speedup=SPEEDUP,
     )  # fmt: skip
     (run,) = run_many(specs, jobs=1)
-    print("\n" + markdown_table([run], first_seconds=True))
+    print("\n" + markdown_table([run]))
     assert run.metrics is not None, run.notes
     assert run.completed
     assert not [n for n in run.notes if n.startswith("autopilot:")]

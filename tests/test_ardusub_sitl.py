@@ -114,16 +114,30 @@ def test_the_legs_are_counted_from_waypoint_1_by_hand() -> None:
 def test_markdown_table_lists_every_run() -> None:
     metrics = {
         "samples": 10, "horizontal_rms_m": 0.1234, "horizontal_max_m": 0.5, "depth_rms_m": 0.05,
-        "depth_max_m": 0.1, "mission_time_s": 170.04,
+        "depth_max_m": 0.1, "mission_time_s": 170.04, "first_seconds_max_m": 0.25,
+        "t_wp1_s": 80.0, "legs_rms_m": 0.0876, "legs_max_m": 0.4,
     }  # fmt: skip
+    never = {**metrics, "t_wp1_s": math.nan, "legs_rms_m": math.nan, "legs_max_m": math.nan}
+    old = {k: v for k, v in metrics.items() if not k.startswith(("legs", "t_wp1", "first"))}
     text = markdown_table(
         [
             RunResult("auto", "auto", "lawnmower", 0.5, True, metrics),
             RunResult("companion path", "companion", "lawnmower", 1.0, False, None, ["exit 1"]),
+            RunResult("auto", "auto", "lawnmower", 1.0, False, never, start="drift"),
+            RunResult("auto", "auto", "lawnmower", 0.5, True, old),  # a result.json from before
         ]
     )
-    assert "| 0.5 | auto | yes | 0.123 | 0.500 | 0.050 | 170.0 |" in text
-    assert "| 1 | companion path | no run |" in text
+    lines = text.splitlines()
+    assert lines[0] == (
+        "| current (m/s) | who | completed | first 15 s max (m) | legs RMS (m) | legs max (m) "
+        "| whole RMS (m) | whole max (m) | depth RMS (m) | mission time (s) |"
+    )
+    assert lines[1] == "|" + "---|" * 10
+    whole = "| 0.123 | 0.500 | 0.050 | 170.0 |"
+    assert lines[2] == "| 0.5 | auto | yes | 0.250 | 0.088 | 0.400 " + whole
+    assert lines[3].startswith("| 1 | companion path | no run |") and lines[3].count("|") == 11
+    assert lines[4] == "| 1 | auto, drift | NO | 0.250 | - | - " + whole
+    assert lines[5] == "| 0.5 | auto | yes | - | - | - " + whole
 
 
 def test_without_a_sitl_binary_the_harness_says_so_and_exits_2(

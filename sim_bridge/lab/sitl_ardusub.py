@@ -19,25 +19,42 @@ script whatever flies the mission:
    comes FROM: 270 pushes east, across north-south lanes); json, the scenario's (the same
    convention on the command line); WPNAV_SPEED 1 m/s; json: SET_GPS_GLOBAL_ORIGIN at the
    scenario's origin before the EKF sets its own, so local NED is the ground truth's;
-3. GUIDED (refused until the EKF has a position, about 40 s), armed, a position target at
-   the start point and its first depth until the vehicle is still there (json: where the
-   vehicle is, which the current moved while the EKF started, heading into the current,
-   which a vehicle without lateral thrust needs to hold its place; still is then slower
-   than 0.15 m/s at the depth, and the mission starts where it is);
+3. the start (`--start`, `sitl_start`), one of two:
+   - `hold` (the default): GUIDED (refused until the EKF has a position, about 40 s),
+     armed, a position target at the start point and its first depth until the vehicle is
+     still there (json: where the vehicle is, which the current moved while the EKF
+     started, heading into the current, which a vehicle without lateral thrust needs to
+     hold its place; still is then slower than 0.15 m/s at the depth, and the mission
+     starts where it is);
+   - `drift`, as a vehicle is launched at sea: left disarmed at the surface in the mode it
+     booted in, drifting with the current (vectored: SIM_WIND_* moves the water its drag is
+     against; json: the physics' current, no thrust from neutral PWM), until the EKF has a
+     position GUIDED and AUTO would accept (EKF_STATUS_REPORT: an absolute horizontal
+     position, not the constant-position mode; about 40 s), without arming or asking for a
+     mode; the mission starts where the vehicle then is, from the surface (start depth 0;
+     the lawnmower 2 m deep);
 4. the mission uploaded about the EKF origin (NAV_WAYPOINT, GLOBAL_RELATIVE_ALT_INT, the
-   altitude is minus the depth);
-5. `auto`: the ground station switches to AUTO, and the run ends at MISSION_ITEM_REACHED of
-   the last item; `companion`: `selos-companion run --connect tcp:127.0.0.1:5762 --engage`
-   (with `--config`) engages from GUIDED, and the run ends when it says "mission complete";
+   altitude is minus the depth), moved to start where step 3 left the vehicle;
+5. `auto`: the ground station arms (drift: for the first time) and switches to AUTO, and
+   the run ends at MISSION_ITEM_REACHED of the last item; `companion`: `selos-companion run
+   --connect tcp:127.0.0.1:5762 --engage` (with `--config`) engages from GUIDED (drift: it
+   asks for GUIDED and arms itself; the ground station does neither), and the run ends when
+   it says "mission complete";
 6. LOCAL_POSITION_NED at 10 Hz on the ground station's link throughout.
 
 Metrics (`sitl_missions.track_metrics`), over engagement to completion, the same for every
 run: horizontal distance to the polyline (the engagement point, then the waypoints): RMS and
-max, and the max over the first 15 s; depth error against the depth interpolated along
-each leg between the waypoints' depths (what ArduSub's AUTO flies); mission time on the
-vehicle clock (`time_boot_ms`). Vectored: over the EKF's 10 Hz LOCAL_POSITION_NED; json:
-over the physics' 50 Hz ground truth (`physics.mcap`). A json companion run's folder is
-also what `selos-companion report companion.mcap physics.mcap` measures (`report/`).
+max over the whole run, the max over the first 15 s, and RMS and max over the mission's own
+legs, from when waypoint 1 is reached on. Reached is one geometric test for both: the first
+sample within waypoint 1's circle of acceptance (the mission's, else 2 m, ArduSub's
+WPNAV_RADIUS default), since AUTO's MISSION_ITEM_REACHED (WPNAV_RADIUS) and the companion's
+"waypoint 2/M" (its own R_k, 0.8 m by default) answer with different circles; both are in
+the run's notes beside it. Depth error against the depth interpolated along each leg from
+the start depth at the engagement point (0 m for `drift`) to the waypoints' depths (what
+ArduSub's AUTO flies, and the companion's depth profile); mission time on the vehicle clock
+(`time_boot_ms`). Vectored: over the EKF's 10 Hz LOCAL_POSITION_NED; json: over the
+physics' 50 Hz ground truth (`physics.mcap`). A json companion run's folder is also what
+`selos-companion report companion.mcap physics.mcap` measures (`report/`).
 
 `table` runs a comparison matrix (AUTO and companion variants, currents) and prints it as
 Markdown.
@@ -65,7 +82,6 @@ import numpy as np
 from companion.typed_yaml import load_yaml
 from sim_bridge.lab.sitl_gcs import (
     MODE_AUTO,
-    MODE_GUIDED,
     GroundStation,
     LineReader,
     SitlError,
@@ -80,24 +96,20 @@ from sim_bridge.lab.sitl_json import (
     start_physics,
     truth_samples,
 )
-from sim_bridge.lab.sitl_missions import MISSIONS, SitlMission, mission_items, track_metrics
+from sim_bridge.lab.sitl_missions import (
+    MISSIONS,
+    SitlMission,
+    mission_items,
+    start_mission,
+    track_metrics,
+)
+from sim_bridge.lab.sitl_start import STARTS, drift_start, hold_start, progress, set_up
 
 ENV_SITL: Final = "SELOS_ARDUSUB_SITL"
 _ENV_IN_NETNS: Final = "SELOS_SITL_IN_NETNS"
 COMPANION_URL: Final = "tcp:127.0.0.1:5762"
 MODELS: Final = ("vectored", "json")
 MODULE: Final = "sim_bridge.lab.sitl_ardusub"
-#: Ground-station telemetry rate (Hz).
-SAMPLE_RATE_HZ: Final = 10.0
-#: Start point held before engagement, local NED (m).
-START_NE_M: Final = (0.0, 0.0)
-#: The vehicle is "still" at the start within these (m, m/s), for this long (s).
-SETTLE_POS_M: Final = 0.15
-SETTLE_SPEED_M_S: Final = 0.05
-SETTLE_S: Final = 3.0
-#: json: heading into the current, a vehicle without lateral thrust drifts sideways with any
-#: heading error (1 m/s x sin 3 deg = 0.05 m/s), so still is slower than this (m/s).
-SETTLE_SPEED_JSON_M_S: Final = 0.15
 #: The autopilot's STATUSTEXTs a run reports as warnings (EKF and failsafe trouble).
 WARNING_WORDS: Final = ("failsafe", "variance", "EKF3 lane switch", "yaw reset", "Bad", "error")
 #: Where the current comes from by default: the west, across the northward first leg [deg].
@@ -119,6 +131,7 @@ class RunSpec:
     water_speed: bool = False  # json: the physics sends the speed through the water
     #: ArduPilot parameters set over MAVLink after the parameter files (tuning experiments)
     params: tuple[tuple[str, float], ...] = ()
+    start: str = "hold"  # hold | drift (sitl_start)
 
 
 @dataclass(slots=True)
@@ -132,16 +145,13 @@ class RunResult:
     notes: list[str] = field(default_factory=list)
     current_from_deg: float = CURRENT_FROM_DEG
     model: str = "vectored"
+    start: str = "hold"
 
 
 def default_params_file(sitl: str) -> Path:
     """ArduPilot's sub.parm beside a `build/sitl/bin/ardusub` binary."""
     root = Path(sitl).resolve().parents[3]
     return root / "Tools" / "autotest" / "default_params" / "sub.parm"
-
-
-def _progress(out_dir: Path, text: str) -> None:
-    print(f"sitl_ardusub: {out_dir.name}: {text}", file=sys.stderr, flush=True)
 
 
 def sitl_command(spec: RunSpec) -> list[str]:
@@ -160,71 +170,10 @@ def sitl_command(spec: RunSpec) -> list[str]:
     ]  # fmt: skip
 
 
-def set_up(gcs: GroundStation, spec: RunSpec, out_dir: Path) -> None:
-    """Parameters, telemetry, the EKF origin (json), GUIDED and arming."""
-    params: list[tuple[str, float]] = [("WPNAV_SPEED", 100.0)]
-    if spec.model == "vectored":
-        params = [
-            ("SIM_WIND_T", 1.0),
-            ("SIM_WIND_SPD", spec.current_m_s),
-            ("SIM_WIND_DIR", spec.current_from_deg),
-            ("SIM_WIND_TURB", 0.0),
-            *params,
-        ]
-    for name, value in (*params, *spec.params):
-        gcs.set_param(name, value)
-    _progress(out_dir, "parameters set")
-    gcs.command(511, 32, 1e6 / SAMPLE_RATE_HZ)  # SET_MESSAGE_INTERVAL LOCAL_POSITION_NED
-    gcs.command(511, 30, 1e6 / SAMPLE_RATE_HZ)  # ATTITUDE
-    if spec.model == "json":
-        same = gcs.set_origin(HOME_LAT_DEG, HOME_LON_DEG, 180.0 / spec.speedup + 60.0)
-        _progress(out_dir, f"EKF origin {gcs.origin} ({'the' if same else 'NOT the'} home)")
-    gcs.wait("LOCAL_POSITION_NED", lambda: bool(gcs.samples), 120.0)
-    _progress(out_dir, "position telemetry")
-    gcs.set_mode(MODE_GUIDED, 180.0)  # refused until the EKF has a position
-    _progress(out_dir, f"GUIDED at {gcs.t_s:.1f} s")
-    gcs.arm(60.0)
-    _progress(out_dir, "armed")
-    gcs.request_origin(60.0)
-    _progress(out_dir, f"EKF origin {gcs.origin}")
-
-
-def hold_start(gcs: GroundStation, spec: RunSpec, mission: SitlMission) -> tuple[float, float]:
-    """Hold the start point at the first depth until still (module docstring, 3); where the
-    vehicle then is (json) or the start point (vectored)."""
-    still_since: float | None = None
-    deadline = time.monotonic() + 180.0 / spec.speedup + 30.0
-    json_model = spec.model == "json"
-    # into the current: it comes from current_from_deg (json only: vectored holds position)
-    yaw = math.radians(spec.current_from_deg) if json_model and spec.current_m_s > 0 else 0.0
-    # sent once: each position target restarts ArduSub's trajectory from rest. json: where
-    # the vehicle is (it drifted with the current while the EKF started; the mission starts
-    # wherever it is still)
-    hold_ne = gcs.samples[-1][1:3] if json_model else START_NE_M
-    gcs.position_target(*hold_ne, mission.start_depth_m, yaw if json_model else None)
-    while True:
-        gcs.pump(0.2)
-        t, n, e, d = gcs.samples[-1]
-        if len(gcs.samples) >= 2:
-            t0, n0, e0, _ = gcs.samples[-2]
-            speed = math.hypot(n - n0, e - e0) / max(t - t0, 1e-3)
-        else:
-            speed = math.inf
-        on_spot = (
-            (json_model or math.hypot(n - START_NE_M[0], e - START_NE_M[1]) < SETTLE_POS_M)
-            and abs(d - mission.start_depth_m) < SETTLE_POS_M
-            and speed < (SETTLE_SPEED_JSON_M_S if json_model else SETTLE_SPEED_M_S)
-        )
-        still_since = (still_since if still_since is not None else t) if on_spot else None
-        if still_since is not None and t - still_since >= SETTLE_S:
-            return (n, e) if json_model else START_NE_M
-        if time.monotonic() > deadline:
-            raise SitlError("the vehicle did not settle at the start point")
-
-
 def _fly_auto(
     gcs: GroundStation, mission: SitlMission, budget_s: float
-) -> tuple[float, float, bool]:
+) -> tuple[float, float, bool, float | None]:
+    gcs.arm(60.0)  # the drifting start: disarmed until now (hold: armed already)
     t_start = gcs.set_mode(MODE_AUTO, 10.0)
     last = len(mission.waypoints_ne_m)
     deadline = time.monotonic() + budget_s
@@ -233,12 +182,13 @@ def _fly_auto(
             break
         gcs.pump(0.2)
     done = [t for t, seq in gcs.reached if seq == last]
-    return t_start, done[0] if done else gcs.t_s, bool(done)
+    wp1 = [t for t, seq in gcs.reached if seq == 1]  # its own WPNAV_RADIUS
+    return t_start, done[0] if done else gcs.t_s, bool(done), wp1[0] if wp1 else None
 
 
 def _fly_companion(
     gcs: GroundStation, spec: RunSpec, out_dir: Path, budget_s: float
-) -> tuple[float, float, bool]:
+) -> tuple[float, float, bool, float | None]:
     cmd = [sys.executable, "-m", "companion.cli", "run", "--connect", COMPANION_URL]
     cmd += ["--engage", "--log", str(out_dir / "companion.mcap")]
     if spec.config:
@@ -258,7 +208,9 @@ def _fly_companion(
         finished = reader.find("mission complete")
         if engaged is None:
             raise SitlError("the companion never engaged (see companion.log)")
-        return engaged, finished if finished is not None else gcs.t_s, finished is not None
+        t_end = finished if finished is not None else gcs.t_s
+        # it heads for waypoint 2: waypoint 1 is behind it by its own acceptance
+        return engaged, t_end, finished is not None, reader.find("waypoint 2/")
     finally:
         stop_process(companion)
         reader.join(10.0)
@@ -266,7 +218,7 @@ def _fly_companion(
 
 def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
     """One run in the current network namespace (module docstring)."""
-    mission = MISSIONS[spec.mission]()
+    mission = start_mission(spec.mission, spec.start)
     out_dir.mkdir(parents=True, exist_ok=True)
     json_model = spec.model == "json"
     physics: subprocess.Popen[bytes] | None = None
@@ -288,21 +240,24 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
     gcs: GroundStation | None = None
     try:
         gcs = GroundStation(speedup=spec.speedup)
-        _progress(out_dir, "connected")
+        progress(out_dir, "connected")
         gcs.pump(1.0)
-        set_up(gcs, spec, out_dir)
-        start_ne = hold_start(gcs, spec, mission)
+        if spec.start == "drift":
+            start_ne = drift_start(gcs, spec, out_dir)
+        else:
+            set_up(gcs, spec, out_dir)
+            start_ne = hold_start(gcs, spec, mission)
+            progress(out_dir, f"still at {start_ne[0]:.2f}, {start_ne[1]:.2f} at {gcs.t_s:.1f} s")
         mission = mission.moved(*start_ne)
-        _progress(out_dir, f"still at {start_ne[0]:.2f}, {start_ne[1]:.2f} at {gcs.t_s:.1f} s")
         assert gcs.origin is not None
         gcs.upload(mission_items(mission, gcs.origin))
-        _progress(out_dir, "mission uploaded")
-        budget_s = 3.0 * _nominal_time_s(mission) / spec.speedup + 60.0
+        progress(out_dir, "mission uploaded")
+        budget_s = 3.0 * _nominal_time_s(mission, start_ne) / spec.speedup + 60.0
         if spec.mode == "auto":
-            t_start, t_end, completed = _fly_auto(gcs, mission, budget_s)
+            t_start, t_end, completed, said_wp1 = _fly_auto(gcs, mission, budget_s)
         else:
-            t_start, t_end, completed = _fly_companion(gcs, spec, out_dir, budget_s)
-        _progress(out_dir, f"{'completed' if completed else 'NOT completed'} at {t_end:.1f} s")
+            t_start, t_end, completed, said_wp1 = _fly_companion(gcs, spec, out_dir, budget_s)
+        progress(out_dir, f"{'completed' if completed else 'NOT completed'} at {t_end:.1f} s")
         gcs.pump(1.0)
         origin = gcs.origin
         samples = gcs.samples
@@ -316,6 +271,12 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
             stop_process(physics)
     result = _result(spec, out_dir, mission, samples, origin, (t_start, t_end, completed))
     result.notes.extend(warnings)
+    if result.metrics is not None:
+        said = "never" if said_wp1 is None else f"{said_wp1:.1f} s"
+        result.notes.append(
+            f"waypoint 1 within its circle (legs' metrics) at {result.metrics['t_wp1_s']:.1f} s,"
+            f" by {spec.mode}'s own acceptance at {said}"
+        )
     return result
 
 
@@ -377,11 +338,12 @@ def _result(
         notes,
         spec.current_from_deg,
         spec.model,
+        spec.start,
     )
 
 
-def _nominal_time_s(mission: SitlMission) -> float:
-    pts = np.asarray([START_NE_M, *mission.waypoints_ne_m])
+def _nominal_time_s(mission: SitlMission, start_ne: tuple[float, float]) -> float:
+    pts = np.asarray([start_ne, *mission.waypoints_ne_m])
     return float(np.hypot(*np.diff(pts, axis=0).T).sum())  # at 1 m/s
 
 
@@ -468,7 +430,7 @@ def run_isolated(spec: RunSpec, out_dir: Path) -> RunResult:
         "run", "--sitl", spec.sitl, "--mode", spec.mode, "--current", f"{spec.current_m_s:g}",
         "--current-from", f"{spec.current_from_deg:g}", "--mission", spec.mission,
         "--speedup", f"{spec.speedup:g}", "--label", spec.label or spec.mode,
-        "--model", spec.model, "--out", str(out_dir),
+        "--model", spec.model, "--start", spec.start, "--out", str(out_dir),
     ]  # fmt: skip
     if spec.config:
         argv += ["--config", spec.config]
@@ -483,7 +445,7 @@ def run_isolated(spec: RunSpec, out_dir: Path) -> RunResult:
     if not result_file.exists():
         return RunResult(
             spec.label, spec.mode, spec.mission, spec.current_m_s, False, None, [f"exit {rc}"],
-            spec.current_from_deg, spec.model,
+            spec.current_from_deg, spec.model, spec.start,
         )  # fmt: skip
     data = json.loads(result_file.read_text())
     return RunResult(**data)
@@ -525,9 +487,11 @@ def variant_specs(
     model: str = "vectored",
     water_speed: bool = False,
     params: tuple[tuple[str, float], ...] = (),
+    start: str = "hold",
 ) -> list[tuple[RunSpec, Path]]:
     """The comparison runs: AUTO and each companion variant at each current (a speed from
-    the west, or (speed, where from in deg))."""
+    the west, or (speed, where from in deg)), each started `start` (named in the run's
+    folder unless `hold`)."""
     out.mkdir(parents=True, exist_ok=True)
     names = list(variants) if variants is not None else list(DEFAULT_VARIANTS[model])
     specs = []
@@ -543,7 +507,8 @@ def variant_specs(
                     cfg.write_text(json.dumps(body) + "\n")  # JSON is YAML
                     config = str(cfg)
             at = "" if origin == CURRENT_FROM_DEG else f"_from{origin:g}"
-            slug = f"{mission}_{speed:g}{at}_{name}".replace(" ", "_").replace(",", "")
+            how = "" if start == "hold" else f"_{start}"
+            slug = f"{mission}{how}_{speed:g}{at}_{name}".replace(" ", "_").replace(",", "")
             specs.append(
                 (
                     RunSpec(
@@ -558,6 +523,7 @@ def variant_specs(
                         model=model,
                         water_speed=water_speed,
                         params=params,
+                        start=start,
                     ),
                     out / slug.replace(":", ""),
                 )
@@ -576,29 +542,38 @@ def _current_label(r: RunResult) -> str:
     return f"{r.current_m_s:g} from {r.current_from_deg:g}"
 
 
-def markdown_table(results: Sequence[RunResult], *, first_seconds: bool = False) -> str:
-    early = " max in first 15 s (m) |" if first_seconds else ""
-    lines = [
-        "| current (m/s) | who | completed | horizontal RMS (m) | max (m) |"
-        + early
-        + " depth RMS (m) | mission time (s) |",
-        "|---|---|---|---|---|---|---|" + ("---|" if first_seconds else ""),
-    ]
+#: The table's metric columns: (heading, `metrics` key, format).
+TABLE_COLUMNS: Final = (
+    ("first 15 s max (m)", "first_seconds_max_m", ".3f"),
+    ("legs RMS (m)", "legs_rms_m", ".3f"),
+    ("legs max (m)", "legs_max_m", ".3f"),
+    ("whole RMS (m)", "horizontal_rms_m", ".3f"),
+    ("whole max (m)", "horizontal_max_m", ".3f"),
+    ("depth RMS (m)", "depth_rms_m", ".3f"),
+    ("mission time (s)", "mission_time_s", ".1f"),
+)
+
+
+def _cell(metrics: dict[str, float], key: str, spec: str) -> str:
+    value = metrics.get(key)
+    return "-" if value is None or not math.isfinite(value) else format(value, spec)
+
+
+def markdown_table(results: Sequence[RunResult]) -> str:
+    """One row per run: the first 15 s's max, the mission's own legs (from waypoint 1), the
+    whole run (`sitl_missions.track_metrics`); `-` where a run has no such value (waypoint 1
+    never reached, or a result from before the metric)."""
+    heads = ["current (m/s)", "who", "completed", *(h for h, _, _ in TABLE_COLUMNS)]
+    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for r in results:
+        who = r.label if r.start == "hold" else f"{r.label}, {r.start}"
         m = r.metrics
         if m is None:
-            lines.append(
-                f"| {_current_label(r)} | {r.label} | no run | | | |"
-                + (" |" if early else "")
-                + " |"
-            )
-            continue
-        first = f" {m['first_seconds_max_m']:.3f} |" if first_seconds else ""
-        lines.append(
-            f"| {_current_label(r)} | {r.label} | {'yes' if r.completed else 'NO'} "
-            f"| {m['horizontal_rms_m']:.3f} | {m['horizontal_max_m']:.3f} |{first}"
-            f" {m['depth_rms_m']:.3f} | {m['mission_time_s']:.1f} |"
-        )
+            cells = ["no run", *[""] * len(TABLE_COLUMNS)]
+        else:
+            done = "yes" if r.completed else "NO"
+            cells = [done, *(_cell(m, key, spec) for _, key, spec in TABLE_COLUMNS)]
+        lines.append("| " + " | ".join([_current_label(r), who, *cells]) + " |")
     return "\n".join(lines)
 
 
@@ -628,6 +603,12 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--sitl", default=os.environ.get(ENV_SITL))
         p.add_argument("--speedup", type=float, default=1.0)
         p.add_argument("--model", choices=MODELS, default="vectored")
+        p.add_argument(
+            "--start",
+            choices=STARTS,
+            default="hold",
+            help="hold: still at depth in GUIDED, armed; drift: disarmed at the surface",
+        )
         p.add_argument(
             "--water-speed",
             action="store_true",
@@ -666,6 +647,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             model=args.model,
             water_speed=args.water_speed,
             params=tuple(args.param),
+            start=args.start,
         )
         try:
             result = run_once(spec, out)
@@ -686,9 +668,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         model=args.model,
         water_speed=args.water_speed,
         params=tuple(args.param),
+        start=args.start,
     )
     results = run_many(specs, args.jobs)
-    print(markdown_table(results, first_seconds=args.model == "json"))
+    print(markdown_table(results))
     return 0 if all(r.metrics is not None for r in results) else 1
 
 

@@ -29,6 +29,10 @@ MASK_POSITION_ONLY: Final = 0b1101_1111_1000
 MASK_POSITION_YAW: Final = 0b1001_1111_1000
 #: Heartbeats per second of vehicle time (ArduSub's GCS failsafe needs one every few s).
 HEARTBEAT_HZ: Final = 1.0
+#: EKF_STATUS_REPORT flags: an absolute horizontal position (EKF_POS_HORIZ_ABS), the
+#: constant-position mode the EKF is in without one (EKF_CONST_POS_MODE).
+EKF_POS_HORIZ_ABS: Final = 16
+EKF_CONST_POS_MODE: Final = 128
 
 _T_LINE = re.compile(r"\[\s*(-?[0-9.]+) s\] (\w+): (.*)$")
 
@@ -67,6 +71,7 @@ class GroundStation:
         self.params: dict[str, float] = {}
         self.acks: list[tuple[float, int, int]] = []  # (t_s, command, result)
         self.yaw_rad: float | None = None
+        self.ekf_flags: int | None = None  # the last EKF_STATUS_REPORT's
         self._beat_s = 1.0 / (HEARTBEAT_HZ * speedup)
         self._next_beat = 0.0
 
@@ -107,6 +112,8 @@ class GroundStation:
             self.params[msg.param_id] = msg.param_value
         elif kind == "COMMAND_ACK":
             self.acks.append((self.t_s, msg.command, msg.result))
+        elif kind == "EKF_STATUS_REPORT":
+            self.ekf_flags = int(msg.flags)
 
     def wait(self, what: str, condition: Any, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -114,6 +121,12 @@ class GroundStation:
             if time.monotonic() > deadline:
                 raise SitlError(f"timed out waiting for {what}")
             self.pump(0.1)
+
+    def position_ok(self) -> bool:
+        """Whether the EKF has what ArduSub's GUIDED and AUTO need armed (`Sub::position_ok`):
+        an absolute horizontal position, not the constant-position mode."""
+        flags = self.ekf_flags
+        return flags is not None and ekf_position_ok(flags)
 
     def command(self, command: int, *params: float) -> None:
         p = (list(params) + [0.0] * 7)[:7]
@@ -210,6 +223,12 @@ class GroundStation:
 
     def close(self) -> None:
         self.conn.close()
+
+
+def ekf_position_ok(flags: int) -> bool:
+    """EKF_STATUS_REPORT's flags say an absolute horizontal position, not the
+    constant-position mode (ArduSub's test for GUIDED and AUTO once armed)."""
+    return bool(flags & EKF_POS_HORIZ_ABS) and not flags & EKF_CONST_POS_MODE
 
 
 def stop_process(

@@ -36,16 +36,15 @@ from companion.logs.reader import read_log
 from sim_bridge.lab.sitl_ardusub import (
     ENV_SITL,
     RunSpec,
-    hold_start,
     in_netns,
     in_own_netns,
     parse_param,
-    set_up,
     sitl_command,
 )
 from sim_bridge.lab.sitl_gcs import GroundStation, SitlError, stop_process
 from sim_bridge.lab.sitl_json import scenario_text, start_physics
 from sim_bridge.lab.sitl_missions import SitlMission
+from sim_bridge.lab.sitl_start import hold_start, set_up
 
 #: GUIDED velocity + yaw (position, acceleration and yaw rate ignored).
 MASK_VELOCITY_YAW: Final = 2503
