@@ -4,6 +4,7 @@ and the ground station's arithmetic for it. None of it needs the SITL."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -115,3 +116,66 @@ def test_the_ekf_position_is_what_guided_and_auto_take() -> None:
     assert not ekf_position_ok(0b00_1000_0111)  # const-pos mode, no absolute position
     assert not ekf_position_ok(16 | 128)
     assert not ekf_position_ok(512)  # only predicted: not enough once armed
+
+
+class FakeStation:
+    """A ground station whose vehicle drifts east at 0.5 m/s at the surface, disarmed, and
+    whose EKF has a position from 40 s of vehicle time on; every mode or arming request is
+    recorded (the drifting start must make none)."""
+
+    def __init__(self) -> None:
+        self.samples: list[tuple[float, float, float, float]] = []
+        self.armed = False
+        self.origin: tuple[float, float] | None = None
+        self.ekf_flags: int | None = None
+        self.requests: list[str] = []
+        self.params: dict[str, float] = {}
+        self._t = 0.0
+
+    @property
+    def t_s(self) -> float:
+        return self.samples[-1][0] if self.samples else 0.0
+
+    def pump(self, seconds: float) -> None:  # 1 s of vehicle time per call: fast enough
+        for _ in range(10):
+            self._t += 0.1
+            self.samples.append((self._t, 0.0, 0.5 * self._t, 0.05))
+        self.ekf_flags = 0b11_0011_0111 if self._t >= 40.0 else 0b00_1000_0111
+
+    def position_ok(self) -> bool:
+        return self.ekf_flags is not None and ekf_position_ok(self.ekf_flags)
+
+    def wait(self, what: str, condition: Callable[[], bool], timeout_s: float) -> None:
+        while not condition():
+            self.pump(0.1)
+
+    def set_param(self, name: str, value: float) -> None:
+        self.params[name] = value
+
+    def command(self, command: int, *params: float) -> None:
+        if command in (176, 400):  # DO_SET_MODE, COMPONENT_ARM_DISARM
+            self.requests.append(f"command {command}")
+
+    def request_origin(self, timeout_s: float) -> tuple[float, float]:
+        self.origin = (41.9794, 2.8214)
+        return self.origin
+
+    def set_mode(self, mode: int, timeout_s: float) -> float:
+        self.requests.append(f"mode {mode}")
+        return self.t_s
+
+    def arm(self, timeout_s: float) -> None:
+        self.requests.append("arm")
+
+
+def test_the_drifting_start_waits_for_the_ekf_without_arming_or_a_mode(tmp_path: Path) -> None:
+    from sim_bridge.lab.sitl_start import drift_start
+
+    gcs = FakeStation()
+    spec = RunSpec("/bin/true", "auto", 0.5, speedup=10.0, start="drift")
+    north, east = drift_start(gcs, spec, tmp_path)  # type: ignore[arg-type]
+    assert gcs.requests == []  # neither armed nor switched: AUTO or the companion does that
+    assert gcs.params["SIM_WIND_SPD"] == 0.5 and gcs.params["SIM_WIND_DIR"] == 270.0
+    t = gcs.samples[-1][0]
+    assert t >= 40.0 and (north, east) == (0.0, pytest.approx(0.5 * t))  # where it is now
+    assert gcs.origin is not None
