@@ -18,8 +18,9 @@ from pathlib import Path
 
 import pytest
 
+from companion.core.guidance_params import GuidanceParams
+from companion.core.turning import autopilot_yaw_limits, derive_turning
 from companion.missions.geodesy import geodetic_from_ned
-from companion.settings import load_companion_config
 from sim_bridge.lab.sitl_ardusub import (
     ENV_SITL,
     RunResult,
@@ -32,7 +33,6 @@ from sim_bridge.lab.sitl_ardusub import (
     variant_specs,
 )
 from sim_bridge.lab.sitl_json import (
-    GIRONA500_COMPANION,
     GIRONA500_PARM,
     scenario_text,
 )
@@ -92,29 +92,26 @@ def test_the_companion_picks_its_setpoint_mode_itself_on_both_frames() -> None:
     }
 
 
-def test_on_the_json_model_the_companion_is_told_what_it_cannot_read(tmp_path: Path) -> None:
-    # the shipped companion file says girona500.parm's ATC_RATE_Y_MAX (40 deg/s, below
-    # GUIDED's 60 deg/s slew), a corner speed and the crab's turn rate
-    guidance = load_companion_config(GIRONA500_COMPANION).guidance
-    limit_deg_s = min(girona500_parm()["ATC_RATE_Y_MAX"], 60.0)
-    assert guidance.yaw_rate_max_rad_s == pytest.approx(math.radians(limit_deg_s))
-    assert guidance.corner_speed_m_s == 0.3
-    assert guidance.sideslip_turn_rate_rad_s == pytest.approx(math.radians(10.0))
-    vehicle = {
-        "yaw_rate_max_rad_s": guidance.yaw_rate_max_rad_s,
-        "corner_speed_m_s": 0.3,
-        "sideslip_turn_rate_rad_s": guidance.sideslip_turn_rate_rad_s,
-    }
+def test_on_the_json_model_the_companion_reads_its_yaw_from_girona500_parm(tmp_path: Path) -> None:
+    # no vehicle file any more: ArduSub's ATC_RATE_Y_MAX 40 deg/s (below GUIDED's 60 deg/s
+    # slew) and ATC_ACCEL_Y_MAX in girona500.parm give what girona500_companion.yaml used to
+    # say (40 deg/s, a 0.3 m/s corner, 10 deg/s for the crab's turn rate), by the rule of
+    # companion/core/turning.py
+    parm = girona500_parm()
+    rate, accel, _ = autopilot_yaw_limits(parm, is_sub=True)
+    turning = derive_turning(rate, accel, r_min_m=GuidanceParams().r_min_m)
+    assert turning.yaw_rate_max_rad_s == pytest.approx(math.radians(40.0))
+    assert turning.yaw_accel_max_rad_s2 == pytest.approx(math.radians(200.0))
+    assert turning.corner_speed_m_s == pytest.approx(0.279, abs=1e-3)
+    assert turning.sideslip_turn_rate_rad_s == pytest.approx(math.radians(10.0))
     body = companion_config("companion ilos", speedup=10.0, model="json")
-    assert body == {"guidance": {**vehicle, "law": "ilos"}, "link": {"max_lead_s": 0.0}}
-    # the variant's own table is not changed by it, and the vectored model gets none of it
-    assert companion_config("companion ilos", speedup=10.0) == {
-        "guidance": {"law": "ilos"},
-        "link": {"max_lead_s": 0.0},
-    }
+    assert body == {"guidance": {"law": "ilos"}, "link": {"max_lead_s": 0.0}}
+    assert companion_config("companion default", speedup=1.0, model="json") is None
+    # the same body on either model; sped up, the default's file holds only the link key
+    assert companion_config("companion ilos", speedup=10.0) == body
     specs = variant_specs("/bin/true", tmp_path, currents=[0.5], model="json",
                           variants=["companion default"], speedup=10.0)  # fmt: skip
-    assert json.loads(Path(specs[0][0].config or "").read_text())["guidance"] == vehicle
+    assert json.loads(Path(specs[0][0].config or "").read_text()) == {"link": {"max_lead_s": 0.0}}
 
 
 @pytest.mark.parametrize(
@@ -265,9 +262,8 @@ def test_the_girona500_on_ardusub_follows_a_cross_current_lawnmower_twice_as_wel
     tmp_path: Path,
 ) -> None:
     # issue 15: the lawnmower in 0.5 m/s across the first lane; AUTO and the companion's
-    # default (it picks velocity_setpoint: surge itself; girona500_companion.yaml tells it
-    # the yaw rate limit, the corner speed and the crab's turn rate), ground truth from the
-    # physics
+    # default with no --config (it picks velocity_setpoint: surge itself and sizes its yaw
+    # keys from ATC_RATE_Y_MAX and ATC_ACCEL_Y_MAX), ground truth from the physics
     assert SITL is not None
     specs = variant_specs(
         SITL,

@@ -551,14 +551,16 @@ LIMITS = [
 
 
 @pytest.mark.parametrize(("name", "index", "field", "value"), LIMITS)
-def test_the_yaw_rate_limit_and_the_corner_speed_are_none_at_0_and_set_in_their_unit(
+def test_the_yaw_rate_limit_and_the_corner_speed_are_auto_then_none_at_0_and_set_in_units(
     name: str, index: int, field: str, value: float
 ) -> None:
     table = ParamTable(CompanionConfig())
-    # none by default: 0 on the wire, None in the configuration
+    # auto by default (-1 on the wire, docs/MODEL.md §13.8): None in the configuration until
+    # an autopilot with yaw limits sizes it (the run loop's, not the table's)
     assert getattr(table.config.guidance, field) is None
+    assert getattr(table.config.from_autopilot, field)
     assert values(table.handle(request_read(name), own_system=1)) == [
-        (name, 0.0, REAL32, 12, index)
+        (name, -1.0, REAL32, 18, index)
     ]
     # a value: the configuration has it as sent (the float32 read as its shortest decimal),
     # and a read by name or by index answers it
@@ -568,7 +570,7 @@ def test_the_yaw_rate_limit_and_the_corner_speed_are_none_at_0_and_set_in_their_
     assert getattr(table.config.guidance, field) == value
     for read in (request_read(name), request_read(index=index)):
         assert values(table.handle(read, own_system=1)) == [
-            (name, pytest.approx(value, rel=1e-7), REAL32, 12, index)
+            (name, pytest.approx(value, rel=1e-7), REAL32, 18, index)
         ]
     assert reply.said[0][1] == (
         f"{name} = {value:g} (guidance.{field}): at once (not kept: no --config or --params file)"
@@ -578,9 +580,13 @@ def test_the_yaw_rate_limit_and_the_corner_speed_are_none_at_0_and_set_in_their_
     assert reply is not None and reply.config is not None
     assert getattr(table.config.guidance, field) is None
     assert values(table.handle(request_read(name), own_system=1)) == [
-        (name, 0.0, REAL32, 12, index)
+        (name, 0.0, REAL32, 18, index)
     ]
     assert reply.said[0][1].startswith(f"{name} = 0 (none) (guidance.{field}): at once")
+    assert not getattr(table.config.from_autopilot, field)  # an explicit none
+    # -1: auto again
+    table.handle(param_set(name, -1.0), own_system=1)
+    assert getattr(table.config.from_autopilot, field)
 
 
 def test_a_yaw_rate_limit_is_in_rad_s() -> None:
@@ -597,7 +603,7 @@ def test_a_yaw_rate_limit_is_in_rad_s() -> None:
 @pytest.mark.parametrize(
     ("bad", "rule"),
     [
-        (-1.0, "guidance: {field} must be a finite number > 0 or null, got -1.0"),
+        (-2.0, "guidance: {field} must be a finite number > 0 or null, got -2.0"),
         (-0.0001, "guidance: {field} must be a finite number > 0 or null, got -0.0001"),
         (math.nan, "expected a finite number, got nan"),
         (math.inf, "expected a finite number, got inf"),
@@ -613,7 +619,7 @@ def test_a_negative_or_non_finite_limit_is_refused_in_one_line_and_the_old_value
     reply = table.handle(param_set(name, bad), own_system=1)
     assert reply is not None and reply.changed is None and reply.config is None
     # PARAM_VALUE answers the old value, and the configuration still has it
-    assert values(reply) == [(name, pytest.approx(value, rel=1e-7), REAL32, 12, index)]
+    assert values(reply) == [(name, pytest.approx(value, rel=1e-7), REAL32, 18, index)]
     assert table.config == before and getattr(table.config.guidance, field) == value
     ((level, text),) = reply.said
     assert level.name == "WARNING" and "\n" not in text

@@ -65,6 +65,35 @@ VERTICAL_SPEED_PARAMS: Final = {
 }
 #: The autopilot's horizontal waypoint speed (AUTO's), by name -> metres per its unit.
 WP_SPEED_PARAMS: Final = {"WPNAV_SPEED": 0.01, "WP_SPD": 1.0}
+
+
+def speed_param(
+    name: str, value: float, *, own_speed_m_s: float
+) -> tuple[str | None, float, Level, str] | None:
+    """An autopilot speed parameter (`VERTICAL_SPEED_PARAMS`, `WP_SPEED_PARAMS`) as
+    (the DepthParams field it sets or None, the speed in m/s, level, the line to say);
+    None for another parameter. Pure."""
+    unit = {0.01: "cm/s", 1.0: "m/s"}
+    horizontal = WP_SPEED_PARAMS.get(name)
+    if horizontal is not None:
+        if not math.isfinite(value):
+            return None
+        speed = value * horizontal
+        text = (
+            f"{name} {value:g} {unit[horizontal]}: AUTO flies at {speed:g} m/s, the companion "
+            f"at {own_speed_m_s:g} m/s (SEL_SPEED)"
+        )
+        return None, speed, Level.INFO, text
+    vertical = VERTICAL_SPEED_PARAMS.get(name)
+    if vertical is None:
+        return None
+    field_name, scale = vertical
+    if not value > 0.0:
+        return None, math.nan, Level.WARNING, f"ignored {name} = {value:g}: not a speed"
+    text = f"{name} {value:g} {unit[scale]}: vz limit of the depth law"
+    return field_name, value * scale, Level.INFO, text
+
+
 _END_MODES: Final = {
     EndMode.POSHOLD: SubMode.POSHOLD,
     EndMode.ALT_HOLD: SubMode.ALT_HOLD,

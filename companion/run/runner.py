@@ -84,6 +84,7 @@ from companion.mavlink.encode import mission_set_current_message, setpoint_messa
 from companion.mavlink.enums import mode_name
 from companion.mavlink.link import Link
 from companion.mavlink.messages import (
+    Heartbeat,
     LocalPosition,
     PeerMessageError,
     decode_attitude,
@@ -97,14 +98,8 @@ from companion.mavlink.messages import (
     decode_vfr_hud_speeds,
 )
 from companion.run.autosetup import FRAME_CONFIG, AutopilotSetup, Setup
-from companion.run.connection import (
-    VERTICAL_SPEED_PARAMS,
-    WP_SPEED_PARAMS,
-    Connection,
-    Contact,
-    VehicleClock,
-)
-from companion.run.engage import Event, Follower, Level, Phase
+from companion.run.connection import Connection, Contact, VehicleClock, speed_param
+from companion.run.engage import Event, Follower, Level, Phase, Step
 from companion.run.linkdelay import LinkDelay
 from companion.run.missionsync import MissionSync
 from companion.run.navigation import Navigation
@@ -117,6 +112,31 @@ from companion.settings import CompanionConfig
 
 #: Longest sleep between two passes of the timers (s, wall).
 TICK_S: Final = 0.02
+
+
+def outgoing_setpoint(step: Step, ap: Heartbeat, time_boot_ms: int, hold_down_m: float) -> Any:
+    """The SET_POSITION_TARGET_LOCAL_NED of a step's setpoint, stamped with the sample's
+    `time_boot_ms`: a position target (`path`) is at the depth profile's command, else at
+    `hold_down_m` (the depth of the engagement); velocity-only otherwise."""
+    sp = step.setpoint
+    assert sp is not None
+    position = None
+    if sp.north_m is not None and sp.east_m is not None:
+        depth = step.depth
+        down = hold_down_m
+        if depth is not None and math.isfinite(depth.depth_cmd_m):
+            down = depth.depth_cmd_m
+        position = (sp.north_m, sp.east_m, down)
+    return setpoint_message(
+        target_system=ap.system_id,
+        target_component=ap.component_id,
+        time_boot_ms=time_boot_ms,
+        vel_north_m_s=sp.vel_north_m_s,
+        vel_east_m_s=sp.vel_east_m_s,
+        yaw_rad=sp.yaw_rad,
+        vel_down_m_s=sp.vel_down_m_s,
+        position_ned_m=position,
+    )
 
 
 class Runner:
@@ -327,33 +347,25 @@ class Runner:
         if setup is None:
             return
         self.follower.params = self._steering(self.config)
-        self._show_turning()
         self.navigation.airspeed_paired = setup.airspeed.paired
         self._say(setup.level, setup.text)
-        turning = self.turns.announce()
-        if turning is not None:
-            self._say(Level.INFO, turning)
+        if (line := self.turns.announce()) is not None:
+            self._say(Level.INFO, line)
 
     def _steering(self, config: CompanionConfig) -> GuidanceParams:
-        """The guidance parameters the follower steers by: the configuration's, with its
-        `auto` keys as the setup and the yaw (`companion.run.turnsetup`) decide them."""
+        """The configuration's guidance, its `auto` keys as the setup and the yaw decide them
+        (turnsetup); the yaw-sized ones in use are what the read-only SEL_AU_* show."""
+        self.params.derived.update(self.turns.in_use(config.guidance))
         return self.turns.apply(self.setup.guidance_for(config.guidance, config.from_autopilot))
-
-    def _show_turning(self) -> None:
-        """The yaw-sized keys in use, as the read-only SEL_AU_* parameters show them."""
-        self.params.derived.update(self.turns.in_use(self.config.guidance))
 
     def _retune(self, line: str | None) -> None:
         """The yaw-sized keys changed (`line` says how): the follower steers by them now."""
-        if line is None:
-            return
-        self.follower.set_params(self._steering(self.config), keep=NEXT_LEG_GUIDANCE_FIELDS)
-        self._show_turning()
-        self._say(Level.INFO, line)
+        if line is not None:
+            self.follower.set_params(self._steering(self.config), keep=NEXT_LEG_GUIDANCE_FIELDS)
+            self._say(Level.INFO, line)
 
     def _engagement_wanted(self) -> bool:
-        """`--engage`: set up, a mission ready, fresh telemetry, the autopilot heard, an
-        origin."""
+        """`--engage`: set up, a mission ready, fresh telemetry, the autopilot heard, origin."""
         return (
             self.setup.result is not None
             and self.follower.wants_engage()
@@ -363,42 +375,19 @@ class Runner:
         )
 
     def _on_param_value(self, name: str, value: float) -> None:
-        """The autopilot's parameters the companion reads: the yaw limits and the frame
-        (`companion.run.turnsetup`), the vertical speed limits (the depth law's) and AUTO's
-        speed, under both generations' names (`VERTICAL_SPEED_PARAMS`, `WP_SPEED_PARAMS`)."""
-        if name in TURN_PARAMS:
-            frame_known = FRAME_CONFIG in self.setup.values
-            self._retune(self.turns.on_param(name, value, frame_known=frame_known))
+        """The yaw limits and the frame (turnsetup), the speeds (connection.speed_param)."""
+        frame_known = FRAME_CONFIG in self.setup.values
+        if self.turns.reads(name):
+            self._retune(self.turns.on_autopilot_param(name, value, frame_known=frame_known))
             return
-        if name == FRAME_CONFIG:
-            self._retune(self.turns.on_frame())
+        found = speed_param(name, value, own_speed_m_s=self.config.guidance.speed_m_s)
+        if found is None:
             return
-        speed = WP_SPEED_PARAMS.get(name)
-        if speed is not None and math.isfinite(value):
-            own = self.config.guidance.speed_m_s
-            self._say(
-                Level.INFO,
-                f"{name} {value:g}: AUTO flies at {value * speed:g} m/s, the companion at "
-                f"{own:g} m/s (SEL_SPEED)",
-                send=False,
-                key=name,
-            )
-            return
-        vertical = VERTICAL_SPEED_PARAMS.get(name)
-        if vertical is None:
-            return
-        field_name, scale = vertical
-        if not value > 0.0:
-            self._say(Level.WARNING, f"ignored {name} = {value:g}: not a speed", key=name)
-            return
-        params = self.follower.depth_params
-        self.follower.depth_params = replace(params, **{field_name: value * scale})
-        self._say(
-            Level.INFO,
-            f"{name} {value:g}: vz limit of the depth law {value * scale:g} m/s",
-            send=False,
-            key=name,
-        )
+        field_name, speed_m_s, level, text = found
+        if field_name is not None:
+            params = self.follower.depth_params
+            self.follower.depth_params = replace(params, **{field_name: speed_m_s})
+        self._say(level, text, send=level is not Level.INFO, key=name)
 
     def _on_param_request(self, msg: Any) -> None:
         """A ground station's parameter request (companion.run.params)."""
@@ -417,7 +406,6 @@ class Runner:
         self.config = config
         self.turns.reconfigure(config.from_autopilot, r_min_m=config.guidance.r_min_m)
         guidance = self._steering(config)
-        self._show_turning()
         if not self.follower.set_params(guidance, keep=NEXT_LEG_GUIDANCE_FIELDS):
             self._say(Level.NOTICE, "the new value waits for the next leg (running gains)")
         supervisor = self.currents.supervisor
@@ -465,26 +453,7 @@ class Runner:
             self._hold_down_m = pos.down_m
         latency_ms = None
         if step.setpoint is not None:
-            sp = step.setpoint
-            position = None
-            if sp.north_m is not None and sp.east_m is not None:
-                depth = step.depth
-                down = self._hold_down_m
-                if depth is not None and math.isfinite(depth.depth_cmd_m):
-                    down = depth.depth_cmd_m
-                position = (sp.north_m, sp.east_m, down)
-            self.link.send(
-                setpoint_message(
-                    target_system=ap.system_id,
-                    target_component=ap.component_id,
-                    time_boot_ms=pos.time_boot_ms,
-                    vel_north_m_s=sp.vel_north_m_s,
-                    vel_east_m_s=sp.vel_east_m_s,
-                    yaw_rad=sp.yaw_rad,
-                    vel_down_m_s=sp.vel_down_m_s,
-                    position_ned_m=position,
-                )
-            )
+            self.link.send(outgoing_setpoint(step, ap, pos.time_boot_ms, self._hold_down_m))
             latency_s = time.perf_counter() - t_rx
             latency_ms = 1e3 * latency_s
             self.stats.setpoint_sent(latency_s, lead_s)

@@ -62,6 +62,16 @@ class TurnSetup:
             self.r_min_m = r_min_m
             self._update()
 
+    def reads(self, name: str) -> bool:
+        """Whether an autopilot parameter is one of this part's (the frame too)."""
+        return name in TURN_PARAMS or name == "FRAME_CONFIG"
+
+    def on_autopilot_param(self, name: str, value: float, *, frame_known: bool) -> str | None:
+        """An autopilot PARAM_VALUE of `reads`; the line to say when the keys changed."""
+        if name == "FRAME_CONFIG":
+            return self.on_frame()
+        return self.on_param(name, value, frame_known=frame_known)
+
     def on_param(self, name: str, value: float, *, frame_known: bool) -> str | None:
         """An autopilot PARAM_VALUE; the line to say when the keys changed."""
         if name not in TURN_PARAMS:

@@ -79,7 +79,6 @@ from typing import Any, Final
 
 import numpy as np
 
-from companion.typed_yaml import load_yaml
 from sim_bridge.lab.sitl_gcs import (
     MODE_AUTO,
     GroundStation,
@@ -88,7 +87,6 @@ from sim_bridge.lab.sitl_gcs import (
     stop_process,
 )
 from sim_bridge.lab.sitl_json import (
-    GIRONA500_COMPANION,
     GIRONA500_PARM,
     HOME_LAT_DEG,
     HOME_LON_DEG,
@@ -383,13 +381,12 @@ def companion_config(
     """The companion's YAML body of a variant (sped up: without the link-delay compensation,
     `SPED_UP`). The setpoint mode is the companion's own choice from FRAME_CONFIG on every
     model (`velocity_setpoint: auto`: `surge` on the Girona 500's SimpleROV-3, `path` on
-    the vectored frame), unless the variant names one. On the json model the guidance keys
-    of `GIRONA500_COMPANION` come first, as a user gives them for this vehicle, and the
-    variant's over them."""
+    the vectored frame), unless the variant names one. The yaw-sized keys are its own too,
+    from ArduSub's ATC_RATE_Y_MAX and ATC_ACCEL_Y_MAX and the vehicle's turns (`auto`,
+    docs/MODEL.md §13.8): no model gets a vehicle file. `model` is kept for callers."""
+    del model
     variant = COMPANION_VARIANTS[name] or {}
     body: dict[str, Any] = {}
-    if model == "json":
-        body["guidance"] = dict(load_yaml(GIRONA500_COMPANION)["guidance"])
     for key, value in variant.items():
         body[key] = {**body.get(key, {}), **value}
     if speedup != 1.0:

@@ -28,9 +28,6 @@ PHYSICS_PORT: Final = 9002
 ROOT: Final = Path(__file__).resolve().parents[2]
 #: ArduSub's parameters for the Girona 500 (docs/MODEL.md §13.5).
 GIRONA500_PARM: Final = ROOT / "missions" / "ardusub" / "girona500.parm"
-#: The companion's configuration beside ArduSub flying the Girona 500: what it cannot read
-#: from the autopilot (the yaw rate limit, a corner speed, the crab in turns; MODEL.md §13.7).
-GIRONA500_COMPANION: Final = GIRONA500_PARM.parent / "girona500_companion.yaml"
 
 
 def scenario_text(
