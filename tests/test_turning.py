@@ -278,3 +278,43 @@ def test_a_vehicle_disarmed_for_a_while_drifts_with_the_water() -> None:
     nav.on_armed(True, 7.0)
     armed = sample_at(7.0)
     assert armed is not None and armed.water_speed_m_s is None
+
+
+# --- corners in a current ------------------------------------------------------------------------
+
+
+def test_a_corner_downstream_ends_its_leg_early_by_the_turns_drift_by_hand() -> None:
+    from companion.core.geometry import Leg
+    from companion.core.turning import corner_lead_m
+
+    p = GuidanceParams(yaw_rate_max_rad_s=40 * DEG, yaw_accel_max_rad_s2=200 * DEG)
+    east = Leg.between((40.0, 0.0), (40.0, 10.0))  # a connector, downstream in 1 m/s east
+    south = Leg.between((40.0, 10.0), (0.0, 10.0))
+    north = Leg.between((0.0, 0.0), (40.0, 0.0))
+    west = Leg.between((40.0, 10.0), (40.0, 0.0))
+    current = (0.0, 1.0)
+    # east: c_par 1 leaves the steerage 0.2 through the water, no crab (heading 90 deg);
+    # south: c_perp -1, along 1, crab -45 deg (heading 225 deg): a 135 deg turn, at 40 deg/s
+    # after 0.2 s of ramp, 3.375 + 0.2 s, carried 3.575 m east, past the south lane
+    assert corner_lead_m(p, east, south, 1.0, 1.0, current) == pytest.approx(3.575, abs=1e-3)
+    # a corner whose drift is along the next leg, or away from it, needs no lead
+    assert corner_lead_m(p, north, east, 1.0, 1.0, current) == 0.0
+    onward = Leg.between((40.0, 0.0), (80.0, 0.0))
+    assert corner_lead_m(p, west, onward, 1.0, 1.0, current) == 0.0  # drift away from it
+    # capped at half the leg; nothing without a yaw rate limit
+    assert corner_lead_m(p, east, south, 1.0, 1.0, (0.0, 3.0)) == 5.0
+    assert corner_lead_m(GuidanceParams(), east, south, 1.0, 1.0, current) == 0.0
+
+
+def test_the_waypoint_manager_takes_the_lead_only_with_a_current_and_a_yaw_limit() -> None:
+    p = GuidanceParams(yaw_rate_max_rad_s=40 * DEG, yaw_accel_max_rad_s2=200 * DEG)
+    path = Path(((40.0, 0.0), (40.0, 10.0), (0.0, 10.0)))
+    g = Guidance(p, path)
+    # 6.0 m along the connector: 4 m before its end, outside the 1.53 m circle, inside the
+    # 3.575 m lead: the south leg is already the one steered
+    sample = NavSample(1.0, 40.0, 6.0, math.pi / 2, 0.0, 1.2)
+    assert g.update(sample, (0.0, 1.0)).leg == 0  # 4.0 > 3.575: still the connector
+    g = Guidance(p, path)
+    sample = NavSample(1.0, 40.0, 6.6, math.pi / 2, 0.0, 1.2)
+    assert g.update(sample, (0.0, 1.0)).leg == 1  # 3.4 m before the end: turned
+    assert Guidance(p, path).update(sample, None).leg == 0  # no current estimate: no lead

@@ -57,6 +57,7 @@ from companion.core.radius import (
     radius_selos,
     radius_selos_continuous,
 )
+from companion.core.turning import corner_lead_m
 
 #: Longest time step the ILOS / ALOS integrators integrate over at once. A longer gap
 #: (telemetry pause) is treated as this long, so their states cannot jump.
@@ -251,13 +252,45 @@ def _acceptance_radius(path: Path, p: GuidanceParams, leg: int) -> float:
     return max(r_k, p.actuator_radius_m(speed_m_s))  # (A1), (A2)
 
 
+def _corner_lead(
+    path: Path, p: GuidanceParams, leg: int, current_ned_m_s: tuple[float, float] | None
+) -> float:
+    """How far before its end leg `leg` ends so that the turn, carried by the current,
+    ends on the next leg (`corner_lead_m`, docs/MODEL.md §13.8); 0 without a yaw rate limit,
+    a current estimate, a next leg, or for `path`."""
+    if (
+        current_ned_m_s is None
+        or p.yaw_rate_max_rad_s is None
+        or p.velocity_setpoint is _SETPOINT_PATH
+        or not math.isfinite(current_ned_m_s[0] + current_ned_m_s[1])
+    ):
+        return 0.0
+    legs = path.legs
+    after = next((g for g in legs[leg + 1 :] if g.length_m >= MIN_LEG_LENGTH_M), None)
+    if after is None:
+        return 0.0
+    speed = path.speeds_m_s[leg + 1]
+    speed_m_s = p.speed_m_s if speed is None else speed
+    if p.corner_speed_m_s is not None:
+        speed_m_s = leg_end_speed(
+            legs, leg, speed_m_s=speed_m_s, corner_speed_m_s=p.corner_speed_m_s
+        )
+    return corner_lead_m(p, legs[leg], after, speed_m_s, speed_m_s, current_ned_m_s)
+
+
 def _advance_leg(
-    path: Path, p: GuidanceParams, leg: int, north_m: float, east_m: float
+    path: Path,
+    p: GuidanceParams,
+    leg: int,
+    north_m: float,
+    east_m: float,
+    current_ned_m_s: tuple[float, float] | None = None,
 ) -> tuple[int, float, float, float]:
     """The waypoint manager (MODEL.md §3): skip zero-length legs; end leg k inside the
     circle of acceptance of p_{k+1} (at least the actuators' radius (A1): a slow yaw must
     start its turn earlier), or once past the perpendicular through p_{k+1}
-    (a 0.8 m circle is missed in a 1 m/s crossflow).
+    (a 0.8 m circle is missed in a 1 m/s crossflow), moved back by the corner's lead in a
+    current for an autopilot that limits the yaw rate (`_corner_lead`).
 
     Returns (active leg, along-track, cross-track on it, its circle of acceptance); the
     errors and the circle are 0 when finished.
@@ -272,7 +305,8 @@ def _advance_leg(
         dn = north_m - current.end_north_m
         de = east_m - current.end_east_m
         along, cross = current.track_errors(north_m, east_m)
-        if dn * dn + de * de <= r_k * r_k or along >= current.length_m:
+        end_m = current.length_m - _corner_lead(path, p, leg, current_ned_m_s)
+        if dn * dn + de * de <= r_k * r_k or along >= end_m:
             leg += 1
             continue
         return leg, along, cross, r_k
@@ -317,7 +351,7 @@ def guidance_step(
         p, state.beta_f_rad, state.sway_f_m_s, first, elapsed, yaw, vn, ve, state.hold_yaw_rad
     )
 
-    leg_index, along, cross, r_k = _advance_leg(path, p, state.leg, north, east)
+    leg_index, along, cross, r_k = _advance_leg(path, p, state.leg, north, east, current_ned_m_s)
     legs = path.legs
     if leg_index >= len(legs):
         return _finished(p, path, state, sample, leg_index, beta_f, sway_f, first)
@@ -599,9 +633,7 @@ class Guidance:
     def update(
         self, sample: NavSample, current_ned_m_s: tuple[float, float] | None = None
     ) -> GuidanceOutput:
-        self.state, out = guidance_step(
-            self.params, self.path, self.state, sample, current_ned_m_s
-        )
+        self.state, out = guidance_step(self.params, self.path, self.state, sample, current_ned_m_s)
         return out
 
     @property

@@ -38,6 +38,9 @@ from dataclasses import dataclass
 from typing import Final
 
 from companion.core.angles import ssa
+from companion.core.crab import current_triangle
+from companion.core.geometry import Leg
+from companion.core.guidance_params import GuidanceParams
 
 #: GUIDED's yaw target slews at most this fast (ArduSub/config.h AUTO_YAW_SLEW_RATE) [rad/s].
 GUIDED_YAW_SLEW_RAD_S: Final = math.radians(60.0)
@@ -221,3 +224,49 @@ def _crossing(samples: list[tuple[float, float]], level: float) -> float | None:
         if r0 < level <= r1:
             return t0 + (t1 - t0) * (level - r0) / (r1 - r0)
     return None
+
+
+#: Legs closer to straight than this (sin of the angle between them) get no corner lead:
+#: the lead divides by sin^2 of it, and a near-straight corner needs no turn to speak of.
+MIN_CORNER_SIN: Final = 0.3
+#: The lead is at most this share of the leg it shortens.
+MAX_LEAD_SHARE: Final = 0.5
+
+
+def corner_lead_m(
+    p: GuidanceParams,
+    leg_in: Leg,
+    leg_out: Leg,
+    speed_in_m_s: float,
+    speed_out_m_s: float,
+    current_ned_m_s: tuple[float, float],
+) -> float:
+    """How far before the corner the leg `leg_in` ends so that the turn, drifting with the
+    water, ends on `leg_out` (docs/MODEL.md §13.8 "Corners in a current"). Pure.
+
+    The turn from the crab heading of `leg_in` to that of `leg_out` (current triangle
+    (C2)-(C3) at each leg's speed) takes T = |dpsi| / r_max + r_max / alpha_max, during which
+    the water carries the vehicle D = c T. With u_in, u_out the legs' directions,
+    w = u_in - (u_in . u_out) u_out points past `leg_out` (|w| = sin theta); ending `leg_in`
+    s = (D . w) / |w|^2 early cancels D's part past `leg_out`. 0 without a yaw rate limit,
+    for a drift away from the next leg (the vehicle then reaches it sooner, the circle of
+    acceptance stands), or for near-straight corners; at most `MAX_LEAD_SHARE` of `leg_in`.
+    """
+    rate = p.yaw_rate_max_rad_s
+    if rate is None:
+        return 0.0
+    cur_n, cur_e = current_ned_m_s
+    crab_in, _ = current_triangle(p, leg_in.alpha_rad, speed_in_m_s, cur_n, cur_e)
+    crab_out, _ = current_triangle(p, leg_out.alpha_rad, speed_out_m_s, cur_n, cur_e)
+    turn = abs(ssa((leg_out.alpha_rad - crab_out) - (leg_in.alpha_rad - crab_in)))
+    seconds = turn / rate
+    if p.yaw_accel_max_rad_s2 is not None:
+        seconds += rate / p.yaw_accel_max_rad_s2
+    dot = leg_in.cos_alpha * leg_out.cos_alpha + leg_in.sin_alpha * leg_out.sin_alpha
+    w_n = leg_in.cos_alpha - dot * leg_out.cos_alpha
+    w_e = leg_in.sin_alpha - dot * leg_out.sin_alpha
+    sin2 = w_n * w_n + w_e * w_e
+    if sin2 < MIN_CORNER_SIN * MIN_CORNER_SIN:
+        return 0.0
+    past_m = seconds * (cur_n * w_n + cur_e * w_e)
+    return min(max(past_m / sin2, 0.0), MAX_LEAD_SHARE * leg_in.length_m)
