@@ -318,3 +318,24 @@ def test_the_waypoint_manager_takes_the_lead_only_with_a_current_and_a_yaw_limit
     sample = NavSample(1.0, 40.0, 6.6, math.pi / 2, 0.0, 1.2)
     assert g.update(sample, (0.0, 1.0)).leg == 1  # 3.4 m before the end: turned
     assert Guidance(p, path).update(sample, None).leg == 0  # no current estimate: no lead
+
+
+def test_what_the_drift_showed_stays_known_on_a_straight_leg_after_it() -> None:
+    from companion.core.current_estimate import CurrentEstimator, EstimateSource
+
+    est = CurrentEstimator()
+    t = 0.0
+    for _ in range(400):  # 20 s drifting disarmed, bow north: water speed 0 (navigation)
+        est.update(t, 0.0, 0.0, 1.0, 0.0)
+        t += 0.05
+    # then 30 s making good 1 m/s north with no water speed, crabbed 45 deg into it: 1.414
+    # m/s through the water along the bow, ground velocity (1, 0); on one heading the sway
+    # alone tells only the current's component across the bow
+    for _ in range(600):
+        out = est.update(t, -math.pi / 4, 1.0, 0.0, None)
+        t += 0.05
+    assert out.source is EstimateSource.SWAY_RLS and out.valid
+    assert (out.north_m_s, out.east_m_s) == (
+        pytest.approx(0.0, abs=0.05),
+        pytest.approx(1.0, abs=0.05),
+    )

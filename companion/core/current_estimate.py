@@ -34,6 +34,10 @@ ones) gives one direction only. The fit is `valid` when its weakest direction ho
 least `rls_min_info` of the total weight (a full spread of headings gives it half) and the
 total is at least what `RLS_MIN_WEIGHT_S` of straight running leave. On one straight leg
 it knows only the cross component (it then reports that component and `valid` false).
+A sample with a water speed observes both components, and enters the fit as two more rows
+(with the same turn weighting): the fit keeps what the water track knew once the speed
+through the water is gone, as after a disarmed drift (docs/MODEL.md §13.8), where the
+vehicle then runs a straight leg that alone would leave the fit one-sided.
 """
 
 from __future__ import annotations
@@ -161,6 +165,7 @@ def estimate_step(
 
     # water track: c_k = v_ground - S_w (cos psi, sin psi)
     wt_n, wt_e, wt_age = state.wt_north_m_s, state.wt_east_m_s, state.wt_age_s
+    cn = ce = 0.0
     if water_speed_m_s is not None:
         speed_w = max(water_speed_m_s, 0.0)
         cn = vel_north_m_s - speed_w * c
@@ -197,6 +202,10 @@ def estimate_step(
             weight = dt / (1.0 + rate * rate)
         else:
             weight = 0.0
+    # a water-track sample observes both components (c_n, c_e) = (cn, ce): it enters the
+    # fit as two more rows, so the fit keeps what the water track knew when the speed
+    # through the water is gone (a vehicle that drifted disarmed, then runs on one heading)
+    wt_weight = weight if water_speed_m_s is not None else 0.0
     # positionally, in field order, each argument commented with its field (keywords cost
     # a fifth of the step: guidance.py's PERFORMANCE_NOTE)
     new = EstimatorState(
@@ -205,11 +214,11 @@ def estimate_step(
         wt_e,  # wt_east_m_s
         wt_age,  # wt_age_s
         t_s if water_speed_m_s is not None else state.wt_t_s,  # wt_t_s
-        keep * state.i_nn + weight * phi_n * phi_n,  # i_nn
+        keep * state.i_nn + weight * phi_n * phi_n + wt_weight,  # i_nn
         keep * state.i_ne + weight * phi_n * phi_e,  # i_ne
-        keep * state.i_ee + weight * phi_e * phi_e,  # i_ee
-        keep * state.b_n + weight * phi_n * y,  # b_n
-        keep * state.b_e + weight * phi_e * y,  # b_e
+        keep * state.i_ee + weight * phi_e * phi_e + wt_weight,  # i_ee
+        keep * state.b_n + weight * phi_n * y + wt_weight * cn,  # b_n
+        keep * state.b_e + weight * phi_e * y + wt_weight * ce,  # b_e
         yaw_rad,  # yaw_prev_rad
     )
     recent = water_speed_m_s is not None or (new.wt_age_s >= 0.0 and t_s - new.wt_t_s <= MAX_GAP_S)
