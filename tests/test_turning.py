@@ -325,8 +325,10 @@ def test_what_the_drift_showed_stays_known_on_a_straight_leg_after_it() -> None:
 
     est = CurrentEstimator()
     t = 0.0
-    for _ in range(400):  # 20 s drifting disarmed, bow north: water speed 0 (navigation)
-        est.update(t, 0.0, 0.0, 1.0, 0.0)
+    # 20 s drifting disarmed with the bow where it will be on the leg (45 deg left of
+    # north): water speed 0 (navigation), the ground velocity the current
+    for _ in range(400):
+        est.update(t, -math.pi / 4, 0.0, 1.0, 0.0)
         t += 0.05
     # then 30 s making good 1 m/s north with no water speed, crabbed 45 deg into it: 1.414
     # m/s through the water along the bow, ground velocity (1, 0); on one heading the sway
