@@ -23,7 +23,7 @@ from companion.core.turning import (
 from companion.mavlink.messages import Attitude, LocalPosition
 from companion.run.autosetup import ARSPD_TYPE, FRAME_CONFIG
 from companion.run.engage import seed_crab
-from companion.run.navigation import DRIFT_SETTLE_S, Navigation
+from companion.run.navigation import DRIFT_OBSERVE_S, DRIFT_SETTLE_S, Navigation
 from companion.run.params import NAMES, ParamTable
 from companion.run.turnsetup import TurnSetup
 from companion.settings import (
@@ -270,13 +270,18 @@ def test_a_vehicle_disarmed_for_a_while_drifts_with_the_water() -> None:
         pos = LocalPosition(ms, 0.0, t_s, 0.0, 0.0, 1.0, 0.0)
         return nav.sample(pos, t_s, t_s, clock_t_s=t_s)
 
-    nav.on_armed(False, 1.0)
+    assert nav.drift_known(0.5)  # no heartbeat yet: nothing to wait for
+    nav.on_armed(False)  # a HEARTBEAT has no time: the span starts at the next sample
+    assert not nav.drift_known(0.5)
+    assert sample_at(1.0) is not None
     first = sample_at(1.0 + DRIFT_SETTLE_S - 0.1)
     assert first is not None and first.water_speed_m_s is None  # it may still have way on
     later = sample_at(1.0 + DRIFT_SETTLE_S)
     assert later is not None and later.water_speed_m_s == 0.0
-    nav.on_armed(True, 7.0)
-    armed = sample_at(7.0)
+    assert not nav.drift_known(1.0 + DRIFT_SETTLE_S + DRIFT_OBSERVE_S - 0.1)
+    assert nav.drift_known(1.0 + DRIFT_SETTLE_S + DRIFT_OBSERVE_S)  # `--engage` may arm
+    nav.on_armed(True)
+    armed = sample_at(9.0)
     assert armed is not None and armed.water_speed_m_s is None
 
 
@@ -341,3 +346,30 @@ def test_what_the_drift_showed_stays_known_on_a_straight_leg_after_it() -> None:
         pytest.approx(0.0, abs=0.05),
         pytest.approx(1.0, abs=0.05),
     )
+
+
+def test_a_long_straight_leg_does_not_forget_the_current_it_cannot_see() -> None:
+    from companion.core.current_estimate import HELD_S, CurrentEstimator, EstimateSource
+
+    est = CurrentEstimator()
+    t = 0.0
+    for yaw in (0.0, math.pi / 2):  # two headings through the water: both components seen
+        for _ in range(400):
+            est.update(t, yaw, 0.0, 1.0, 0.0)
+            t += 0.05
+    assert est.estimate.valid
+    # 4 minutes on one heading, no water speed: the forgetting (60 s) erodes the other
+    # direction; the held component keeps the estimate (the observed one is the fit's)
+    for _ in range(4800):
+        out = est.update(t, -math.pi / 4, 1.0, 0.0, None)
+        t += 0.05
+    assert out.valid and out.source is EstimateSource.SWAY_RLS
+    assert (out.north_m_s, out.east_m_s) == (
+        pytest.approx(0.0, abs=0.02),
+        pytest.approx(1.0, abs=0.02),
+    )
+    # held no longer than HELD_S
+    for _ in range(round(HELD_S / 0.05)):
+        out = est.update(t, -math.pi / 4, 1.0, 0.0, None)
+        t += 0.05
+    assert not out.valid

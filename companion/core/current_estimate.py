@@ -123,6 +123,10 @@ class EstimatorState:
     b_n: float = 0.0
     b_e: float = 0.0
     yaw_prev_rad: float = 0.0
+    # the latest estimate that observed both components, and its time (HELD_S)
+    held_north_m_s: float = 0.0
+    held_east_m_s: float = 0.0
+    held_t_s: float = -math.inf
 
 
 #: The weight (s) of the water-track filter's first sample: one sample at 20 Hz.
@@ -131,6 +135,15 @@ WT_FIRST_WEIGHT_S = 0.05
 RLS_TURN_RATE = math.radians(3.0)
 #: The sway fit is valid only once it holds this much weight (s of straight running).
 RLS_MIN_WEIGHT_S = 10.0
+
+#: A fit that has become one-sided (a long straight leg: the forgetting erodes the other
+#: direction) keeps the component it no longer sees from its latest two-sided estimate, for
+#: this long at most (s), with the component it does see from the fit: a steady current is
+#: not forgotten by running straight through it.
+HELD_S = 300.0
+#: ... an estimate is held only from a fit whose weakest direction has this share of the
+#: weight (twice the default `rls_min_info`: a fit just valid is held back from it).
+HELD_MIN_INFO = 0.2
 
 #: Longest gap (s) integrated at once: after a telemetry pause the filters restart
 #: from the sample rather than trust a state that old.
@@ -220,14 +233,54 @@ def estimate_step(
         keep * state.b_n + weight * phi_n * y + wt_weight * cn,  # b_n
         keep * state.b_e + weight * phi_e * y + wt_weight * ce,  # b_e
         yaw_rad,  # yaw_prev_rad
+        state.held_north_m_s,  # held_north_m_s
+        state.held_east_m_s,  # held_east_m_s
+        -math.inf if restart else state.held_t_s,  # held_t_s
     )
     recent = water_speed_m_s is not None or (new.wt_age_s >= 0.0 and t_s - new.wt_t_s <= MAX_GAP_S)
-    return new, _estimate(p, new, water=recent)
+    est = _estimate(p, new, water=recent)
+    if est.valid and (est.source is _WATER_TRACK or _weakest_share(new) >= HELD_MIN_INFO):
+        new.held_north_m_s, new.held_east_m_s, new.held_t_s = est.north_m_s, est.east_m_s, t_s
+    elif est.source is _SWAY_RLS and t_s - new.held_t_s <= HELD_S:
+        est = _held(new, est)
+    return new, est
 
 
 #: Bound once: reading an enum member through its class costs ~70 ns in CPython 3.11, and
 #: the water-track estimate is built at every sample (guidance.py's PERFORMANCE_NOTE).
 _WATER_TRACK = EstimateSource.WATER_TRACK
+_SWAY_RLS = EstimateSource.SWAY_RLS
+
+
+def _weakest_share(st: EstimatorState) -> float:
+    """The sway fit's weakest direction's share of its weight (0.5: all headings alike)."""
+    a, b, d = st.i_nn, st.i_ne, st.i_ee
+    trace = a + d
+    if trace <= 0.0:
+        return 0.0
+    half_gap = math.sqrt(max(0.25 * (a - d) ** 2 + b * b, 0.0))
+    return (0.5 * trace - half_gap) / trace
+
+
+def _held(st: EstimatorState, one_sided: CurrentEstimate) -> CurrentEstimate:
+    """A one-sided fit (its estimate lies along the direction it observes) completed with the
+    held estimate's component across that direction (`HELD_S`); valid."""
+    n, e = one_sided.north_m_s, one_sided.east_m_s
+    norm = math.hypot(n, e)
+    if norm < 1e-9:  # the direction is the fit's strongest: from its information matrix
+        a, b, d = st.i_nn, st.i_ne, st.i_ee
+        half_gap = math.sqrt(max(0.25 * (a - d) ** 2 + b * b, 0.0))
+        en, ee = (
+            (b, 0.5 * (d - a) + half_gap)
+            if abs(b) > 1e-12
+            else ((1.0, 0.0) if a >= d else (0.0, 1.0))
+        )
+        norm_e = math.hypot(en, ee)
+        en, ee = en / norm_e, ee / norm_e
+    else:
+        en, ee = n / norm, e / norm
+    across = -st.held_north_m_s * ee + st.held_east_m_s * en
+    return CurrentEstimate(n - across * ee, e + across * en, True, _SWAY_RLS)
 
 
 def _estimate(p: CurrentEstimateParams, st: EstimatorState, *, water: bool) -> CurrentEstimate:

@@ -40,6 +40,9 @@ RATE_CHECK_S: Final = 2.0
 WATER_MATCH_M_S: Final = 0.1
 #: Disarmed this long (s of vehicle time), the vehicle drifts with the water (docstring).
 DRIFT_SETTLE_S: Final = 5.0
+#: ... and its drift shows the current once sampled this long after that (s): `--engage`
+#: waits for it before it arms a disarmed vehicle (`drift_known`).
+DRIFT_OBSERVE_S: Final = 2.0
 
 
 class Navigation:
@@ -60,20 +63,30 @@ class Navigation:
         self._next_rate_check_s = math.inf
         self._samples_since_check = 0
         self._t_at_check_s: float | None = None
-        #: vehicle time the autopilot was first seen disarmed (None: armed, or not known)
+        #: the autopilot's arming state (HEARTBEAT; None: not heard) and the vehicle time of
+        #: the first sample after it was seen disarmed (None: armed, or no sample since)
+        self.armed: bool | None = None
         self._disarmed_since_s: float | None = None
 
-    def on_armed(self, armed: bool, t_s: float) -> None:
-        """The autopilot's arming state (HEARTBEAT) at vehicle time `t_s`."""
+    def on_armed(self, armed: bool) -> None:
+        """The autopilot's arming state (HEARTBEAT, which carries no time: the disarmed
+        span starts at the next sample's)."""
+        self.armed = armed
         if armed:
             self._disarmed_since_s = None
-        elif self._disarmed_since_s is None:
-            self._disarmed_since_s = t_s
 
     def drifting(self, t_s: float) -> bool:
         """Whether the vehicle has been disarmed long enough to drift with the water."""
         since = self._disarmed_since_s
         return since is not None and t_s - since >= DRIFT_SETTLE_S
+
+    def drift_known(self, t_s: float) -> bool:
+        """Whether a disarmed vehicle's drift has been sampled long enough to show the
+        current (True for an armed one: there is nothing to wait for)."""
+        if self.armed is not False:
+            return True
+        since = self._disarmed_since_s
+        return since is not None and t_s - since >= DRIFT_SETTLE_S + DRIFT_OBSERVE_S
 
     def on_attitude(self, att: Attitude) -> None:
         self.attitude = att
@@ -108,6 +121,8 @@ class Navigation:
             self.say(Level.NOTICE, "telemetry back" + (f" after {gap:.1f} s" if gap else ""))
         elif gap is not None:  # a lapse too short in wall time to be called stale
             self.say(Level.INFO, f"telemetry gap of {gap:.1f} s", send=False, key="gap")
+        if self.armed is False and self._disarmed_since_s is None:
+            self._disarmed_since_s = t_s
         att = self.attitude
         max_age_ms = 1000.0 * self.config.stale_after_s
         if att is None or abs(pos.time_boot_ms - att.time_boot_ms) > max_age_ms:

@@ -312,7 +312,7 @@ class Runner:
             return
         if contact is Contact.BACK:
             self._reconnect(now)
-        self.navigation.on_armed(beat.armed, self.t_s)
+        self.navigation.on_armed(beat.armed)
         self._events(
             self.follower.on_vehicle(
                 guided_and_armed=beat.guided_and_armed, mode=mode_name(beat.mode), armed=beat.armed
@@ -365,13 +365,13 @@ class Runner:
             self._say(Level.INFO, line)
 
     def _engagement_wanted(self) -> bool:
-        """`--engage`: set up, a mission ready, fresh telemetry, the autopilot heard, origin."""
+        """`--engage`: set up, mission, telemetry, autopilot, origin, the current (or the drift
+        of a disarmed vehicle sampled long enough to show it: MODEL.md §13.8) known."""
         return (
             self.setup.result is not None
             and self.follower.wants_engage()
-            and not self.navigation.stale
-            and not self.connection.lost
-            and self.missions.origin is not None
+            and not (self.navigation.stale or self.connection.lost or self.missions.origin is None)
+            and (self.navigation.drift_known(self.t_s) or self.currents.estimate.valid)
         )
 
     def _on_param_value(self, name: str, value: float) -> None:
