@@ -373,3 +373,28 @@ def test_a_long_straight_leg_does_not_forget_the_current_it_cannot_see() -> None
         out = est.update(t, -math.pi / 4, 1.0, 0.0, None)
         t += 0.05
     assert not out.valid
+
+
+def test_what_the_current_takes_away_while_turning_is_not_steered_for_by_hand() -> None:
+    from companion.core.turning import drift_allowance_m
+
+    p = GuidanceParams(yaw_rate_max_rad_s=40 * DEG)
+    current = (0.0, 1.0)  # east, 1 m/s
+    # a south leg, the vehicle 2.93 m west of it (its right), still heading 107 deg: the leg's
+    # crab heading is 225 deg, 118 deg to turn at 40 deg/s, 2.95 s at 1 m/s towards the leg
+    allowance = drift_allowance_m(p, math.pi, 1.0, 2.93, 107 * DEG, current)
+    assert allowance == pytest.approx(2.93)  # all of it: no crossing over first
+    assert drift_allowance_m(p, math.pi, 1.0, 5.0, 107 * DEG, current) == pytest.approx(2.95)
+    # on the crab heading nothing is left to turn; carried away from the leg, nothing allowed
+    assert drift_allowance_m(p, math.pi, 1.0, 2.0, -135 * DEG, current) == pytest.approx(
+        0.0, abs=1e-9
+    )
+    assert drift_allowance_m(p, math.pi, 1.0, -2.0, 107 * DEG, current) == 0.0
+    assert drift_allowance_m(GuidanceParams(), math.pi, 1.0, 2.0, 107 * DEG, current) == 0.0
+    # in the guidance: the course is the leg's (south) instead of towards the leg (east)
+    path = Path(((40.0, 10.0), (0.0, 10.0)))
+    sample = NavSample(1.0, 38.0, 7.07, 107 * DEG, 0.0, 1.2)
+    steered = Guidance(p, path).update(sample, current)
+    assert steered.cross_track_m == pytest.approx(2.93)  # reported as it is
+    assert steered.course_cmd_rad == pytest.approx(math.pi)
+    assert Guidance(p, path).update(sample, None).course_cmd_rad < 0.9 * math.pi  # towards it

@@ -57,7 +57,7 @@ from companion.core.radius import (
     radius_selos,
     radius_selos_continuous,
 )
-from companion.core.turning import corner_lead_m
+from companion.core.turning import corner_lead_m, drift_allowance_m
 
 #: Longest time step the ILOS / ALOS integrators integrate over at once. A longer gap
 #: (telemetry pause) is treated as this long, so their states cannot jump.
@@ -379,8 +379,20 @@ def guidance_step(
             corner_lead_m=r_k + p.path_corner_lead_m,
         )
     dt = min(elapsed, MAX_GUIDANCE_DT_S)
+    steer_cross = cross
+    if (
+        current_ned_m_s is not None
+        and p.yaw_rate_max_rad_s is not None
+        and p.velocity_setpoint is not _SETPOINT_PATH
+        and math.isfinite(current_ned_m_s[0] + current_ned_m_s[1])
+    ):
+        # what the current takes away while the vehicle turns is not steered for (turning)
+        allowance = drift_allowance_m(
+            p, legs[leg_index].alpha_rad, speed_cmd, cross, yaw, current_ned_m_s
+        )
+        steer_cross = cross - math.copysign(allowance, cross)
     course, radius, lookahead, y_int, beta_hat = _course(
-        p, legs[leg_index].alpha_rad, cross, speed_cmd, dt, y_int, beta_hat
+        p, legs[leg_index].alpha_rad, steer_cross, speed_cmd, dt, y_int, beta_hat
     )
     heading, surge, sway_cmd, sideslip = _heading_and_surge(
         p, course, speed_cmd, beta_f, sway_f, beta_hat, current_ned_m_s

@@ -270,3 +270,32 @@ def corner_lead_m(
         return 0.0
     past_m = seconds * (cur_n * w_n + cur_e * w_e)
     return min(max(past_m / sin2, 0.0), MAX_LEAD_SHARE * leg_in.length_m)
+
+
+def drift_allowance_m(
+    p: GuidanceParams,
+    alpha_rad: float,
+    speed_m_s: float,
+    cross_m: float,
+    yaw_rad: float,
+    current_ned_m_s: tuple[float, float],
+) -> float:
+    """How much of the cross-track error `cross_m` the water will take away while the
+    vehicle turns to the leg's crab heading (docs/MODEL.md §13.8): c_across x T_rem, with
+    T_rem = |ssa(psi_crab - psi)| / r_max the turn still to make and c_across the current's
+    speed across the leg towards it; 0 when the current carries the vehicle away from the
+    leg, or without a yaw rate limit. At most |cross_m|. Pure.
+
+    The course law steers by the rest: a vehicle the current is carrying onto the leg
+    turns to the leg's heading instead of crossing to it first (which, downstream, takes it
+    across the leg at the current's speed plus its own and over it by the turn's drift)."""
+    rate = p.yaw_rate_max_rad_s
+    if rate is None or cross_m == 0.0:
+        return 0.0
+    cur_n, cur_e = current_ned_m_s
+    across = -cur_n * math.sin(alpha_rad) + cur_e * math.cos(alpha_rad)  # to the right
+    if across * cross_m >= 0.0:  # carried away from the leg (or along it)
+        return 0.0
+    crab, _ = current_triangle(p, alpha_rad, speed_m_s, cur_n, cur_e)
+    remaining_s = abs(ssa(alpha_rad - crab - yaw_rad)) / rate
+    return min(abs(across) * remaining_s, abs(cross_m))
