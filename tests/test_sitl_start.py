@@ -179,3 +179,20 @@ def test_the_drifting_start_waits_for_the_ekf_without_arming_or_a_mode(tmp_path:
     t = gcs.samples[-1][0]
     assert t >= 40.0 and (north, east) == (0.0, pytest.approx(0.5 * t))  # where it is now
     assert gcs.origin is not None
+
+
+def test_the_depth_reference_moves_on_along_the_mission_and_never_back() -> None:
+    """A drifting start engages 7 m east of the lawnmower's first point, beside its second
+    lane's far end: the nearest point of the whole polyline there is the engagement point
+    (the surface), but the vehicle is at the end of lane 2, 2 m down."""
+    import numpy as np
+
+    from sim_bridge.lab.sitl_missions import depth_reference
+
+    polyline = np.asarray([(0.0, 7.0), (40.0, 0.0), (40.0, 10.0), (0.0, 10.0)])
+    depths = np.asarray([0.0, 2.0, 2.0, 2.0])
+    north = np.asarray([0.0, 20.0, 40.0, 40.0, 20.0, 1.0])
+    east = np.asarray([7.0, 3.5, 0.0, 10.0, 10.0, 9.0])
+    ref = depth_reference(north, east, polyline, depths)
+    assert ref[0] == 0.0 and ref[1] == pytest.approx(1.0, abs=0.01)  # halfway down leg 1
+    assert list(ref[2:]) == [2.0, 2.0, 2.0, 2.0]  # 1 m from the start, on lane 2: 2 m

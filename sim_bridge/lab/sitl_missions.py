@@ -142,25 +142,38 @@ class TrackMetrics:
 def depth_reference(
     north_m: np.ndarray, east_m: np.ndarray, polyline_ne_m: np.ndarray, depths_m: np.ndarray
 ) -> np.ndarray:
-    """The depth at the point of the polyline nearest to each position: linear along each
-    segment between its ends' depths (as AUTO descends along a leg)."""
-    best = np.full(north_m.shape, np.inf)
+    """The depth along the mission where each position (in time order) has got to: linear
+    along each segment between its ends' depths (as AUTO descends along a leg). The segment
+    only moves on, to the next one once a position is nearer to it: a lawnmower passes near
+    its start again (a drifting start engages downstream of the mission's first point, by
+    the second lane), and the nearest point of the whole polyline would be that start's
+    surface depth there."""
+    segments = len(polyline_ne_m) - 1
     ref = np.zeros(north_m.shape)
-    for i in range(len(polyline_ne_m) - 1):
+    if segments < 1:
+        return np.full(north_m.shape, float(depths_m[0]))
+
+    def at(i: int, n: float, e: float) -> tuple[float, float]:
         a = polyline_ne_m[i]
         d = polyline_ne_m[i + 1] - a
         length_sq = float(d @ d)
-        pn = north_m - a[0]
-        pe = east_m - a[1]
         t = (
-            np.zeros(north_m.shape)
+            0.0
             if length_sq <= 0.0
-            else np.clip((pn * d[0] + pe * d[1]) / length_sq, 0.0, 1.0)
+            else min(max(((n - a[0]) * d[0] + (e - a[1]) * d[1]) / length_sq, 0.0), 1.0)
         )
-        dist = np.hypot(pn - t * d[0], pe - t * d[1])
-        closer = dist < best
-        best = np.where(closer, dist, best)
-        ref = np.where(closer, depths_m[i] + t * (depths_m[i + 1] - depths_m[i]), ref)
+        dist = math.hypot(n - a[0] - t * d[0], e - a[1] - t * d[1])
+        return dist, float(depths_m[i] + t * (depths_m[i + 1] - depths_m[i]))
+
+    k = 0
+    for j, (n, e) in enumerate(zip(north_m.tolist(), east_m.tolist(), strict=True)):
+        dist, depth = at(k, n, e)
+        while k + 1 < segments:
+            dist_next, depth_next = at(k + 1, n, e)
+            if dist_next >= dist:
+                break
+            k, dist, depth = k + 1, dist_next, depth_next
+        ref[j] = depth
     return ref
 
 
