@@ -194,7 +194,7 @@ def test_the_default_beats_auto_on_the_vectored_frame_in_a_cross_current(tmp_pat
     assert default.metrics["horizontal_max_m"] < auto.metrics["horizontal_max_m"]
     log = (tmp_path / "lawnmower_0.5_companion_default" / "companion.log").read_text()
     assert "velocity_setpoint path (FRAME_CONFIG 1 Vectored: pushes sideways)" in log
-    assert "crab_source measured (ARSPD_TYPE 0" in log
+    assert "crab_source current (ARSPD_TYPE 0" in log
 
 
 @pytest.fixture(scope="module")

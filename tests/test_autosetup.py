@@ -96,13 +96,13 @@ def test_no_answer_at_all_falls_back_to_surge_and_measured_with_a_warning() -> N
     ("values", "airspeed", "crab"),
     [
         ({ARSPD_TYPE: 13.0}, Airspeed.WATER, CrabSource.CURRENT),  # NMEA water speed
-        ({ARSPD_TYPE: 0.0}, Airspeed.NOT_WATER, CrabSource.MEASURED),  # none: GPS speed
-        ({ARSPD_TYPE: 1.0}, Airspeed.NOT_WATER, CrabSource.MEASURED),  # a pitot
-        ({ARSPD_TYPE: 100.0}, Airspeed.NOT_WATER, CrabSource.MEASURED),  # SITL's pitot
-        ({}, Airspeed.NOT_WATER, CrabSource.MEASURED),  # built without airspeed support
+        ({ARSPD_TYPE: 0.0}, Airspeed.NOT_WATER, CrabSource.CURRENT),  # none: GPS speed
+        ({ARSPD_TYPE: 1.0}, Airspeed.NOT_WATER, CrabSource.CURRENT),  # a pitot: the sway fit
+        ({ARSPD_TYPE: 100.0}, Airspeed.NOT_WATER, CrabSource.CURRENT),  # SITL's pitot
+        ({}, Airspeed.NOT_WATER, CrabSource.CURRENT),  # built without airspeed support
     ],
 )
-def test_the_crab_comes_from_the_current_only_with_a_speed_through_the_water(
+def test_the_crab_comes_from_the_current_unless_nothing_is_known_of_the_airspeed(
     values: dict[str, float], airspeed: Airspeed, crab: CrabSource
 ) -> None:
     s = decide(PAPER, AUTO, {FRAME_CONFIG: 1.0, **values}, ardupilot=True, answered=True)
@@ -163,7 +163,7 @@ def test_both_parameters_are_asked_for_and_their_answers_decide() -> None:
     assert setup.on_param(FRAME_CONFIG, 1.0) is None  # one of two
     s = setup.on_param(ARSPD_TYPE, 0.0)
     assert s is not None and s.velocity_setpoint is VelocitySetpoint.PATH
-    assert s.crab_source is CrabSource.MEASURED
+    assert s.crab_source is CrabSource.CURRENT  # from the sway fit (MODEL.md §13.8)
     # decided once: later answers and ticks change nothing and send nothing
     assert setup.on_param(FRAME_CONFIG, 4.0) is None and setup.tick(1e6) is None
     assert setup.result is s and len(sent) == 2
@@ -328,7 +328,7 @@ def test_missing_parameters_delay_engagement_by_the_wait_then_say_what_was_chose
     assert asked.count(FRAME_CONFIG) == round(SETUP_WAIT_S / RESEND_S)
     line = [s for s in said if "velocity_setpoint surge (no FRAME_CONFIG: not an ArduSub)" in s]
     assert len(line) == 1 and "info:" in line[0]
-    assert "crab_source measured (no ARSPD_TYPE" in line[0]
+    assert "crab_source current (no ARSPD_TYPE" in line[0]
     assert runner.follower.phase is Phase.ENGAGED and _setpoints(link)
 
 
@@ -343,7 +343,7 @@ def test_no_parameter_answer_at_all_falls_back_with_a_warning_and_never_hangs(
     assert runner.follower.phase is Phase.ENGAGED and _setpoints(link)
 
 
-def test_a_vectored_ardusub_without_a_water_speed_gets_path_and_the_measured_crab(
+def test_a_vectored_ardusub_without_a_water_speed_gets_path_and_the_crab_of_the_sway_fit(
     paper_scenario: Scenario,
 ) -> None:
     class Vectored(DeafToSetup):
@@ -351,9 +351,9 @@ def test_a_vectored_ardusub_without_a_water_speed_gets_path_and_the_measured_cra
 
     runner, said, link = _run(paper_scenario, Vectored, REST_WAIT_S + 2.0)
     p = runner.follower.params
-    assert (p.velocity_setpoint, p.crab_source) == (VelocitySetpoint.PATH, CrabSource.MEASURED)
+    assert (p.velocity_setpoint, p.crab_source) == (VelocitySetpoint.PATH, CrabSource.CURRENT)
     assert runner.navigation.airspeed_paired is False
-    assert any("crab_source measured (ARSPD_TYPE 0" in s for s in said)
+    assert any("crab_source current (ARSPD_TYPE 0" in s for s in said)
     # the Girona 500 starts at 1 m/s and cannot stop in `path` (no lateral thrust): the
     # follower waits REST_WAIT_S for rest, then engages anyway, with position + velocity +
     # yaw targets (type_mask 2496), as `path` sends
@@ -377,8 +377,10 @@ def test_guidance_for_keeps_every_other_key_and_follows_the_flags() -> None:
     assert setup.on_param("ARSPD_TYPE", 0.0) is not None
     chosen = setup.guidance_for(guidance, FromAutopilot())
     assert chosen.velocity_setpoint is VelocitySetpoint.PATH
-    assert chosen.crab_source is CrabSource.MEASURED
+    assert chosen.crab_source is CrabSource.CURRENT
     assert chosen.speed_m_s == 0.6
     given = setup.guidance_for(guidance, FromAutopilot(velocity_setpoint=False))
     assert given.velocity_setpoint is VelocitySetpoint.COURSE
-    assert given.crab_source is CrabSource.MEASURED
+    assert given.crab_source is CrabSource.CURRENT
+    kept = setup.guidance_for(guidance, FromAutopilot(crab_source=False))
+    assert kept.crab_source is guidance.crab_source

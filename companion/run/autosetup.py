@@ -28,7 +28,7 @@ water is ARSPD_TYPE 13 (NMEA water speed, a boat's speed log); so
 | evidence | Airspeed | crab_source |
 |---|---|---|
 | ArduPilot, ARSPD_TYPE 13 | `WATER` | `current` (docs/MODEL.md §8 (C1)-(C4)) |
-| ArduPilot, ARSPD_TYPE anything else, or no ARSPD_TYPE | `NOT_WATER` | `measured` (paper (33)) |
+| ArduPilot, ARSPD_TYPE anything else, or none | `NOT_WATER` | `current` (sway fit, MODEL.md §13.8) |
 | not ArduPilot, or no parameter answered | `UNKNOWN` | `measured` |
 
 Measured on ArduSub SITL (`--model vectored`, ARSPD_TYPE 0): held still in a 1 m/s current
@@ -39,8 +39,13 @@ still in that current: not a speed through the water either.
 A check of the airspeed against the ground speed over time could not tell them apart in
 still water, where both agree, so the parameter is the evidence. With `NOT_WATER` the
 airspeed is not paired with the samples (`companion.run.navigation`), so the current
-estimate is the sway fit (docs/MODEL.md §9); with `UNKNOWN` it is, as before this setup
-existed. An explicit key is used as given; the airspeed's verdict still decides the pairing.
+estimate is the sway fit (docs/MODEL.md §9), which a disarmed drift starts with the
+current and which keeps it on straight legs (§13.8): the crab from it beat the paper's
+measured crab on the real ArduSub flying the Girona 500 (1 m/s across, a drifting start:
+RMS 0.22 against 0.49 m, max 0.99 against 1.21 m), and while it is not valid the law falls
+back to the measured crab itself. With `UNKNOWN` the airspeed is paired, as before this
+setup existed, and the crab is the paper's measured one. An explicit key is used as given;
+the airspeed's verdict still decides the pairing.
 
 The setup is decided once per run: when both parameters have answered, or when
 `SETUP_WAIT_S` has passed (requests resent every `RESEND_S`; ArduPilot drops a request it
@@ -163,7 +168,7 @@ def decide(
     airspeed, air_why = airspeed_verdict(
         values.get(ARSPD_TYPE), ardupilot=ardupilot, answered=answered
     )
-    crab = CrabSource.CURRENT if airspeed is Airspeed.WATER else CrabSource.MEASURED
+    crab = CrabSource.MEASURED if airspeed is Airspeed.UNKNOWN else CrabSource.CURRENT
     if not auto.velocity_setpoint:
         setpoint, frame_why = guidance.velocity_setpoint, "configured"
     if not auto.crab_source:
