@@ -28,7 +28,7 @@ water is ARSPD_TYPE 13 (NMEA water speed, a boat's speed log); so
 | evidence | Airspeed | crab_source |
 |---|---|---|
 | ArduPilot, ARSPD_TYPE 13 | `WATER` | `current` (docs/MODEL.md §8 (C1)-(C4)) |
-| ArduPilot, ARSPD_TYPE anything else, or none | `NOT_WATER` | `current` (sway fit, MODEL.md §13.8) |
+| ArduPilot, any other ARSPD_TYPE, or none | `NOT_WATER` | `current` (sway fit: MODEL.md §13.8) |
 | not ArduPilot, or no parameter answered | `UNKNOWN` | `measured` |
 
 Measured on ArduSub SITL (`--model vectored`, ARSPD_TYPE 0): held still in a 1 m/s current
