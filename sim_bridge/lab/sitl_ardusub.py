@@ -38,7 +38,8 @@ script whatever flies the mission:
 5. `auto`: the ground station arms (drift: for the first time) and switches to AUTO, and
    the run ends at MISSION_ITEM_REACHED of the last item; `companion`: `selos-companion run
    --connect tcp:127.0.0.1:5762 --engage` (with `--config`) engages from GUIDED (drift: it
-   asks for GUIDED and arms itself; the ground station does neither), and the run ends when
+   runs from step 3 on, as on a vehicle whose companion starts at boot, sees the drift,
+   and asks for GUIDED and arming itself once the mission is there), and the run ends when
    it says "mission complete";
 6. LOCAL_POSITION_NED at 10 Hz on the ground station's link throughout.
 
@@ -184,9 +185,9 @@ def _fly_auto(
     return t_start, done[0] if done else gcs.t_s, bool(done), wp1[0] if wp1 else None
 
 
-def _fly_companion(
-    gcs: GroundStation, spec: RunSpec, out_dir: Path, budget_s: float
-) -> tuple[float, float, bool, float | None]:
+def _start_companion(spec: RunSpec, out_dir: Path) -> tuple[subprocess.Popen[str], LineReader]:
+    """`selos-companion run --engage` on the companion's port, its stderr read into
+    companion.log."""
     cmd = [sys.executable, "-m", "companion.cli", "run", "--connect", COMPANION_URL]
     cmd += ["--engage", "--log", str(out_dir / "companion.mcap")]
     if spec.config:
@@ -196,6 +197,19 @@ def _fly_companion(
     )
     reader = LineReader(companion.stderr, out_dir / "companion.log")
     reader.start()
+    return companion, reader
+
+
+def _fly_companion(
+    gcs: GroundStation,
+    spec: RunSpec,
+    out_dir: Path,
+    budget_s: float,
+    started: tuple[subprocess.Popen[str], LineReader] | None = None,
+) -> tuple[float, float, bool, float | None]:
+    """The companion flies the uploaded mission (`started`: already running, since the
+    drift began, as on a vehicle whose companion runs from its boot)."""
+    companion, reader = started if started is not None else _start_companion(spec, out_dir)
     try:
         deadline = time.monotonic() + budget_s
         while reader.find("mission complete") is None:
@@ -236,11 +250,14 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
             sitl_command(spec), cwd=out_dir, stdout=sitl_log, stderr=subprocess.STDOUT
         )
     gcs: GroundStation | None = None
+    early: tuple[subprocess.Popen[str], LineReader] | None = None
     try:
         gcs = GroundStation(speedup=spec.speedup)
         progress(out_dir, "connected")
         gcs.pump(1.0)
         if spec.start == "drift":
+            if spec.mode == "companion":  # on board from the start: it sees the drift
+                early = _start_companion(spec, out_dir)
             start_ne = drift_start(gcs, spec, out_dir)
         else:
             set_up(gcs, spec, out_dir)
@@ -254,13 +271,19 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
         if spec.mode == "auto":
             t_start, t_end, completed, said_wp1 = _fly_auto(gcs, mission, budget_s)
         else:
-            t_start, t_end, completed, said_wp1 = _fly_companion(gcs, spec, out_dir, budget_s)
+            t_start, t_end, completed, said_wp1 = _fly_companion(
+                gcs, spec, out_dir, budget_s, early
+            )
+            early = None
         progress(out_dir, f"{'completed' if completed else 'NOT completed'} at {t_end:.1f} s")
         gcs.pump(1.0)
         origin = gcs.origin
         samples = gcs.samples
         warnings = [f"autopilot: {m}" for t, m in gcs.texts if t <= t_end and _is_warning(m)]
     finally:
+        if early is not None:  # the run failed before the companion flew
+            stop_process(early[0])
+            early[1].join(10.0)
         if gcs is not None:
             gcs.close()
         # ArduSub waiting for its physics ignores SIGTERM: SIGKILL (our own child, by PID)
