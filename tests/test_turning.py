@@ -33,6 +33,7 @@ from companion.settings import (
     config_from_data,
     config_to_data,
 )
+from sim_bridge.mavlink.loopback import LoopbackLink as LoopbackLinkBase
 from tests.test_autosetup import DeafToSetup, _run, paper_scenario  # noqa: F401 (fixture)
 
 DEG = math.pi / 180.0
@@ -398,3 +399,62 @@ def test_what_the_current_takes_away_while_turning_is_not_steered_for_by_hand() 
     assert steered.cross_track_m == pytest.approx(2.93)  # reported as it is
     assert steered.course_cmd_rad == pytest.approx(math.pi)
     assert Guidance(p, path).update(sample, None).course_cmd_rad < 0.9 * math.pi  # towards it
+
+
+# --- a mission uploaded after the companion started, on an ArduPilot without mission_id ---------
+
+
+class NoMissionId(DeafToSetup):
+    """The bridge's vehicle behind MISSION_CURRENT as ArduPilot up to 2598e9d4 sends it: no
+    mission_id (GCS_MAVLINK::send_mission_current), which pymavlink then reads as 0."""
+
+    dropped: ClassVar[tuple[str, ...]] = ()
+    answers: ClassVar[dict[str, float] | None] = None
+
+    def send(self, msg: Any) -> None:
+        LoopbackLinkBase.send(self, msg)
+
+    def poll(self, timeout_s: float) -> Any:
+        for msg, t in super().poll(timeout_s):
+            if msg.get_type() == "MISSION_CURRENT":  # the same, without the extensions
+                plain = mavlink.MAVLink_mission_current_message(
+                    msg.seq, msg.total, msg.mission_state, msg.mission_mode
+                )
+                frame = plain.pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1))
+                (msg,) = mavlink.MAVLink(None).parse_buffer(bytearray(frame))
+            yield msg, t
+
+
+def test_a_mission_uploaded_later_is_downloaded_without_a_mission_id(
+    paper_scenario: Any,  # noqa: F811
+) -> None:
+    from companion.missions.geodesy import geodetic_from_ned
+    from companion.missions.model import Mission, MissionItem
+    from companion.run.engage import Phase
+    from companion.run.runner import Runner
+    from sim_bridge.mavlink.ardusub import VehicleCore
+    from tests.test_autosetup import LAT0, LON0, STEP_S
+
+    wall = [100.0]
+    link = NoMissionId(VehicleCore(paper_scenario), wall=lambda: wall[0])
+    link.gcs_clear()  # the vehicle boots with no mission
+    said: list[str] = []
+    runner = Runner(
+        CompanionConfig(), link, auto_engage=True, report=said.append, clock=lambda: wall[0]
+    )
+
+    def run(seconds: float) -> None:
+        for _ in range(round(seconds / STEP_S)):
+            link.advance(STEP_S)
+            wall[0] += STEP_S
+            runner.step(0.0)
+
+    run(6.0)
+    assert runner.follower.phase is Phase.NO_MISSION
+    home = MissionItem.global_position(seq=0, lat_deg=LAT0, lon_deg=LON0, alt_m=0.0, frame=0)
+    lat, lon = geodetic_from_ned(10.0, 5.0, LAT0, LON0)
+    item = MissionItem.global_position(seq=1, lat_deg=lat, lon_deg=lon, alt_m=0.0)
+    link.gcs_upload(Mission(home=home, items=(item,)))
+    run(6.0)
+    assert any("mission changed on the autopilot (1 items): downloading" in s for s in said)
+    assert runner.follower.phase is Phase.ENGAGED

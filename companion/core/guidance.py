@@ -278,6 +278,28 @@ def _corner_lead(
     return corner_lead_m(p, legs[leg], after, speed_m_s, speed_m_s, current_ned_m_s)
 
 
+def _steered_cross(
+    p: GuidanceParams,
+    alpha_rad: float,
+    speed_m_s: float,
+    cross_m: float,
+    yaw_rad: float,
+    current_ned_m_s: tuple[float, float] | None,
+) -> float:
+    """The cross-track error the course law steers by: what the current takes away while
+    the vehicle turns to the leg's crab heading is not steered for (`drift_allowance_m`,
+    docs/MODEL.md §13.8); all of it without a yaw rate limit or a current, or for `path`."""
+    if (
+        current_ned_m_s is None
+        or p.yaw_rate_max_rad_s is None
+        or p.velocity_setpoint is _SETPOINT_PATH
+        or not math.isfinite(current_ned_m_s[0] + current_ned_m_s[1])
+    ):
+        return cross_m
+    allowance = drift_allowance_m(p, alpha_rad, speed_m_s, cross_m, yaw_rad, current_ned_m_s)
+    return cross_m - math.copysign(allowance, cross_m)
+
+
 def _advance_leg(
     path: Path,
     p: GuidanceParams,
@@ -379,18 +401,9 @@ def guidance_step(
             corner_lead_m=r_k + p.path_corner_lead_m,
         )
     dt = min(elapsed, MAX_GUIDANCE_DT_S)
-    steer_cross = cross
-    if (
-        current_ned_m_s is not None
-        and p.yaw_rate_max_rad_s is not None
-        and p.velocity_setpoint is not _SETPOINT_PATH
-        and math.isfinite(current_ned_m_s[0] + current_ned_m_s[1])
-    ):
-        # what the current takes away while the vehicle turns is not steered for (turning)
-        allowance = drift_allowance_m(
-            p, legs[leg_index].alpha_rad, speed_cmd, cross, yaw, current_ned_m_s
-        )
-        steer_cross = cross - math.copysign(allowance, cross)
+    steer_cross = _steered_cross(
+        p, legs[leg_index].alpha_rad, speed_cmd, cross, yaw, current_ned_m_s
+    )
     course, radius, lookahead, y_int, beta_hat = _course(
         p, legs[leg_index].alpha_rad, steer_cross, speed_cmd, dt, y_int, beta_hat
     )

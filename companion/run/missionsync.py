@@ -7,9 +7,16 @@ download again when the autopilot's mission changes, and the plan handed to the 
 | no GPS_GLOBAL_ORIGIN `origin_wait_s` after finding | HOME_POSITION as origin, else a warning |
 | MISSION_CURRENT.mission_id changes | download, steering on the old one; then follow it |
 | MISSION_CURRENT.total = UINT16_MAX | cleared on the autopilot: download (empty) |
+| mission_id always 0, `total` changes | download (ArduPilot 4.6/4.7 send no mission_id) |
 | a download fails | again after `DOWNLOAD_RETRY_FIRST_S`, doubling to `DOWNLOAD_RETRY_MAX_S` |
 | ... denied: the autopilot receives an upload | the same, said as the wait it is (no warning) |
 | the id changed again during a download | downloaded again |
+
+ArduPilot fills MISSION_CURRENT's mission_id in no release up to master 2598e9d4 (Oct 2025:
+GCS_MAVLINK::send_mission_current sends seq, total, mission_state and mission_mode), so
+against it a mission uploaded after the companion started (a companion that runs from the
+vehicle's boot) shows only as a new `total`: that is downloaded too. A mission replaced by
+another of the same length is not seen there; the companion's next start reads it.
 
 The transfer itself is `companion.mavlink.mission_client.MissionDownload` (MAVLINK.md "Mission
 protocol"); each new download starts from the last one's measured round trip. Wall time
@@ -90,10 +97,12 @@ class MissionSync:
         self.mission: Mission | None = None
         self.mission_id: int | None = None  # id of `mission` (None: none downloaded)
         self.mission_id_seen = 0  # latest MISSION_CURRENT.mission_id
+        self.total_seen: int | None = None  # latest MISSION_CURRENT.total
         self.download: MissionDownload | None = None
         self._origin_asked_s = -math.inf
         self._download_after_s: float | None = None
         self._id_at_download = 0
+        self._total_at_download: int | None = None
         self._download_srtt_s: float | None = None
         self._download_backoff_s = DOWNLOAD_RETRY_FIRST_S
 
@@ -137,9 +146,24 @@ class MissionSync:
         itself; `total` = UINT16_MAX says the autopilot has no mission."""
         mission_id = current.mission_id
         self.mission_id_seen = mission_id
+        total_changed = self.total_seen is not None and current.total != self.total_seen
+        self.total_seen = current.total
         cleared = current.total == NO_MISSION_TOTAL
         if cleared and self.download is None and self.mission is not None and self.mission.items:
             self.say(Level.NOTICE, "mission cleared on the autopilot: downloading")
+            self.start_download(now)
+            return
+        if (
+            mission_id == 0
+            and total_changed
+            and self.download is None
+            and self.mission_id is not None
+        ):
+            # no mission_id (ArduPilot, module docstring): a new length is a new mission
+            self.say(
+                Level.NOTICE,
+                f"mission changed on the autopilot ({current.total} items): downloading",
+            )
             self.start_download(now)
             return
         if mission_id == 0 or self.download is not None or self.mission_id is None:
@@ -160,6 +184,7 @@ class MissionSync:
             srtt_s=self._download_srtt_s,  # the link's round trip, from the last download
         )
         self._id_at_download = self.mission_id_seen
+        self._total_at_download = self.total_seen
         self._send_all(self.download.start(now))
 
     def on_transfer_message(self, msg: Any, now: float) -> None:
@@ -194,7 +219,9 @@ class MissionSync:
         # opaque_id should be the same on ArduPilot; it is the fallback).
         self.mission_id = self.mission_id_seen or download.opaque_id
         got_the_new_one = download.opaque_id != 0 and download.opaque_id == self.mission_id_seen
-        if self.mission_id_seen != self._id_at_download and not got_the_new_one:
+        # no mission_id, and MISSION_CURRENT's length changed during the download
+        grew = self.mission_id_seen == 0 and self.total_seen != self._total_at_download
+        if (self.mission_id_seen != self._id_at_download and not got_the_new_one) or grew:
             self.start_download(now)  # changed again while downloading
             return
         self.apply()
@@ -230,6 +257,7 @@ class MissionSync:
         """The autopilot restarted: its mission, its origin (the new boot's EKF origin may
         differ) and the download in progress (its answers would come from the old boot)."""
         self.mission_id = None
+        self.total_seen = None
         self.mission = None
         self.origin = None
         self.download = None
