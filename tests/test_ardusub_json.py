@@ -308,3 +308,26 @@ def test_the_girona500_on_ardusub_completes_the_lawnmower_in_a_1_m_s_cross_curre
     assert run.completed
     assert not [n for n in run.notes if n.startswith("autopilot:")]
     assert run.metrics["horizontal_max_m"] < 2.5
+
+
+@needs_sitl
+def test_the_girona500_out_of_the_box_from_a_drifting_start_in_a_1_m_s_cross_current(
+    tmp_path: Path,
+) -> None:
+    # issue 23: launched at the surface, disarmed, drifting with 1 m/s across the first
+    # lane; the companion with no --config (its yaw keys from ATC_RATE_Y_MAX and
+    # ATC_ACCEL_Y_MAX, the crab from the current the drift showed) within the issue's
+    # targets: RMS <= 0.40 m, max <= 1.5 m from engagement (measured 0.228 / 1.019 m)
+    assert SITL is not None
+    specs = variant_specs(
+        SITL, tmp_path, currents=[1.0], variants=["companion default"], model="json",
+        speedup=SPEEDUP, start="drift",
+    )  # fmt: skip
+    (run,) = run_many(specs, jobs=1)
+    print("\n" + markdown_table([run]))
+    assert run.metrics is not None, run.notes
+    assert run.completed
+    assert run.metrics["horizontal_rms_m"] <= 0.40
+    assert run.metrics["horizontal_max_m"] <= 1.5
+    log = (specs[0][1] / "companion.log").read_text()
+    assert "yaw-sized keys: yaw rate 40 deg/s" in log and "crab_source current" in log
