@@ -252,14 +252,30 @@ _WATER_TRACK = EstimateSource.WATER_TRACK
 _SWAY_RLS = EstimateSource.SWAY_RLS
 
 
+def _spread(st: EstimatorState) -> tuple[float, float]:
+    """The sway fit's total weight (the trace of its information matrix) and half the gap
+    between its two eigenvalues: they are trace / 2 +- that."""
+    a, b, d = st.i_nn, st.i_ne, st.i_ee
+    return a + d, math.sqrt(max(0.25 * (a - d) ** 2 + b * b, 0.0))
+
+
+def _strong_direction(st: EstimatorState, trace: float, half_gap: float) -> tuple[float, float]:
+    """The unit vector of the fit's strongest direction (its largest eigenvalue's)."""
+    a, b, d = st.i_nn, st.i_ne, st.i_ee
+    if abs(b) > 1e-12 * trace:
+        en, ee = b, 0.5 * (d - a) + half_gap  # lam_max - a
+    elif a >= d:
+        en, ee = 1.0, 0.0
+    else:
+        en, ee = 0.0, 1.0
+    norm = math.hypot(en, ee)
+    return en / norm, ee / norm
+
+
 def _weakest_share(st: EstimatorState) -> float:
     """The sway fit's weakest direction's share of its weight (0.5: all headings alike)."""
-    a, b, d = st.i_nn, st.i_ne, st.i_ee
-    trace = a + d
-    if trace <= 0.0:
-        return 0.0
-    half_gap = math.sqrt(max(0.25 * (a - d) ** 2 + b * b, 0.0))
-    return (0.5 * trace - half_gap) / trace
+    trace, half_gap = _spread(st)
+    return 0.0 if trace <= 0.0 else (0.5 * trace - half_gap) / trace
 
 
 def _held(st: EstimatorState, one_sided: CurrentEstimate) -> CurrentEstimate:
@@ -267,16 +283,8 @@ def _held(st: EstimatorState, one_sided: CurrentEstimate) -> CurrentEstimate:
     held estimate's component across that direction (`HELD_S`); valid."""
     n, e = one_sided.north_m_s, one_sided.east_m_s
     norm = math.hypot(n, e)
-    if norm < 1e-9:  # the direction is the fit's strongest: from its information matrix
-        a, b, d = st.i_nn, st.i_ne, st.i_ee
-        half_gap = math.sqrt(max(0.25 * (a - d) ** 2 + b * b, 0.0))
-        en, ee = (
-            (b, 0.5 * (d - a) + half_gap)
-            if abs(b) > 1e-12
-            else ((1.0, 0.0) if a >= d else (0.0, 1.0))
-        )
-        norm_e = math.hypot(en, ee)
-        en, ee = en / norm_e, ee / norm_e
+    if norm < 1e-9:  # no component seen: the direction is the fit's strongest
+        en, ee = _strong_direction(st, *_spread(st))
     else:
         en, ee = n / norm, e / norm
     across = -st.held_north_m_s * ee + st.held_east_m_s * en
@@ -293,11 +301,9 @@ def _estimate(p: CurrentEstimateParams, st: EstimatorState, *, water: bool) -> C
 
 def _sway_fit(p: CurrentEstimateParams, st: EstimatorState) -> CurrentEstimate:
     """Solve the 2x2 normal equations; project on the observed direction when singular."""
-    a, b, d = st.i_nn, st.i_ne, st.i_ee
-    trace = a + d
+    trace, half_gap = _spread(st)
     if trace <= 0.0:
         return CurrentEstimate(source=EstimateSource.SWAY_RLS)
-    half_gap = math.sqrt(max(0.25 * (a - d) ** 2 + b * b, 0.0))
     lam_max = 0.5 * trace + half_gap
     lam_min = 0.5 * trace - half_gap
     # trace = total weight (phi is a unit vector); a full spread of headings gives each
@@ -305,19 +311,13 @@ def _sway_fit(p: CurrentEstimateParams, st: EstimatorState) -> CurrentEstimate:
     # the weight RLS_MIN_WEIGHT_S of straight running leaves after forgetting
     enough = p.rls_forget_s * (1.0 - math.exp(-RLS_MIN_WEIGHT_S / p.rls_forget_s))
     if lam_min >= p.rls_min_info * trace and trace >= enough:
+        a, b, d = st.i_nn, st.i_ne, st.i_ee
         det = a * d - b * b
         north = (d * st.b_n - b * st.b_e) / det
         east = (a * st.b_e - b * st.b_n) / det
         return CurrentEstimate(north, east, valid=True, source=EstimateSource.SWAY_RLS)
     # Only the strongest direction e is known: report (b . e / lam_max) e.
-    if abs(b) > 1e-12 * trace:
-        en, ee = b, lam_max - a
-    elif a >= d:
-        en, ee = 1.0, 0.0
-    else:
-        en, ee = 0.0, 1.0
-    norm = math.hypot(en, ee)
-    en, ee = en / norm, ee / norm
+    en, ee = _strong_direction(st, trace, half_gap)
     along = (st.b_n * en + st.b_e * ee) / lam_max
     return CurrentEstimate(along * en, along * ee, valid=False, source=EstimateSource.SWAY_RLS)
 
