@@ -237,10 +237,12 @@ def seed_crab(
     bow that is not yet turned into the current (a crab of 90 deg and no surge). With
     `crab_source: current` the heading comes from the triangle anyway and this only
     starts the fallback right."""
-    leg = next((g for g in path.legs if g.length_m >= MIN_LEG_LENGTH_M), None)
-    if leg is None:
+    index = next((i for i, g in enumerate(path.legs) if g.length_m >= MIN_LEG_LENGTH_M), None)
+    if index is None:
         return GuidanceState()
-    speed = path.speeds_m_s[1] if path.speeds_m_s[1] is not None else params.speed_m_s
+    leg = path.legs[index]
+    leg_speed = path.speeds_m_s[index + 1]  # the leg's own (DO_CHANGE_SPEED), else U_d
+    speed = params.speed_m_s if leg_speed is None else leg_speed
     crab, along_m_s = current_triangle(params, leg.alpha_rad, speed, *current_ned_m_s)
     return GuidanceState(
         t_prev_s=sample.t_s,

@@ -35,6 +35,7 @@ from companion.core.turning import (
     derive_turning,
     effective_limit,
 )
+from companion.run.autosetup import FRAME_CONFIG
 from companion.settings import FromAutopilot
 
 #: The autopilot parameters read for the yaw (requested at start, before the setup's own).
@@ -64,11 +65,11 @@ class TurnSetup:
 
     def reads(self, name: str) -> bool:
         """Whether an autopilot parameter is one of this part's (the frame too)."""
-        return name in TURN_PARAMS or name == "FRAME_CONFIG"
+        return name in TURN_PARAMS or name == FRAME_CONFIG
 
     def on_autopilot_param(self, name: str, value: float, *, frame_known: bool) -> str | None:
         """An autopilot PARAM_VALUE of `reads`; the line to say when the keys changed."""
-        if name == "FRAME_CONFIG":
+        if name == FRAME_CONFIG:
             return self.on_frame()
         return self.on_param(name, value, frame_known=frame_known)
 
