@@ -296,7 +296,12 @@ def _take_auto(data: dict[str, Any], source: str) -> tuple[dict[str, Any], FromA
                 f"got {value!r}"
             )
     for key in TURNING_KEYS:
-        flags[key] = kept.get(key, AUTO) == AUTO
+        value = kept.get(key, AUTO)
+        if isinstance(value, str) and value != AUTO:
+            raise ConfigError(
+                f"{source}: guidance.{key}: expected a number, null or {AUTO}, got {value!r}"
+            )
+        flags[key] = value == AUTO
         if flags[key]:
             kept.pop(key, None)
     return {**data, "guidance": kept}, FromAutopilot(**flags)

@@ -458,3 +458,37 @@ def test_a_mission_uploaded_later_is_downloaded_without_a_mission_id(
     run(6.0)
     assert any("mission changed on the autopilot (1 items): downloading" in s for s in said)
     assert runner.follower.phase is Phase.ENGAGED
+
+
+def test_the_seed_takes_the_speed_of_the_leg_it_seeds_for() -> None:
+    # a zero-length first leg is skipped: the seed is the second leg's, at its own 0.5 m/s
+    # (a DO_CHANGE_SPEED): c_perp 1, along 0.5 -> crab atan2(1, 0.5) = 63.4 deg
+    p = GuidanceParams()
+    path = Path(((0.0, 0.0), (0.0, 0.0), (40.0, 0.0)), speeds_m_s=(None, None, 0.5))
+    state = seed_crab(p, path, NavSample(5.0, 0.0, 0.0, 0.0, 0.0, 1.0), (0.0, 1.0))
+    assert state.beta_f_rad == pytest.approx(math.atan2(1.0, 0.5))
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        (
+            '"fast"',
+            r"c\.yaml: guidance\.corner_speed_m_s: expected a number, null or auto, got 'fast'",
+        ),
+        (
+            "-0.3",
+            r"c\.yaml: guidance: corner_speed_m_s must be a finite number > 0 or null, got -0\.3",
+        ),
+        ("true", r"c\.yaml: guidance\.corner_speed_m_s: expected a number, got True"),
+    ],
+)
+def test_a_bad_yaw_sized_key_is_one_line_naming_it(tmp_path: Any, value: str, message: str) -> None:
+    from companion.errors import ConfigError
+    from companion.settings import load_companion_config
+
+    path = tmp_path / "c.yaml"
+    path.write_text(f"guidance:\n  corner_speed_m_s: {value}\n")
+    with pytest.raises(ConfigError, match=message) as caught:
+        load_companion_config(path)
+    assert "\n" not in str(caught.value)
