@@ -37,10 +37,10 @@ script whatever flies the mission:
    altitude is minus the depth), moved to start where step 3 left the vehicle;
 5. `auto`: the ground station arms (drift: for the first time) and switches to AUTO, and
    the run ends at MISSION_ITEM_REACHED of the last item; `companion`: `selos-companion run
-   --connect tcp:127.0.0.1:5762 --engage` (with `--config`) engages from GUIDED (drift: it
-   runs from step 3 on, as on a vehicle whose companion starts at boot, sees the drift,
-   and asks for GUIDED and arming itself once the mission is there), and the run ends when
-   it says "mission complete";
+   --connect tcp:127.0.0.1:5762 --engage` (with `--config`) engages from GUIDED (it runs
+   from step 3 on, as on a vehicle whose companion starts at boot, and sees the drift or
+   the hold; drift: it asks for GUIDED and arming itself once the mission is there), and
+   the run ends when it says "mission complete";
 6. LOCAL_POSITION_NED at 10 Hz on the ground station's link throughout.
 
 Metrics (`sitl_missions.track_metrics`), over engagement to completion, the same for every
@@ -208,7 +208,7 @@ def _fly_companion(
     started: tuple[subprocess.Popen[str], LineReader] | None = None,
 ) -> tuple[float, float, bool, float | None]:
     """The companion flies the uploaded mission (`started`: already running, since the
-    drift began, as on a vehicle whose companion runs from its boot)."""
+    start began, as on a vehicle whose companion runs from its boot)."""
     companion, reader = started if started is not None else _start_companion(spec, out_dir)
     try:
         deadline = time.monotonic() + budget_s
@@ -255,9 +255,9 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
         gcs = GroundStation(speedup=spec.speedup)
         progress(out_dir, "connected")
         gcs.pump(1.0)
+        if spec.mode == "companion":  # on board from boot: it sees the drift or the hold
+            early = _start_companion(spec, out_dir)
         if spec.start == "drift":
-            if spec.mode == "companion":  # on board from the start: it sees the drift
-                early = _start_companion(spec, out_dir)
             start_ne = drift_start(gcs, spec, out_dir)
         else:
             set_up(gcs, spec, out_dir)
