@@ -4,7 +4,7 @@ sample moved forward by that much (docs/MODEL.md §12). Pure.
 Over a slow radio the companion steers from where the vehicle *was*: a position sample
 spends the downlink's delay reaching the companion, and the setpoint computed from it
 spends the uplink's delay reaching the autopilot. Over 50 ms each way that costs the paper
-mission about a tenth of its distance-to-path RMS (docs/MAVLINK.md "Bad radio").
+mission about a tenth of its distance-to-path RMS (docs/MAVLINK.md "A bad radio").
 
 `ClockSync` learns the autopilot's clock from MAVLink TIMESYNC round trips (the companion
 sends `ts1` = its own clock, the autopilot answers with `tc1` = its time since boot, the

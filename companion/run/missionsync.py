@@ -18,8 +18,8 @@ against it a mission uploaded after the companion started (a companion that runs
 vehicle's boot) shows only as a new `total`: that is downloaded too. A mission replaced by
 another of the same length is not seen there; the companion's next start reads it.
 
-The transfer itself is `companion.mavlink.mission_client.MissionDownload` (MAVLINK.md "Mission
-protocol"); each new download starts from the last one's measured round trip. Wall time
+The transfer itself is `companion.mavlink.mission_client.MissionDownload` (MAVLINK.md
+"Missions"); each new download starts from the last one's measured round trip. Wall time
 arrives as `now`; messages go out through `send`, words through `say`.
 
 The plan before the dive: each downloaded mission (and each download again) is said leg by
