@@ -2,7 +2,7 @@
 harness's own arithmetic for those runs.
 
 The firmware tests are opt-in: they run only when `SELOS_ARDUSUB_SITL` names an `ardusub`
-binary built from ArduPilot's source (README, "On a real ArduSub SITL"). They fly at
+binary built from ArduPilot's source (docs/REAL_FIRMWARE.md, "On a real ArduSub SITL"). They fly at
 `SELOS_ARDUSUB_SPEEDUP` (default 10; the physics runs in lock-step, so ArduSub and the
 vehicle do the same at any speed, and the companion's link-delay lead is off when sped up,
 `sitl_ardusub.SPED_UP`). The other tests always run.
@@ -295,8 +295,9 @@ def test_the_girona500_on_ardusub_completes_the_lawnmower_in_a_1_m_s_cross_curre
     tmp_path: Path,
 ) -> None:
     # issue 15: a current of 70 % of the vehicle's top speed through the water across the
-    # lanes; ArduSub's AUTO is carried off (README), the companion's default completes and
-    # stays within 2.5 m of the path (1.80 and 1.82 m measured, at its corners; README)
+    # lanes; ArduSub's AUTO is carried off (docs/REAL_FIRMWARE.md), the companion's default
+    # completes and stays within 2.5 m of the path (1.80 and 1.82 m measured, at its corners;
+    # docs/REAL_FIRMWARE.md)
     assert SITL is not None
     specs = variant_specs(
         SITL, tmp_path, currents=[1.0], variants=["companion default"], model="json",

@@ -1,8 +1,8 @@
 """Against ArduPilot's real ArduSub SITL, and the measurement's own arithmetic.
 
 The SITL tests are opt-in: they run only when `SELOS_ARDUSUB_SITL` names an `ardusub`
-binary built from ArduPilot's source (README, "On a real ArduSub SITL"), and they take
-minutes (the SITL flies in real time; the runs of a test overlap, each in its own network
+binary built from ArduPilot's source (docs/REAL_FIRMWARE.md, "On a real ArduSub SITL"), and
+they take minutes (the SITL flies in real time; the runs of a test overlap, each in its own network
 namespace). The metric tests below always run.
 """
 

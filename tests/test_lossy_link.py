@@ -37,7 +37,7 @@ def companion(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProce
 
 
 def test_upload_and_download_commands_get_through_the_bridges_bad_radio(tmp_path) -> None:
-    # GIVEN a bridge whose only link is behind the README's bad radio (30 % loss, 5 % dup,
+    # GIVEN a bridge whose only link is behind docs/BRIDGE.md's bad radio (30 % loss, 5 % dup,
     # 5 % reorder), and a 24-waypoint mission
     mission = waypoint_mission()
     path = tmp_path / "m.waypoints"

@@ -1,6 +1,7 @@
 """The companion's parameters behind ArduPilot's real ArduSub SITL: its MAVLink routing.
 
-Opt-in (`SELOS_ARDUSUB_SITL` names an `ardusub` binary, README "On a real ArduSub SITL").
+Opt-in (`SELOS_ARDUSUB_SITL` names an `ardusub` binary, docs/REAL_FIRMWARE.md "On a real
+ArduSub SITL").
 A ground station on the SITL's TCP 5760, the companion on 5762, as on a vehicle whose
 companion computer hangs off a telemetry port: ArduSub routes requests addressed to
 1/191 to the port it heard 1/191 on, handles and forwards a broadcast one (QGroundControl's

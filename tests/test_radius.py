@@ -41,7 +41,8 @@ def test_reference_table_to_a_tenth_of_a_degree(scheme: str) -> None:
     for y, expected in zip(Y, TABLE[scheme]):
         radius = SCHEMES[scheme](y)
         angle = math.degrees(course_offset_rad(y, lookahead_from_radius(radius, y)))
-        # "to 0.1 degree" (issue); all but one entry also agree to rounding (see README)
+        # "to 0.1 degree" (issue); all but one entry also agree to rounding
+        # (see docs/PAPER_REPRODUCED.md)
         assert angle == pytest.approx(expected, abs=0.1), (scheme, y)
 
 

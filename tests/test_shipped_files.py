@@ -1,5 +1,5 @@
 """Every file shipped in missions/ loads and validates; the scenario keys and the commands
-no other test reaches do what the README says.
+no other test reaches do what the README and docs/ say.
 
 The shipped-file test globs `missions/**/*.yaml`, so files added later are checked too: a
 file with `scenarios` is a sweep grid, with `origin` a scenario, with `m11` a vehicle,
@@ -190,7 +190,7 @@ def test_autopilot_yaw_mode_selects_the_inner_yaw_loop(tmp_path: Path) -> None:
         hi = scenario.vehicle.tau_n_max_nm * (1 - 1e-6)
         return sum(1 for a, b in itertools.pairwise(taus) if abs(a) >= hi and b == -a)
 
-    # README: the literal law limit-cycles at 100 N m, the shaped one does not
+    # docs/CHOICES.md: the literal law limit-cycles at 100 N m, the shaped one does not
     assert reversals(shaped) <= 3 and reversals(literal) > 50
 
 

@@ -7,7 +7,7 @@ at ArduSub's 400 Hz (docs/MODEL.md §13.4).
 2. Over UDP loopback: the physics as its own process and a stand-in for ArduPilot that does
    what SIM_JSON.cpp does (send a frame, wait for its reply, the next), for `--frames`
    frames: frames per second of wall time. ArduSub's own time per frame comes on top in a
-   real run (the README's table says what a run sustained).
+   real run (docs/REAL_FIRMWARE.md says what a run sustained).
 """
 
 from __future__ import annotations
