@@ -71,6 +71,25 @@ def test_each_ardusub_frame_gets_the_setpoint_its_thrusters_can_follow(
     assert f"FRAME_CONFIG {value} {name}" in s.text and s.level is Level.INFO
 
 
+@pytest.mark.parametrize(("value", "setpoint", "name"), FRAMES)
+def test_a_frame_that_pushes_sideways_is_said_so_even_with_a_configured_setpoint(
+    value: int, setpoint: VelocitySetpoint, name: str
+) -> None:
+    # the current estimate's sway rows depend on the thrusters, not on what is streamed
+    configured = FromAutopilot(velocity_setpoint=False)
+    for auto in (AUTO, configured):
+        s = decide(
+            PAPER,
+            auto,
+            {FRAME_CONFIG: float(value), ARSPD_TYPE: 0.0},
+            ardupilot=True,
+            answered=True,
+        )
+        assert s.sideways is (setpoint is VelocitySetpoint.PATH), name
+    s = decide(PAPER, AUTO, {}, ardupilot=False, answered=False)
+    assert s.sideways is False
+
+
 def test_a_frame_not_in_the_table_gets_surge() -> None:
     s = decide(PAPER, AUTO, {FRAME_CONFIG: 9.0, ARSPD_TYPE: 0.0}, ardupilot=True, answered=True)
     assert s.velocity_setpoint is VelocitySetpoint.SURGE
@@ -307,6 +326,7 @@ def test_the_bridge_says_simplerov3_with_a_water_speed_so_the_papers_loop_is_kep
         CrabSource.CURRENT,
     )
     assert runner.follower.params == GuidanceParams()  # the paper's, as before `auto`
+    assert runner.currents.supervisor.estimator.sway is True  # no lateral thrust: v_r ~ 0
     line = "velocity_setpoint surge (FRAME_CONFIG 4 SimpleROV-3: no lateral thrust)"
     assert any(line in s for s in said)
     texts = "".join(m.text for _, m in link.received if m.get_type() == "STATUSTEXT")
@@ -354,6 +374,8 @@ def test_a_vectored_ardusub_without_a_water_speed_gets_path_and_the_crab_of_the_
     assert (p.velocity_setpoint, p.crab_source) == (VelocitySetpoint.PATH, CrabSource.CURRENT)
     assert runner.navigation.airspeed_paired is False
     assert any("crab_source current (ARSPD_TYPE 0" in s for s in said)
+    # a frame that pushes sideways holds its sway: no sway rows in the current estimate
+    assert runner.currents.supervisor.estimator.sway is False
     # the Girona 500 starts at 1 m/s and cannot stop in `path` (no lateral thrust): the
     # follower waits REST_WAIT_S for rest, then engages anyway, with position + velocity +
     # yaw targets (type_mask 2496), as `path` sends

@@ -125,6 +125,32 @@ def test_water_track_starts_as_a_running_mean() -> None:
     assert e.north_m_s == pytest.approx(1.0 / 20.0)  # the mean of the 20, not 0.83
 
 
+def test_a_vehicle_that_pushes_sideways_gives_no_sway_rows_but_its_drift_still_counts() -> None:
+    # A vectored vehicle holds still in 0.5 m/s towards the east, bow north for 30 s, then
+    # bow east for 30 s: its ground velocity is 0 on both headings, so sway rows would make
+    # a well-conditioned fit of a current of 0 (wrong). Without them nothing is known...
+    rows = CurrentEstimator()
+    none = CurrentEstimator()
+    none.sway = False
+    for k in range(1200):
+        yaw = 0.0 if k < 600 else math.pi / 2
+        rows.update(0.05 * k, yaw, 0.0, 0.0, None)
+        none.update(0.05 * k, yaw, 0.0, 0.0, None)
+    assert (
+        rows.estimate.valid and math.hypot(rows.estimate.north_m_s, rows.estimate.east_m_s) < 1e-9
+    )
+    assert not none.estimate.valid
+    # ... until a disarmed drift's water track (speed through the water 0) shows the current
+    for k in range(1200, 1300):
+        none.update(0.05 * k, 0.3, 0.0, 0.5, 0.0)
+    for k in range(1300, 1900):  # armed again, holding: still known, from the drift's rows
+        none.update(0.05 * k, 0.3, 0.0, 0.0, None)
+    est = none.estimate
+    assert est.valid and est.source is EstimateSource.SWAY_RLS
+    assert est.north_m_s == pytest.approx(0.0, abs=1e-9)
+    assert est.east_m_s == pytest.approx(0.5, abs=1e-9)
+
+
 def test_sway_fit_needs_heading_diversity() -> None:
     c_n, c_e = 0.3, -0.6
     est = CurrentEstimator()

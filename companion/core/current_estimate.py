@@ -38,6 +38,10 @@ A sample with a water speed observes both components, and enters the fit as two 
 (with the same turn weighting): the fit keeps what the water track knew once the speed
 through the water is gone, as after a disarmed drift (docs/MODEL.md §13.8), where the
 vehicle then runs a straight leg that alone would leave the fit one-sided.
+A vehicle with lateral thrust holds its track or its place with its sway, so v_r ~ 0 fails
+for it (holding still across a current, its ground velocity is 0 whatever the current):
+its samples enter no sway row (`sway` False, from the frame), and its current comes from
+the water track alone (a reported water speed, or a disarmed drift).
 """
 
 from __future__ import annotations
@@ -158,10 +162,13 @@ def estimate_step(
     vel_north_m_s: float,
     vel_east_m_s: float,
     water_speed_m_s: float | None,
+    sway: bool = True,
 ) -> tuple[EstimatorState, CurrentEstimate]:
     """One navigation sample in, the new state and the estimate out.
 
     `water_speed_m_s` None: the vehicle reports no speed through the water (or it is stale).
+    `sway` False: the sample is no sway-fit row (a vehicle with lateral thrust: its sway
+    through the water is whatever holds its track, not ~0); its water track still enters.
     Non-finite inputs leave the state unchanged.
     """
     if not math.isfinite(t_s + yaw_rad + vel_north_m_s + vel_east_m_s) or (
@@ -219,6 +226,8 @@ def estimate_step(
     # fit as two more rows, so the fit keeps what the water track knew when the speed
     # through the water is gone (a vehicle that drifted disarmed, then runs on one heading)
     wt_weight = weight if water_speed_m_s is not None else 0.0
+    if not sway:
+        weight = 0.0
     # positionally, in field order, each argument commented with its field (keywords cost
     # a fifth of the step: guidance.py's PERFORMANCE_NOTE)
     new = EstimatorState(
@@ -329,6 +338,8 @@ class CurrentEstimator:
         self.params = params or CurrentEstimateParams()
         self.state = EstimatorState()
         self.estimate = CurrentEstimate()
+        #: whether samples enter the sway fit (`estimate_step`'s `sway`)
+        self.sway = True
 
     def update(
         self,
@@ -339,6 +350,13 @@ class CurrentEstimator:
         water_speed_m_s: float | None,
     ) -> CurrentEstimate:
         self.state, self.estimate = estimate_step(
-            self.params, self.state, t_s, yaw_rad, vel_north_m_s, vel_east_m_s, water_speed_m_s
+            self.params,
+            self.state,
+            t_s,
+            yaw_rad,
+            vel_north_m_s,
+            vel_east_m_s,
+            water_speed_m_s,
+            self.sway,
         )
         return self.estimate

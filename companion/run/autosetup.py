@@ -116,6 +116,9 @@ class Setup:
     airspeed: Airspeed
     text: str
     level: Level = Level.INFO
+    #: the frame pushes sideways (FRAME_CONFIG), whatever setpoint is configured: its sway
+    #: through the water is not ~0, so the current estimate takes no sway rows from it
+    sideways: bool = False
 
 
 def _frame(value: float | None, *, ardupilot: bool, answered: bool) -> tuple[VelocitySetpoint, str]:
@@ -165,6 +168,7 @@ def decide(
     """The setup from the parameters that arrived (`values`; `answered`: the autopilot
     answered some parameter request, so a missing one is one it does not have). Pure."""
     setpoint, frame_why = _frame(values.get(FRAME_CONFIG), ardupilot=ardupilot, answered=answered)
+    sideways = setpoint is VelocitySetpoint.PATH
     airspeed, air_why = airspeed_verdict(
         values.get(ARSPD_TYPE), ardupilot=ardupilot, answered=answered
     )
@@ -178,7 +182,7 @@ def decide(
     if ardupilot and not answered and (auto.velocity_setpoint or auto.crab_source):
         level = Level.WARNING
         text = f"no parameter answered within {wait_s:g} s: {text}"
-    return Setup(setpoint, crab, airspeed, text, level)
+    return Setup(setpoint, crab, airspeed, text, level, sideways)
 
 
 class AutopilotSetup:

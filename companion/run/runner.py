@@ -207,8 +207,6 @@ class Runner:
         """The companion's vehicle clock (module docstring)."""
         return self.vclock.t_s
 
-    # --- the loop -----------------------------------------------------------------------------
-
     def run(self, should_stop: Callable[[], bool]) -> RunStats:
         start_wall = time.monotonic()
         start_cpu = time.process_time()
@@ -348,6 +346,7 @@ class Runner:
             return
         self.follower.params = self._steering(self.config)
         self.navigation.airspeed_paired = setup.airspeed.paired
+        self.currents.supervisor.estimator.sway = not setup.sideways
         self._say(setup.level, setup.text)
         if (line := self.turns.announce()) is not None:
             self._say(Level.INFO, line)
