@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from companion.core.geometry import Leg
 from companion.core.guidance import NavSample
 from companion.core.guidance_params import FirstLeg, GuidanceParams, VelocitySetpoint
 from companion.errors import MissionError
@@ -21,9 +22,11 @@ from companion.missions.model import (
 from companion.run.engage import (
     REST_SPEED_M_S,
     REST_WAIT_S,
+    TURN_ON_LINE_DONE_RAD,
     Follower,
     MissionPlan,
     Phase,
+    on_line_setpoint,
     plan_route,
 )
 from companion.settings import EndAction
@@ -298,3 +301,52 @@ def test_an_underactuated_setpoint_engages_at_once_even_when_carried(mode) -> No
     f.set_plan(paper_plan())
     step = f.on_sample(moving(0.0, 4.0, 5.0, 1.0), guided_and_armed=True)
     assert f.phase is Phase.ENGAGED and step.setpoint is not None
+
+
+# --- turning on the line (docs/MODEL.md §13.8) ---------------------------------------------------
+
+
+def test_the_turn_on_the_line_targets_the_foot_and_the_velocity_along_the_leg_by_hand() -> None:
+    leg = Leg.between((0.0, 0.0), (10.0, 10.0))  # north-east, 45 deg
+    s = NavSample(0.0, 3.0, 5.0, 2.0, 0.2, 0.6)
+    sp = on_line_setpoint(leg, s, yaw_rad=0.7, vel_down_m_s=0.1)
+    # foot: along = (3 + 5) / sqrt 2, i.e. (4, 4); along speed (0.2 + 0.6) / sqrt 2 on the leg
+    assert (sp.north_m, sp.east_m) == (pytest.approx(4.0), pytest.approx(4.0))
+    assert (sp.vel_north_m_s, sp.vel_east_m_s) == (pytest.approx(0.4), pytest.approx(0.4))
+    assert (sp.yaw_rad, sp.vel_down_m_s) == (0.7, 0.1)
+
+
+def facing_south(t: float, yaw: float = math.pi) -> NavSample:
+    # held still facing upstream, the water about to carry it north, along the first leg
+    return NavSample(t, 0.0, 0.0, yaw, 0.1, 0.05)
+
+
+def test_engaged_facing_away_from_the_leg_the_vehicle_turns_on_the_line_first() -> None:
+    f = Follower(GuidanceParams(velocity_setpoint=VelocitySetpoint.SURGE))
+    f.set_plan(paper_plan([(20.0, 0.0), (40.0, 0.0)]))  # north from where it is
+    step = f.on_sample(facing_south(0.0), guided_and_armed=True)
+    sp, out = step.setpoint, step.output
+    assert sp is not None and out is not None and f.phase is Phase.ENGAGED
+    # the foot on the line, the ground velocity along the leg, the guidance's heading
+    assert (sp.north_m, sp.east_m) == (pytest.approx(0.0), pytest.approx(0.0))
+    assert (sp.vel_north_m_s, sp.vel_east_m_s) == (pytest.approx(0.1), pytest.approx(0.0))
+    assert sp.yaw_rad == out.heading_cmd_rad and abs(out.heading_cmd_rad) < math.radians(30.0)
+    # still more than TURN_ON_LINE_DONE_RAD off: on the line
+    mid = f.on_sample(facing_south(0.05, math.radians(100.0)), guided_and_armed=True).setpoint
+    assert mid is not None and mid.north_m is not None
+    # round: the guidance's velocity setpoint, no position, and not again in this engagement
+    done = TURN_ON_LINE_DONE_RAD - math.radians(5.0)
+    for k, yaw in enumerate((done, math.pi)):
+        after = f.on_sample(facing_south(0.1 + 0.05 * k, yaw), guided_and_armed=True).setpoint
+        assert after is not None and after.north_m is None and after.east_m is None
+
+
+@pytest.mark.parametrize(
+    ("mode", "yaw"),
+    [(VelocitySetpoint.SURGE, math.radians(80.0)), (VelocitySetpoint.COURSE, math.pi)],
+)
+def test_no_turn_on_the_line_within_90_deg_of_the_command_or_without_surge(mode, yaw) -> None:
+    f = Follower(GuidanceParams(velocity_setpoint=mode))
+    f.set_plan(paper_plan([(20.0, 0.0), (40.0, 0.0)]))
+    sp = f.on_sample(facing_south(0.0, yaw), guided_and_armed=True).setpoint
+    assert sp is not None and sp.north_m is None

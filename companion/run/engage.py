@@ -35,6 +35,12 @@ setpoints: the autopilot's hold brakes it), at most `REST_WAIT_S` of vehicle tim
 the route from where it has come to rest. `surge` and `course` engage at once: an
 underactuated vehicle cannot be held still across a current.
 
+Turning on the line (`surge`, docs/MODEL.md §13.8): engaged with its bow more than
+`TURN_ON_LINE_RAD` from the guidance's heading (held facing upstream, the leg downstream),
+the vehicle turns with a position target at its foot on the leg and its ground velocity
+along the leg (`on_line_setpoint`), so the autopilot holds the line across and the water
+carries it along, until the bow is within `TURN_ON_LINE_DONE_RAD`; once per engagement.
+
 Depth (docs/MODEL.md §10): with waypoint depths (`MissionPlan.depths_m`), each route gets a
 depth profile (`companion.core.depth`) starting at the vehicle's depth where it engages,
 and the setpoint's vz is the depth law's; a mission without depths streams vz = 0 (the
@@ -51,7 +57,7 @@ from typing import Final
 from companion.core.angles import ssa
 from companion.core.crab import current_triangle
 from companion.core.depth import DepthOutput, DepthParams, DepthProfile, along_speed, depth_step
-from companion.core.geometry import MIN_LEG_LENGTH_M
+from companion.core.geometry import MIN_LEG_LENGTH_M, Leg
 from companion.core.guidance import (
     Guidance,
     GuidanceOutput,
@@ -71,6 +77,11 @@ from companion.settings import AUTOPILOT_SETPOINT_TIMEOUT_S, EndAction
 REST_SPEED_M_S: Final = 0.2
 #: ... and the follower engages after this much vehicle time at most, at rest or not (s).
 REST_WAIT_S: Final = 5.0
+#: `surge`: engaged with the bow this far from its command, the vehicle turns on the line
+#: (`on_line_setpoint`, docs/MODEL.md §13.8) ...
+TURN_ON_LINE_RAD: Final = math.radians(90.0)
+#: ... until the bow is within this of it; then the guidance's setpoints.
+TURN_ON_LINE_DONE_RAD: Final = math.radians(30.0)
 
 
 class Phase(enum.Enum):
@@ -226,6 +237,25 @@ class Step:
     depth: DepthOutput | None = None
 
 
+def on_line_setpoint(leg: Leg, sample: NavSample, yaw_rad: float, vel_down_m_s: float) -> Setpoint:
+    """A turn on the line (docs/MODEL.md §13.8): the position target is the vehicle's foot
+    on the leg's line and the velocity its ground velocity along the leg, so the autopilot's
+    position loop acts only across the leg (on what the bow can push) while the water
+    carries the vehicle along it, and the heading turns to `yaw_rad`."""
+    along_m = (sample.north_m - leg.start_north_m) * leg.cos_alpha + (
+        sample.east_m - leg.start_east_m
+    ) * leg.sin_alpha
+    speed_m_s = sample.vel_north_m_s * leg.cos_alpha + sample.vel_east_m_s * leg.sin_alpha
+    return Setpoint(
+        speed_m_s * leg.cos_alpha,
+        speed_m_s * leg.sin_alpha,
+        yaw_rad,
+        vel_down_m_s=vel_down_m_s,
+        north_m=leg.start_north_m + along_m * leg.cos_alpha,
+        east_m=leg.start_east_m + along_m * leg.sin_alpha,
+    )
+
+
 def seed_crab(
     params: GuidanceParams, path: Path, sample: NavSample, current_ned_m_s: tuple[float, float]
 ) -> GuidanceState:
@@ -288,6 +318,8 @@ class Follower:
         self.depth_params = DepthParams() if depth_params is None else depth_params
         self._profile: DepthProfile | None = None
         self._leg_seen = -1  # the running guidance's leg at the last sample
+        #: turning on the line since the engagement (None: not decided yet)
+        self._on_line: bool | None = None
 
     @property
     def running_params(self) -> GuidanceParams:
@@ -468,12 +500,23 @@ class Follower:
                 north_m=out.target_north_m if has_position else None,
                 east_m=out.target_east_m if has_position else None,
             )
+            if self.phase is Phase.ENGAGED and self._turns_on_line(out, sample):
+                leg = self.route.path.legs[out.leg]
+                setpoint = on_line_setpoint(leg, sample, out.heading_cmd_rad, setpoint.vel_down_m_s)
+                has_position = True
             if not (
                 math.isfinite(setpoint.vel_north_m_s)
                 and math.isfinite(setpoint.vel_east_m_s)
                 and math.isfinite(setpoint.yaw_rad)
                 and math.isfinite(setpoint.vel_down_m_s)
-                and (not has_position or math.isfinite(out.target_north_m + out.target_east_m))
+                and (
+                    not has_position
+                    or (
+                        setpoint.north_m is not None
+                        and setpoint.east_m is not None
+                        and math.isfinite(setpoint.north_m + setpoint.east_m)
+                    )
+                )
             ):
                 events.append(Event(Level.ERROR, "non-finite setpoint from the guidance: not sent"))
                 setpoint = None
@@ -499,6 +542,17 @@ class Follower:
             self._guidance.skip_leg()
 
     # --- internals ----------------------------------------------------------------------------
+
+    def _turns_on_line(self, out: GuidanceOutput, sample: NavSample) -> bool:
+        """`surge`: whether this setpoint is a turn on the line (`TURN_ON_LINE_RAD`), decided
+        at the first setpoint of an engagement and kept until the bow is round."""
+        error = abs(ssa(out.heading_cmd_rad - sample.yaw_rad))
+        if self._on_line is None:
+            surge = self.running_params.velocity_setpoint is VelocitySetpoint.SURGE
+            self._on_line = surge and error > TURN_ON_LINE_RAD
+        elif self._on_line and error <= TURN_ON_LINE_DONE_RAD:
+            self._on_line = False
+        return self._on_line
 
     def _waits_for_rest(self, sample: NavSample, events: list[Event]) -> bool:
         """`path`: whether to wait for the vehicle to come to rest before engaging (module
@@ -544,6 +598,7 @@ class Follower:
         )
         self.route = route
         self._guidance = Guidance(self.params, route.path)
+        self._on_line = None
         if current_ned_m_s is not None:
             self._guidance.state = seed_crab(self.params, route.path, sample, current_ned_m_s)
         self._leg_seen = -1
