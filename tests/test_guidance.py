@@ -101,9 +101,21 @@ def test_no_crab_angle_below_the_minimum_speed() -> None:
 
 
 def test_crab_angle_ramps_in_between_one_and_two_minimum_speeds() -> None:
-    # 0.075 m/s straight to starboard: beta = 90 deg, weighted by (0.075 - 0.05)/0.05
-    _, out = step(GuidanceParams(), NORTH_LEG, sample(0, 10, 0, 0, 0.0, 0.075))
+    # 0.075 m/s straight to starboard: beta = 90 deg, weighted by (0.075 - 0.05)/0.05; a
+    # sample 600 s after the first (no crab) takes the low-pass all the way there
+    state, _ = step(GuidanceParams(), NORTH_LEG, sample(0, 10, 0, 0, 1.0, 0.0))
+    _, out = step(GuidanceParams(), NORTH_LEG, sample(600, 10, 0, 0, 0.0, 0.075), state)
     assert out.sideslip_rad == pytest.approx(0.5 * math.pi / 2)
+
+
+def test_the_crab_starts_at_zero_from_a_ground_speed_within_the_ramp() -> None:
+    # held still, 0.067 m/s of noise 65 deg off the bow: no crab to start the filter with
+    # (MODEL.md §13.8); from twice the minimum speed on, the measured crab itself
+    held = sample(0, 10, 0, math.pi, 0.028, -0.061)
+    _, out = step(GuidanceParams(), NORTH_LEG, held)
+    assert out.sideslip_rad == 0.0
+    _, out = step(GuidanceParams(), NORTH_LEG, sample(0, 10, 0, 0, 0.1, 0.1))
+    assert out.sideslip_rad == pytest.approx(math.pi / 4)
 
 
 def test_surge_floor_when_the_cross_current_equals_the_speed() -> None:

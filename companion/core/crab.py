@@ -62,9 +62,12 @@ def measured_crab(
         if ground_speed < 2.0 * v_min:
             beta *= (ground_speed - v_min) / v_min
     # First-order low-pass, updated on the circle with ssa (MODEL.md §3); exact for ZOH
-    # input, stable for any dt. The first sample initialises the filter.
+    # input, stable for any dt. The first sample initialises the filter, at 0 within the
+    # ramp: at a few cm/s over ground (a vehicle held still) the direction of the ground
+    # velocity off the bow is noise, and a start at its ramped value is a crab the filter
+    # then holds through the first turn (MODEL.md §13.8).
     if first:
-        return beta, v_ground
+        return (beta if ground_speed >= 2.0 * v_min else 0.0), v_ground
     rate_scale = p.sideslip_turn_rate_rad_s
     if rate_scale is not None and elapsed_s > 0.0:
         rate = ssa(yaw_rad - yaw_prev_rad) / elapsed_s / rate_scale
