@@ -48,6 +48,17 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _http_address(text: str) -> str:
+    """`--http [HOST:]PORT`, checked as `page.http` is (companion.settings)."""
+    from companion.settings import parse_http_address
+
+    try:
+        parse_http_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def _system_id(text: str) -> int:
     try:
         value = int(text)
@@ -109,9 +120,23 @@ def _open_log(args: argparse.Namespace, log_config: Any, metadata: dict[str, str
     return None
 
 
+def _open_page(address: tuple[str, int] | None) -> Any:
+    """The operator's page's server, serving (None without `--http` / `page.http`); its
+    address said on stderr (the port the system chose for PORT 0)."""
+    if address is None:
+        return None
+    from companion.run.webpage import PageServer
+
+    server = PageServer(*address, warn=_err)
+    server.start()
+    _err(f"operator's page on {server.url}")
+    return server
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from companion.mavlink.link import Link
     from companion.mavlink.messages import COMPANION_COMPONENT_ID
+    from companion.run.pagestate import PageFeed
     from companion.run.params import ParamTable
     from companion.run.runner import Runner
     from companion.settings import load_companion_config, param_file_path
@@ -120,6 +145,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.connect_timeout is not None:
         config = replace(config, link=replace(config.link, connect_timeout_s=args.connect_timeout))
     config = replace(config, log=_log_config(config, args))
+    if args.http is not None:
+        config = replace(config, page=replace(config.page, http=args.http))
     params_path = param_file_path(args.config, args.params)
     params = ParamTable.load(config, params_path)
     config = params.config
@@ -129,9 +156,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         source_component=COMPANION_COMPONENT_ID,
         signing_key=_signing_key(args),
     )
-    log = None
+    log = page = None
     with stop_on_signals() as stop_requested:
         try:
+            page = _open_page(config.page.address)
             log = _open_log(
                 args,
                 config.log,
@@ -154,6 +182,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 report=lambda line: _err(line),
                 status=status if args.status_json else None,
                 params=params,
+                page=None if page is None else PageFeed(page.publish),
             )
             link.set_raw_sink(runner.log_raw)
             if link.url != args.connect:  # udpin:HOST:0: say which port the system chose
@@ -161,6 +190,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             stats = runner.run(stop_requested)
         finally:
             link.set_raw_sink(None)
+            if page is not None:
+                page.close()
             if log is not None:
                 log.close()
             link.close()
@@ -352,6 +383,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--status-json", action="store_true", help="print progress as JSON lines on stdout"
     )
+    p.add_argument(
+        "--http", type=_http_address, metavar="[HOST:]PORT",
+        help="serve the operator's page on PORT (HOST default 0.0.0.0, every interface; "
+        "PORT 0: the system picks one and it is said); page.http in the configuration",
+    )  # fmt: skip
     p.add_argument("--signing-key", metavar="KEY", help=SIGNING_HELP)
     p.set_defaults(func=_cmd_run)
 

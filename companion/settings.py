@@ -39,6 +39,7 @@ the file, the key and what was expected (`companion.typed_yaml.build`).
 | `currents.estimate.rls_forget_s` | 60 | forgetting time of the estimate without a water speed |
 | `currents.estimate.rls_min_info` | 0.1 | heading spread needed for that estimate to be valid |
 | `depth.gain_per_s` | 1.0 | depth error -> vertical velocity (1/s, <= 10; docs/MODEL.md §10.5) |
+| `page.http` | null | the operator's page on `[HOST:]PORT` (docs/OPERATOR_PAGE.md); null: off |
 
 `auto` (the default of both) is decided at start from the autopilot's parameters
 (`companion.run.autosetup`, docs/MAVLINK.md "What the companion reads at start"): the
@@ -237,6 +238,47 @@ class LogConfig:
             raise ValueError(f"keep must be in 1..{MAX_LOG_KEEP} files, got {self.keep!r}")
 
 
+#: `page.http` / `--http` without a host: every interface (the vehicle's network).
+DEFAULT_HTTP_HOST: Final = "0.0.0.0"
+#: The port suggested for the operator's page (BlueOS reserves 6040, 8000, 9001, 9002 and
+#: 9100-9152; docs/OPERATOR_PAGE.md).
+DEFAULT_HTTP_PORT: Final = 8780
+_HOST_CHARS: Final = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789.-")
+
+
+def parse_http_address(text: str) -> tuple[str, int]:
+    """`[HOST:]PORT` as (host, port): HOST an IPv4 address or a host name (default
+    `DEFAULT_HTTP_HOST`), PORT 0..65535 (0: the system picks one, and the companion says
+    which). ValueError saying what was expected."""
+    host, sep, port_text = text.rpartition(":")
+    if not sep:
+        host = DEFAULT_HTTP_HOST
+    expected = f"expected [HOST:]PORT such as {DEFAULT_HTTP_PORT} or 127.0.0.1:{DEFAULT_HTTP_PORT}"
+    if not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
+        raise ValueError(f"{expected}, got {text!r} (PORT 0..65535)")
+    if not host or not set(host) <= _HOST_CHARS or host[0] in ".-" or len(host) > 253:
+        raise ValueError(f"{expected}, got {text!r} (HOST an IPv4 address or a name)")
+    return host, int(port_text)
+
+
+@dataclass(frozen=True, slots=True)
+class PageConfig:
+    """The operator's page (`companion.run.webpage`): `http` is `[HOST:]PORT`, null: off."""
+
+    http: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.http is not None:
+            try:
+                parse_http_address(self.http)
+            except ValueError as exc:
+                raise ValueError(f"http: {exc}") from None
+
+    @property
+    def address(self) -> tuple[str, int] | None:
+        return None if self.http is None else parse_http_address(self.http)
+
+
 @dataclass(frozen=True, slots=True)
 class FromAutopilot:
     """Which guidance keys are `auto`: decided at start from the autopilot
@@ -270,6 +312,7 @@ class CompanionConfig:
     log: LogConfig = field(default_factory=LogConfig)
     currents: CurrentsParams = field(default_factory=CurrentsParams)
     depth: DepthConfig = field(default_factory=DepthConfig)
+    page: PageConfig = field(default_factory=PageConfig)
     from_autopilot: FromAutopilot = field(default_factory=FromAutopilot, metadata={FILE_KEY: False})
 
 

@@ -86,3 +86,5 @@ currents:                      # a current stronger than the vehicle (docs/MODEL
     rls_min_info: 0.1          # heading spread that estimate needs to be valid
 depth:                         # the depth law (docs/MODEL.md §10.5)
   gain_per_s: 1.0              # depth error -> vertical velocity (1/s); speeds: WPNAV_SPEED_UP/DN
+page:                          # the operator's page (docs/OPERATOR_PAGE.md)
+  http: null                   # "[HOST:]PORT" such as "0.0.0.0:8780" serves it (--http); null: off

@@ -597,6 +597,17 @@ CASES: list[Case] = [
         {},
         "selos-companion download: error: the following arguments are required: OUT",
     ),
+    # --- selos-companion run --http / page.http (the operator's page) -----------------------
+    ("companion", ["run", "--connect", URL, "--http", "host:port"], {},
+     "argument --http: expected [HOST:]PORT such as 8780 or 127.0.0.1:8780, got 'host:port'"),
+    ("companion", ["run", "--connect", URL, "--http", "70000"], {},
+     "argument --http: expected [HOST:]PORT such as 8780 or 127.0.0.1:8780, got '70000' "
+     "(PORT 0..65535)"),
+    ("companion", ["run", "--connect", URL, "--config", "{d}/c.yaml"],
+     {"c.yaml": "page: {http: 'a b:8780'}\n"},
+     "c.yaml: page: http: expected [HOST:]PORT"),
+    ("companion", ["run", "--connect", URL, "--config", "{d}/c.yaml"],
+     {"c.yaml": "page: {port: 8780}\n"}, "c.yaml: page.port: unknown key"),
     # --- selos-companion report --------------------------------------------------------------
     ("companion", ["report", "{d}/nope.mcap"], {}, "nope.mcap: cannot read log"),
     (

@@ -24,12 +24,13 @@ FORBIDDEN = {
 
 
 #: The run loop's collaborators (companion/run/runner.py's docstring): every module of
-#: companion/run/ but the loop itself. They take wall time as an argument and send through
-#: the loop, so none of them reads a clock or opens a socket.
+#: companion/run/ but the two shells, the loop itself and the operator's page's server
+#: (`webpage`, its own threads and sockets). They take wall time as an argument and send
+#: through the loop, so none of them reads a clock or opens a socket.
 LOOP_PARTS = sorted(
     p
     for p in (ROOT / "companion" / "run").glob("*.py")
-    if p.name not in {"runner.py", "__init__.py"}
+    if p.name not in {"runner.py", "webpage.py", "__init__.py"}
 )
 CLOCK_OR_SOCKET = {
     "socket", "time", "datetime", "select", "threading", "asyncio", "signal", "subprocess",

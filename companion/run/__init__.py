@@ -11,7 +11,10 @@
 | `engage` | the follower: which leg, whether to steer, the guidance step (pure) |
 | `operator` | what is said: stderr, STATUSTEXT, events, status lines |
 | `runlog` | the companion's MCAP topics and what is written when; `RunStats` |
+| `pagestate` | the operator's page's document, built by the loop (pure) |
+| `webpage` | the operator's page's HTTP server, beside the loop (`--http`) |
 
-Only `runner` reads a clock or touches the link; the parts take time as an argument and
-send through the loop (`tests/test_purity.py`).
+Only `runner` reads a clock or touches the link, and `webpage` serves the page from its
+own threads (the loop hands it bytes and never waits for it); the parts take time as an
+argument and send through the loop (`tests/test_purity.py`).
 """

@@ -1,5 +1,6 @@
 """What the operator is told: one line on stderr per event, STATUSTEXT to the ground
-station, `/companion/event` in the log, and the `--status-json` lines.
+station, `/companion/event` in the log, the `--status-json` lines, and the last few
+for the operator's page (`Operator.recent`).
 
 Every event is said the same way (`Operator.say`): the report line
 `[    12.35 s] warning: TEXT` (the companion's vehicle time), the STATUSTEXT `selos: TEXT`
@@ -13,6 +14,7 @@ flood the link. Time arrives as an argument; nothing here reads a clock.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from typing import Any, Final, Protocol
 
@@ -27,6 +29,8 @@ from companion.run.runlog import RunLog
 REPEAT_S: Final = 5.0
 #: Wall interval of the progress report (s).
 PROGRESS_S: Final = 0.25
+#: Events kept for the operator's page (`recent`).
+RECENT_EVENTS: Final = 12
 
 _SEVERITY: Final = {
     Level.ERROR: Severity.ERROR,
@@ -117,6 +121,8 @@ class Operator:
         self.repeats = RepeatFilter()
         self._statustext_id = 0  # id of the last chunked STATUSTEXT (MAVLink 2)
         self._next_progress_s = -math.inf
+        #: The last events said, `(t_s, level, text)` (the operator's page shows them).
+        self.recent: deque[tuple[float, str, str]] = deque(maxlen=RECENT_EVENTS)
 
     def say(
         self,
@@ -136,6 +142,7 @@ class Operator:
         if key is not None and not self.repeats.allow(key, now_s):
             return
         self.report(f"[{t_s:8.2f} s] {level.name.lower()}: {text}")
+        self.recent.append((t_s, level.name.lower(), text))
         if to_autopilot:
             self._statustext_id += 1
             for msg in statustext_messages(_SEVERITY[level], f"selos: {text}", self._statustext_id):

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 from ddsketch import LogCollapsingLowestDenseDDSketch
 
@@ -41,6 +41,9 @@ from companion.mavlink.messages import GeoOrigin
 from companion.missions.geodesy import geodetic_from_ned
 from companion.run.engage import Level, Phase, Route, Setpoint
 from companion.settings import CompanionConfig
+
+if TYPE_CHECKING:
+    from companion.mavlink.link import Link
 
 NS_PER_S: Final = 1_000_000_000
 #: Relative accuracy of the run's quantiles (DDSketch's alpha): a quantile reported is
@@ -195,6 +198,13 @@ class RunStats:
     signed: bool = False
     unsigned_frames: int = 0
     bad_signature_frames: int = 0
+
+    def count_link(self, link: Link) -> None:
+        """The link's frame counters, at the end of the run."""
+        self.bad_frames = link.bad_frames
+        self.signed = link.signed
+        self.unsigned_frames = link.unsigned_frames
+        self.bad_signature_frames = link.bad_signature_frames
 
     def setpoint_sent(self, latency_s: float, lead_s: float) -> None:
         self.setpoints += 1

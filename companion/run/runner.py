@@ -20,6 +20,7 @@ The loop owns the link, the clocks and the order of things; each job is a collab
 | `companion.run.engage` | the follower: which leg, whether to steer, the guidance step (pure) |
 | `companion.run.operator` | what is said: stderr, STATUSTEXT, events, status lines |
 | `companion.run.runlog` | the MCAP topics and what is written when; `RunStats` |
+| `companion.run.pagestate` | the operator's page's document (`companion.run.webpage` serves it) |
 | `companion.run.params` | the companion's own parameters (compid 191), validated, kept |
 
 Clock: the guidance's `t_s` is the vehicle's `time_boot_ms`, continued across autopilot
@@ -104,6 +105,7 @@ from companion.run.linkdelay import LinkDelay
 from companion.run.missionsync import MissionSync
 from companion.run.navigation import Navigation
 from companion.run.operator import Operator, Reporter, StatusSink, progress_fields
+from companion.run.pagestate import PageFeed
 from companion.run.params import NEXT_LEG_GUIDANCE_FIELDS, PARAM_REQUESTS, ParamTable
 from companion.run.runlog import RunLog, RunStats
 from companion.run.supervision import CurrentWatch
@@ -154,6 +156,7 @@ class Runner:
         status: StatusSink | None = None,
         clock: Callable[[], float] = time.monotonic,
         params: ParamTable | None = None,
+        page: PageFeed | None = None,
     ) -> None:
         self.params = ParamTable(config) if params is None else params
         config = self.params.config
@@ -165,6 +168,7 @@ class Runner:
             config.guidance, end_action=config.end.action, depth_params=config.depth.params()
         )
         self.stats = RunStats()
+        self.page = page  # the operator's page (companion.run.webpage), if served
         lc = config.link
         self.runlog = (
             None if log is None else RunLog(log, url=link.url, raw_mavlink=config.log.raw_mavlink)
@@ -228,10 +232,7 @@ class Runner:
             self._flush_raw()
             self.stats.wall_s = time.monotonic() - start_wall
             self.stats.cpu_s = time.process_time() - start_cpu
-            self.stats.bad_frames = self.link.bad_frames
-            self.stats.signed = self.link.signed
-            self.stats.unsigned_frames = self.link.unsigned_frames
-            self.stats.bad_signature_frames = self.link.bad_signature_frames
+            self.stats.count_link(self.link)
             if self.runlog is not None:
                 self.runlog.stats(self.t_s, self.stats)
         return self.stats
@@ -284,7 +285,9 @@ class Runner:
     def _tick(self, now: float) -> None:
         self.connection.tick_heartbeat(now, active=self.follower.phase is Phase.ENGAGED)
         if self.operator.progress_due(now):
-            self._progress()
+            self.operator.progress(self._progress_fields())
+        if self.page is not None:
+            self.page.tick(self, now)
         if self.connection.autopilot is None:
             return
         self._set_up(self.setup.tick(now))
@@ -485,6 +488,8 @@ class Runner:
         self._events(list(step.events))
         for msg in self.currents.report(t_s, pos.time_boot_ms, supervision):
             self.link.send(msg)
+        if self.page is not None:
+            self.page.on_sample(sample, step.output, pos.down_m)
 
     # --- output -----------------------------------------------------------------------------------
 
@@ -500,7 +505,7 @@ class Runner:
             if phase is Phase.COMPLETE:
                 self.connection.release(self.config.end, self.clock())
             if self.operator.status is not None:
-                self._progress()
+                self.operator.progress(self._progress_fields())
 
     def _say(self, level: Level, text: str, *, send: bool = True, key: str | None = None) -> None:
         """Report an event on stderr, in the log and (unless `send` is False) as STATUSTEXT;
@@ -524,9 +529,6 @@ class Runner:
             stale=self.navigation.stale,
             progress=self.currents.progress,
         )
-
-    def _progress(self) -> None:
-        self.operator.progress(self._progress_fields())
 
     # --- log --------------------------------------------------------------------------------------
 
