@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from chromium import Browser, find_chromium
+
 from companion.logs.reader import read_log
 from sim_bridge.lab.demo import (
     MISSIONS,
@@ -47,7 +47,8 @@ WINDOW = (1400, 1100)
 
 #: What the page shows, read in one go (so every figure is of one document).
 READ_PAGE = """(() => {
-  if (!document.body) return null;
+  // about:blank is "complete" too, before the page's navigation commits
+  if (document.readyState !== "complete" || !document.getElementById("link")) return null;
   const text = (id) => document.getElementById(id).textContent;
   return {dataset: Object.assign({}, document.body.dataset), title: document.title,
     link: text("link"), phase: text("phase"), leg: text("leg"), legSub: text("leg-sub"),
@@ -180,19 +181,24 @@ def test_the_page_shows_the_track_and_the_logs_figures(tmp_path: Path, capsys) -
     state = _at(log.topic("/guidance/state"), t_s)
     nav = _at(log.topic("/vehicle/nav"), t_s)
     assert page["legSub"] == f"route leg {state['leg']}"
-    # the figures are rounded for display (2 decimals; 1 for distances)
-    assert _number(page["xte"]) == pytest.approx(state["cross_track_m"], abs=0.0051)
-    assert _number(page["dtgLeg"]) == pytest.approx(state["dtg_leg_m"], abs=0.051)
-    assert _number(page["currentSpeed"]) == pytest.approx(state["current_speed_m_s"], abs=0.0051)
+    # rounded twice: to 3 decimals in api/state (2 for distances, 4 for angles in rad),
+    # then to 2 on the page (1 for distances, whole degrees): half of each last digit
+    assert _number(page["xte"]) == pytest.approx(state["cross_track_m"], abs=0.00551)
+    assert _number(page["dtgLeg"]) == pytest.approx(state["dtg_leg_m"], abs=0.0551)
+    assert _number(page["currentSpeed"]) == pytest.approx(state["current_speed_m_s"], abs=0.00551)
     direction_deg = math.degrees(state["current_direction_rad"]) % 360.0
     assert _number(page["currentDir"].rstrip("°")) == pytest.approx(direction_deg, abs=0.51)
     speed = math.hypot(nav["vel_north_m_s"], nav["vel_east_m_s"])
-    assert _number(page["speed"]) == pytest.approx(speed, abs=0.0051)
+    assert _number(page["speed"]) == pytest.approx(speed, abs=0.00551)
     # the leg's figure names the waypoint the route leg heads for (the route starts where
     # the vehicle engaged, so leg 0 heads for waypoint 1, leg k for waypoint k + 1)
     assert page["leg"] == f"to WP {state['leg'] + 1} of 5"
-    # the track drawn is the log's positions, one every 0.5 s of vehicle time from the start
-    positions = [r for _, r in log.topic("/vehicle/nav") if r["t_s"] <= t_s]
-    span_s = positions[-1]["t_s"] - positions[0]["t_s"]
-    assert page["trackPoints"] == pytest.approx(span_s / 0.5 + 1, abs=2)
+    # the track drawn is the log's positions up to that sample, the first of every 0.5 s
+    # of vehicle time (companion.run.pagestate's rule, replayed on the log)
+    kept, next_t_s = 0, -math.inf
+    for _, nav_record in log.topic("/vehicle/nav"):
+        if next_t_s <= nav_record["t_s"] <= t_s:
+            kept += 1
+            next_t_s = (math.floor(nav_record["t_s"] / 0.5) + 1.0) * 0.5
+    assert page["trackPoints"] == kept
     json.dumps(page)  # all of it plain values

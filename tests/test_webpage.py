@@ -130,7 +130,7 @@ def test_the_page_is_one_file_with_a_title_and_only_relative_links(server) -> No
 
 
 @pytest.mark.parametrize(
-    "path", ["/nope", "/api/state/x", "/api", "/../etc/passwd", "/register_service/x", "/page.js"]
+    "path", ["/nope", "/api/state/x", "/api", "/%2e%2e/%2e%2e/etc/passwd", "/register_service/x", "/page.js"]
 )
 def test_a_bad_path_gets_404(server, path: str) -> None:
     status, _, body = get(server, path)
@@ -334,9 +334,12 @@ def test_the_track_is_one_point_per_half_second_of_vehicle_time_with_its_cross_t
     w.run(12.0)
     track = w.document["track"]
     times = [p[0] for p in track]
-    # a point every TRACK_STEP_S of vehicle time (the samples are 50 ms apart)
-    steps = {round(b - a, 2) for a, b in itertools.pairwise(times)}
-    assert steps == {TRACK_STEP_S}
+    # the first sample of every TRACK_STEP_S of vehicle time, on a grid from 0 (the samples
+    # are 50 ms apart: the first point may be nearer its next one)
+    steps = [round(b - a, 2) for a, b in itertools.pairwise(times)]
+    assert set(steps[1:]) == {TRACK_STEP_S} and 0.0 < steps[0] <= TRACK_STEP_S
+    assert all(math.floor(t / TRACK_STEP_S + 1e-6) > math.floor(s / TRACK_STEP_S + 1e-6)
+               for s, t in itertools.pairwise(times))  # fmt: skip
     assert len(track) == pytest.approx(12.0 / TRACK_STEP_S, abs=2)
     # before engagement no cross-track error; after it, the guidance's
     assert track[0][3] is None and track[-1][3] is not None

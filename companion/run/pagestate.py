@@ -5,7 +5,8 @@ The loop calls `PageFeed.on_sample` with each navigation sample after its setpoi
 gone out, and `PageFeed.tick` from its timers; every `PUBLISH_S` of wall time the tick
 builds the document and hands its bytes to `publish` (the server keeps the latest; it
 never reads the loop's objects, and the loop never waits for it). The track is kept in
-bounded memory: a point every `TRACK_STEP_S` of vehicle time, every other point dropped
+bounded memory: the first sample of every `TRACK_STEP_S` of vehicle time (a grid from 0,
+so that a late sample does not shift the next ones), every other point dropped
 once `MAX_TRACK_POINTS` are kept (the whole run stays drawn, at half the resolution).
 
 `GET api/state` (docs/OPERATOR_PAGE.md):
@@ -85,7 +86,9 @@ class PageFeed:
         self._down_m = down_m
         if sample.t_s < self._next_point_t_s:
             return
-        self._next_point_t_s = sample.t_s + self._track_step_s
+        # the first sample of each step of vehicle time: late samples do not shift the grid
+        step = self._track_step_s
+        self._next_point_t_s = (math.floor(sample.t_s / step) + 1.0) * step
         xte = None if output is None else _r(output.cross_track_m)
         self._track.append(
             json.dumps([_r(sample.t_s, 2), _r(sample.north_m, 2), _r(sample.east_m, 2), xte])

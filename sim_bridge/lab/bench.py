@@ -11,7 +11,9 @@ Writes into `--out` (default runs/bench): REPORT.md (tables), PNG charts, and CS
    closed loop and of the `selos-bridge simulate` command around it.
    `--only compute` runs this section alone (about a minute).
 4. Over UDP, when the companion is installed: telemetry-in to setpoint-out latency and CPU
-   at 20 Hz in real time (`sim_bridge.lab.bench_udp`).
+   at 20 Hz in real time (`sim_bridge.lab.bench_udp`), and the same with the operator's
+   page read at 10 Hz against a run without it made at the same time
+   (`sim_bridge.lab.bench_page`; `--only page` runs this alone, about 70 s).
 5. The soak (`sim_bridge.lab.bench_soak`): an hour of vehicle time at 20x through bridge
    and companion; the companion's resident memory from 20 % of the run to its end and the
    log's MB per hour. `--only soak` runs this section alone (about 4 minutes).
@@ -425,9 +427,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--skip-udp", action="store_true", help="leave out the UDP figures")
     parser.add_argument(
         "--only",
-        choices=["compute", "soak"],
+        choices=["compute", "soak", "page"],
         help="run one section alone (compute: step timings and real-time factors, ~1 min; "
-        "soak: an hour of vehicle time through bridge and companion at 20x, ~4 min)",
+        "soak: an hour of vehicle time through bridge and companion at 20x, ~4 min; "
+        "page: the loop's latency with its operator's page read at 10 Hz, ~70 s)",
     )
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -441,8 +444,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
     ]
 
-    if args.only == "soak":
-        report += _compute_section(_soak_rows(out), out)
+    if args.only in ("soak", "page"):
+        rows = _soak_rows(out) if args.only == "soak" else _page_rows(out)
+        report += _compute_section(rows, out)
         (out / "REPORT.md").write_text("\n".join(report) + "\n")
         print(f"report: {out / 'REPORT.md'}")
         return 0
@@ -532,8 +536,16 @@ def _link_figures(out: Path) -> list[dict[str, Any]]:
         print("mission transfer over a bad radio: 10 + 5 round trips ...", flush=True)
         transfer = importlib.import_module("sim_bridge.lab.bench_transfer")
         figures.extend(transfer.transfer_figures())
+    figures.extend(_page_rows(out))
     figures.extend(_soak_rows(out))
     return figures
+
+
+def _page_rows(out: Path) -> list[dict[str, Any]]:
+    from sim_bridge.lab.bench_page import page_figures
+
+    print("UDP loop with the operator's page read at 10 Hz, and without, real time ...", flush=True)
+    return page_figures(out / "page")
 
 
 def _comparison_section(out: Path, executor: Executor) -> list[str]:

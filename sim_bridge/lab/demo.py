@@ -253,11 +253,14 @@ def run_demo(
     progress: Any = None,
     figures: bool = True,
     companion_radio: str = "",
+    page: Any = None,
 ) -> DemoResult:
     """Run the loop to completion (module docstring); DemoError naming the failing step.
 
     `companion_radio`: a bad radio on the bridge's link to the companion, as a `--link`
-    query (`loss=0.2&delay_ms=50&seed=1`; empty: a clean link)."""
+    query (`loss=0.2&delay_ms=50&seed=1`; empty: a clean link). `page`: the companion
+    serves its operator's page (`--http 127.0.0.1:0`) and `page(url)` is called with the
+    page's address once it is known, before the bridge starts."""
     started = time.monotonic()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -282,6 +285,7 @@ def run_demo(
                 "run", "--connect", "udpin:127.0.0.1:0", "--engage",
                 "--log", str(out / "companion.mcap"), "--status-json",
                 "--connect-timeout", f"{START_TIMEOUT_S:g}",
+                *(("--http", "127.0.0.1:0") if page is not None else ()),
             ),
             out / "companion.log",
         )  # fmt: skip
@@ -289,6 +293,11 @@ def run_demo(
         to_companion = companion_port(companion, START_TIMEOUT_S)
         if to_companion is None:
             raise DemoError(f"the companion did not start: {companion.last_error()}")
+        if page is not None:
+            found = companion.wait_stderr(r"operator's page on (http://\S+)", START_TIMEOUT_S)
+            if found is None:
+                raise DemoError(f"the companion named no page: {companion.last_error()}")
+            page(found.group(1))
         to_gcs = companion_port(uploader, START_TIMEOUT_S)
         if to_gcs is None:
             raise DemoError(f"the uploader did not start: {uploader.last_error()}")
