@@ -451,3 +451,27 @@ def test_a_port_taken_already_is_bad_input_in_one_line(capsys) -> None:
         f"selos-companion: error: --http 127.0.0.1:{port}: cannot listen: Address already in use"
     )
     assert "Traceback" not in err
+
+
+def test_the_configuration_key_switches_the_page_on_and_the_option_wins(
+    tmp_path: Path, capsys
+) -> None:
+    config = tmp_path / "companion.yaml"
+    config.write_text('page:\n  http: "127.0.0.1:0"\n')
+    # no autopilot answers (nothing listens on the port this picked): exit 1 after 0.3 s,
+    # with the page served meanwhile and closed on the way out
+    code = companion_cli.main(
+        ["run", "--connect", "udpin:127.0.0.1:0", "--config", str(config),
+         "--connect-timeout", "0.3"]
+    )  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 1 and re.search(r"operator's page on http://127\.0\.0\.1:\d+/", err), err
+    with socket.socket() as taken:  # --http over the file's key: the option's port is used
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        code = companion_cli.main(
+            ["run", "--connect", "udpin:127.0.0.1:0", "--config", str(config),
+             "--http", f"127.0.0.1:{port}", "--connect-timeout", "0.3"]
+        )  # fmt: skip
+    assert code == 2 and f"--http 127.0.0.1:{port}: cannot listen" in capsys.readouterr().err
