@@ -130,7 +130,8 @@ def test_the_page_is_one_file_with_a_title_and_only_relative_links(server) -> No
 
 
 @pytest.mark.parametrize(
-    "path", ["/nope", "/api/state/x", "/api", "/%2e%2e/%2e%2e/etc/passwd", "/register_service/x", "/page.js"]
+    "path",
+    ["/nope", "/api/state/x", "/api", "/%2e%2e/%2e%2e/etc/passwd", "/register_service/x", "/x.js"],
 )
 def test_a_bad_path_gets_404(server, path: str) -> None:
     status, _, body = get(server, path)
@@ -475,3 +476,13 @@ def test_the_configuration_key_switches_the_page_on_and_the_option_wins(
              "--http", f"127.0.0.1:{port}", "--connect-timeout", "0.3"]
         )  # fmt: skip
     assert code == 2 and f"--http 127.0.0.1:{port}: cannot listen" in capsys.readouterr().err
+
+
+def test_a_connection_that_never_sends_is_closed_at_the_deadline_without_a_word(
+    server, monkeypatch
+) -> None:
+    # what a browser does: it opens a spare connection ahead and may never use it
+    monkeypatch.setattr(webpage, "REQUEST_DEADLINE_S", 0.5)
+    with socket.create_connection(server.server_address[:2], timeout=WAIT_S) as idle:
+        assert idle.recv(4096) == b""  # closed by the server, nothing said
+    assert server.failures == 0 and not server.warnings

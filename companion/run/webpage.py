@@ -162,17 +162,20 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _read_head(self) -> bytes | None:
         """The request line and headers, read within `REQUEST_DEADLINE_S` in all (each
-        receive waits at most what is left of it) and at most `MAX_REQUEST_BYTES`."""
+        receive waits at most what is left of it) and at most `MAX_REQUEST_BYTES`; None for
+        a connection closed, or left silent until the deadline, before a request began."""
         deadline = time.monotonic() + REQUEST_DEADLINE_S
         data = bytearray()
         while b"\r\n\r\n" not in data and b"\n\n" not in data:
             left = deadline - time.monotonic()
-            if left <= 0.0:
-                raise _RefusedError(HTTPStatus.REQUEST_TIMEOUT)
-            self.connection.settimeout(left)
             try:
+                if left <= 0.0:
+                    raise TimeoutError
+                self.connection.settimeout(left)
                 chunk = self.connection.recv(4096)
             except TimeoutError:
+                if not data:  # a browser's spare connection, opened ahead and never used
+                    return None
                 raise _RefusedError(HTTPStatus.REQUEST_TIMEOUT) from None
             if not chunk:
                 return None if not data else bytes(data)
