@@ -9,7 +9,6 @@ companion accepts: it is parsed here by the companion's own argument parser.
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 import shlex
@@ -111,21 +110,6 @@ def exec_form(name: str) -> list[str]:
     return argv
 
 
-def run_options() -> set[str]:
-    """The option strings `selos-companion run` accepts."""
-    for action in build_parser()._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return {s for a in action.choices["run"]._actions for s in a.option_strings}
-    raise AssertionError("selos-companion has no run command")
-
-
-def without_option(argv: list[str], option: str) -> list[str]:
-    if option not in argv:
-        return argv
-    at = argv.index(option)
-    return argv[:at] + argv[at + 2 :]
-
-
 LABELS = labels(DOCKERFILE.read_text())
 CMD = exec_form("CMD")
 
@@ -202,9 +186,10 @@ def test_permissions_are_a_create_body_with_the_network_and_the_bind() -> None:
 def test_the_command_is_a_companion_run_that_keeps_its_state_on_the_bind() -> None:
     assert exec_form("ENTRYPOINT") == ["selos-entrypoint"]
     assert CMD[:2] == ["selos-companion", "run"]
-    # everything but the page's option (parsed on its own below) by the real parser
-    args = build_parser().parse_args(without_option(CMD[1:], "--http"))
+    # the whole command, as the image runs it, by the real parser
+    args = build_parser().parse_args(CMD[1:])
     assert args.command == "run" and not args.engage  # the pilot chooses GUIDED
+    assert args.http == "0.0.0.0:8780"  # the operator's page (docs/OPERATOR_PAGE.md)
     copied = {rest.split()[-1] for n, rest in instructions(DOCKERFILE.read_text()) if n == "COPY"}
     assert args.config in copied
     assert args.params.startswith("/data/") and args.log_dir.startswith("/data/")
@@ -218,6 +203,3 @@ def test_the_operator_page_listens_on_a_port_blueos_leaves_free() -> None:
     assert host == "0.0.0.0" and int(port) not in BLUEOS_RESERVED_PORTS
     exposed = [rest for n, rest in instructions(DOCKERFILE.read_text()) if n == "EXPOSE"]
     assert exposed == [f"{port}/tcp"]
-    if "--http" not in run_options():
-        pytest.xfail("selos-companion run has no --http yet (the operator page's option)")
-    build_parser().parse_args(CMD[1:])  # the whole command, as the image runs it
