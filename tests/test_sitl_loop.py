@@ -146,8 +146,10 @@ def test_the_full_loop_completes_the_paper_mission_like_offline(realtime_runs, p
     # 2. offline from the same engagement
     data = load_runs([tmp_path / "companion.mcap", tmp_path / "bridge.mcap"])
     t_engage = data.guidance[0]["t_s"]
-    truth = min(data.sim_states, key=lambda s: abs(s["t_s"] - t_engage))
-    assert abs(truth["t_s"] - t_engage) <= 0.011  # /sim/state every 20 ms
+    # the last state before the first setpoint can act (a nearer one just after it may
+    # already have the thrust: a loaded bridge takes the setpoint within its 20 ms step)
+    truth = max((s for s in data.sim_states if s["t_s"] <= t_engage), key=lambda s: s["t_s"])
+    assert t_engage - truth["t_s"] <= 0.021  # /sim/state every 20 ms
     assert (truth["u_r_m_s"], truth["v_r_m_s"], truth["r_rad_s"]) == (0.0, 0.0, 0.0)  # drifting
     same_start = dataclasses.replace(
         scenario, initial=VehicleState(truth["north_m"], truth["east_m"], truth["yaw_rad"])
