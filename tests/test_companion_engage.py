@@ -298,3 +298,32 @@ def test_an_underactuated_setpoint_engages_at_once_even_when_carried(mode) -> No
     f.set_plan(paper_plan())
     step = f.on_sample(moving(0.0, 4.0, 5.0, 1.0), guided_and_armed=True)
     assert f.phase is Phase.ENGAGED and step.setpoint is not None
+
+
+def test_a_companion_started_mid_mission_starts_at_the_autopilots_current_waypoint() -> None:
+    # GIVEN a companion killed while heading for waypoint 3 (item 3, which it had set as
+    # the autopilot's current item) and started again: a new Follower, the same mission
+    f = Follower(GuidanceParams())
+    assert f.on_autopilot_current(3) == []  # no plan yet: kept for when it comes
+    events = f.set_plan(paper_plan())
+    # THEN it starts at waypoint 3, not 1, as a resume: from the vehicle to waypoint 3
+    assert f.progress == 2 and "starting at waypoint 3/5" in events[-1].text
+    step = f.on_sample(sample(0.0, 13.0, 18.0), guided_and_armed=True)
+    assert step.route is not None and step.target_seq == 3
+    assert step.route.path.waypoints_ne_m[0] == (13.0, 18.0)
+    assert step.route.path.waypoints_ne_m[1] == pytest.approx((21.0, 22.0), abs=0.01)
+    assert "resumed towards waypoint 3/5" in step.events[0].text
+    # AND once engaged, the autopilot's current item (which it sets itself) moves nothing
+    assert f.on_autopilot_current(5) == [] and f.progress == 2
+
+
+def test_the_autopilots_current_item_after_a_new_upload_starts_at_waypoint_1() -> None:
+    # an upload resets the autopilot's current item to 0; item 1 is waypoint 1 anyway
+    for seq in (0, 1):
+        f = Follower(GuidanceParams())
+        f.on_autopilot_current(seq)
+        assert f.set_plan(paper_plan())[-1].text.endswith("ready") and f.progress == 0
+    # a companion that engaged once follows its own progress, not a later current item
+    f = engaged_follower()
+    f.set_plan(paper_plan([(n + 50.0, e) for n, e in PAPER_NE]))  # a new mission
+    assert f.on_autopilot_current(4) == [] and f.progress == 0

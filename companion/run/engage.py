@@ -288,6 +288,8 @@ class Follower:
         self.depth_params = DepthParams() if depth_params is None else depth_params
         self._profile: DepthProfile | None = None
         self._leg_seen = -1  # the running guidance's leg at the last sample
+        #: The autopilot's MISSION_CURRENT.seq, last seen (`on_autopilot_current`).
+        self._autopilot_seq: int | None = None
 
     @property
     def running_params(self) -> GuidanceParams:
@@ -369,7 +371,39 @@ class Follower:
             return [Event(Level.NOTICE, f"new {text}: following it from waypoint 1")]
         if self.phase is not Phase.SUSPENDED:
             self.phase = Phase.READY
-        return [Event(Level.INFO, f"{text} ready")]
+        return [Event(Level.INFO, f"{text} ready"), *self._start_at_autopilot_current()]
+
+    def on_autopilot_current(self, seq: int) -> list[Event]:
+        """The autopilot's MISSION_CURRENT.seq: where a companion that has not engaged yet
+        starts (`_start_at_autopilot_current`)."""
+        self._autopilot_seq = seq
+        return self._start_at_autopilot_current()
+
+    def _start_at_autopilot_current(self) -> list[Event]:
+        """A companion started again mid-mission (killed, restarted with the same command
+        line) starts at the waypoint the autopilot's current item is, which this companion
+        set (MISSION_SET_CURRENT) as it went, not at waypoint 1: only before this process
+        has engaged any plan, and only for a waypoint past the first (a new upload resets
+        the autopilot's current item to 0)."""
+        seq, plan = self._autopilot_seq, self.plan
+        if (
+            seq is None
+            or plan is None
+            or self.phase is not Phase.READY
+            or self._t_engaged_s is not None
+            or seq not in plan.seqs
+            or plan.seqs.index(seq) <= self.progress
+        ):
+            return []
+        self.progress = plan.seqs.index(seq)
+        self._ever_engaged_plan = True  # engaging resumes towards it, from the vehicle
+        return [
+            Event(
+                Level.NOTICE,
+                f"the autopilot's current item is {seq}: "
+                f"starting at waypoint {self.progress + 1}/{len(plan)}",
+            )
+        ]
 
     def on_vehicle(self, *, guided_and_armed: bool, mode: str, armed: bool) -> list[Event]:
         """The autopilot's mode / arming state (from HEARTBEAT)."""

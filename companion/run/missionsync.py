@@ -146,6 +146,7 @@ class MissionSync:
         itself; `total` = UINT16_MAX says the autopilot has no mission."""
         mission_id = current.mission_id
         self.mission_id_seen = mission_id
+        self.events(self.follower.on_autopilot_current(current.seq))
         total_changed = self.total_seen is not None and current.total != self.total_seen
         self.total_seen = current.total
         cleared = current.total == NO_MISSION_TOTAL
