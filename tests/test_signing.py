@@ -196,3 +196,48 @@ def test_the_companion_summary_reports_refused_frames_only_when_signing() -> Non
         signed.summary() == "7 setpoints; signing: 5 frames refused (2 unsigned, 3 bad signature)"
     )
     assert RunStats(setpoints=7).summary() == "7 setpoints"
+
+
+@pytest.mark.parametrize(
+    ("vehicle_key", "said"),
+    [
+        (OTHER_KEY, "frames signed with another key refused: is --signing-key the autopilot's?"),
+        (None, "unsigned frames refused: is signing set up on the autopilot?"),
+    ],
+)
+def test_a_companion_that_hears_only_refused_frames_says_why_in_one_line(
+    vehicle_key: bytes | None, said: str
+) -> None:
+    # GIVEN an autopilot on a loopback socket that heart-beats signed with another key (or
+    # unsigned) to whoever writes to it, and a companion with the key
+    import subprocess
+    import sys
+
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    port = vehicle.getsockname()[1]
+    mav = codec(vehicle_key, 1, 1)
+    beat = mavlink.MAVLink_heartbeat_message(12, 3, 0, 19, 3, 3)
+    cmd = [sys.executable, "-m", "companion.cli", "run", "--connect", f"udpout:127.0.0.1:{port}",
+           "--signing-key", KEY_TEXT, "--connect-timeout", "2"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60.0  # against a hang
+        while proc.poll() is None and time.monotonic() < deadline:
+            ready, _, _ = select.select([vehicle], [], [], 0.1)
+            if ready:  # the companion's heartbeat: answer where it came from
+                _, peer = vehicle.recvfrom(4096)
+                vehicle.sendto(beat.pack(mav), peer)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        vehicle.close()
+    # THEN it exits 1 with one line that says why, not "is the URL right?"
+    lines = err.strip().splitlines()
+    assert proc.returncode == 1 and len(lines) == 1, err
+    assert lines[0].startswith(
+        f"selos-companion: error: no autopilot heartbeat on udpout:127.0.0.1:{port} within 2 s ("
+    )
+    assert said in lines[0] and "Traceback" not in err

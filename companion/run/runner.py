@@ -221,8 +221,7 @@ class Runner:
                 if self.connection.autopilot is None and self.clock() >= deadline:
                     raise LinkError(
                         f"no autopilot heartbeat on {self.link.url} within "
-                        f"{self.config.link.connect_timeout_s:g} s (is the autopilot running, "
-                        "and is the URL right?)"
+                        f"{self.config.link.connect_timeout_s:g} s ({self._why_unheard()})"
                     )
         finally:
             self._flush_raw()
@@ -235,6 +234,22 @@ class Runner:
             if self.runlog is not None:
                 self.runlog.stats(self.t_s, self.stats)
         return self.stats
+
+    def _why_unheard(self) -> str:
+        """The likely reason no heartbeat was heard: frames refused for their signature
+        (another key, or none while this side signs), else the usual two."""
+        link = self.link
+        if link.bad_signature_frames:
+            return (
+                f"{link.bad_signature_frames} frames signed with another key refused: "
+                "is --signing-key the autopilot's?"
+            )
+        if link.unsigned_frames:
+            return (
+                f"{link.unsigned_frames} unsigned frames refused: "
+                "is signing set up on the autopilot?"
+            )
+        return "is the autopilot running, and is the URL right?"
 
     def step(self, timeout_s: float) -> None:
         """One pass: what arrives within `timeout_s`, then the timers."""
