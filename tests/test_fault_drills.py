@@ -92,3 +92,23 @@ def test_a_killed_companion_started_again_resumes_the_leg_it_was_on(
     measured = _drill(tmp_path, "kill", model)
     assert measured["MISSION_CURRENT seq at the kill"] == 3
     assert measured["restarted companion heads for waypoint"] == 3
+
+
+@pytest.mark.drill
+@needs_sitl
+def test_a_link_silent_for_10_s_and_60_s_is_ridden_out_and_the_leg_resumed(tmp_path: Path) -> None:
+    # In real time: the companion's own link timeouts are on the wall clock, so a sped-up
+    # SITL would make a 60 s vehicle-time outage a few seconds to the companion
+    measured = _drill(tmp_path, "link", speedup=1.0)
+    assert measured["10 s: setpoints sent into the silence (relay)"] <= 1
+    assert measured["60 s: setpoints sent into the silence (relay)"] <= 1
+
+
+@pytest.mark.drill
+@needs_sitl
+def test_signing_on_the_firmware_refuses_an_unsigned_sender_and_another_key(
+    tmp_path: Path,
+) -> None:
+    measured = _drill(tmp_path, "signing")
+    said = measured["companion with another key: said"]
+    assert isinstance(said, str) and "signed with another key refused" in said

@@ -16,6 +16,9 @@ when, on the vehicle clock (`time_boot_ms`, which the companion's log times are 
 | | ways, for 10 s and then 60 s of vehicle time (the connections stay open) |
 | `signing` | SETUP_SIGNING before arming; the companion signs; an unsigned sender on TCP 5763 |
 | | streams setpoints; a companion with another key |
+| `restart` | the SITL SIGKILLed mid-leg, started again on its eeprom (parameters, mission) |
+| `gps` | vectored: SIM_GPS1_ENABLE 0 mid-leg (FS_EKF_ACTION 2) until the EKF failsafe |
+| | disarms, then 1; GUIDED and arming by the ground station |
 
 One drill: `python -m sim_bridge.lab.sitl_drills run --drill takeover --out DIR` (in a new
 network namespace, as `sitl_ardusub`); `DIR/result.json` holds what was measured
@@ -60,6 +63,7 @@ from sim_bridge.lab.sitl_rig import (
     setpoint_times,
     speed_below_after,
 )
+from sim_bridge.lab.sitl_start import prepare
 
 MODULE: Final = "sim_bridge.lab.sitl_drills"
 DRILLS: Final = ("takeover", "kill", "link", "signing", "restart", "gps")
@@ -319,6 +323,117 @@ def drill_signing(rig: Rig) -> DrillResult:
     return finish(rig, result)
 
 
+def drill_restart(rig: Rig) -> DrillResult:
+    """The SITL SIGKILLed mid-leg and started again on its eeprom (parameters, mission):
+    the companion (`--engage`: GUIDED and arming once per autopilot boot) waits, reconnects
+    and engages again. Times after the restart are in the new boot's clock (the
+    companion's continues across it: its own differences are vehicle seconds too)."""
+    result = rig.result
+    rig.hold_and_upload()
+    companion = rig.start_companion(rig.companion_cmd(f"tcp:127.0.0.1:{COMPANION_PORT}"))
+    rig.wait_line(companion, WP_LINE.format(3), 300.0)
+    rig.wait_s(5.0)
+    before = rig.gcs
+    assert before is not None
+    t_kill = before.t_s
+    rig.kill_sitl()
+    time.sleep(2.0)  # dead for a moment, as a reboot is
+    rig.start_sitl(wipe=False)
+    gcs = rig.connect()
+    gcs.pump(1.0)
+    prepare(gcs, rig.run_spec, rig.out)  # the ground station's streams again
+    t_boot_pos = gcs.t_s
+    t_resumed_c = rig.wait_line_after(companion, "resumed towards", 0.0, 300.0)
+    t_restart_c = companion.find("autopilot restarted")
+    guided = [t for t, mo, armed in gcs.modes if mo == MODE_GUIDED and armed]
+    rig.wait_line_after(companion, WP_LINE.format(4), t_resumed_c, 200.0)
+    logs = rig.logs()
+    sp = rig.read(setpoint_times, logs)
+    evs = rig.read(events, logs)
+    resumed = next(e for t, e in evs if t >= t_resumed_c - CYCLE_S and "resumed towards" in e)
+    ok_c = [t for t, e in evs if "autopilot GUIDED, armed" in e and t >= (t_restart_c or 0.0)]
+    first_sp = next((t for t in sp if t_restart_c is not None and t > t_restart_c), None)
+    m = result.measured
+    m["killed at (s, first boot)"] = round(t_kill, 2)
+    m["modes after the restart (s, mode, armed)"] = str(gcs.modes[:4])
+    m["new boot: position telemetry at (s)"] = round(t_boot_pos, 2)
+    m["new boot: GUIDED and armed at (s)"] = round(guided[0], 2) if guided else None
+    m["companion: restart seen to resumed (s)"] = (
+        None if t_restart_c is None else round(t_resumed_c - t_restart_c, 2)
+    )
+    m["companion: resumed towards"] = heading_wp(resumed)
+    c = result.checks
+    c["the companion saw the restart"] = t_restart_c is not None
+    c["resumed towards waypoint 3"] = heading_wp(resumed) == 3
+    c["no setpoint before the companion saw GUIDED and armed again"] = (
+        first_sp is not None and bool(ok_c) and first_sp >= ok_c[0]
+    )
+    c["engaged again (GUIDED and armed on the new boot)"] = bool(guided)
+    c["the companion kept running"] = companion.proc.poll() is None
+    return finish(rig, result)
+
+
+def drill_gps(rig: Rig) -> DrillResult:
+    """Vectored: SIM_GPS1_ENABLE 0 mid-leg with FS_EKF_ACTION 2 (disarm) until the EKF
+    failsafe acts (at most 120 s), then 1; the ground station asks for GUIDED and arms once
+    the EKF has a position again (the companion, having engaged on this boot, does not)."""
+    result = rig.result
+    rig.hold_and_upload()
+    gcs = rig.gcs
+    assert gcs is not None
+    gcs.set_param("FS_EKF_ACTION", 2.0)
+    companion = rig.start_companion(rig.companion_cmd(f"tcp:127.0.0.1:{COMPANION_PORT}"))
+    rig.wait_line(companion, WP_LINE.format(3), 300.0)
+    rig.wait_s(5.0)
+    t_fault = gcs.t_s
+    gcs.set_param("SIM_GPS1_ENABLE", 0.0)
+    deadline = time.monotonic() + 120.0 / rig.spec.speedup + 60.0
+    t_no_pos: float | None = None
+    while gcs.armed and time.monotonic() < deadline:
+        gcs.pump(0.1)
+        if t_no_pos is None and not gcs.position_ok():
+            t_no_pos = gcs.t_s
+    t_disarmed = None if gcs.armed else gcs.t_s
+    gcs.set_param("SIM_GPS1_ENABLE", 1.0)
+    gcs.wait("the EKF's position again", gcs.position_ok, 300.0 / rig.spec.speedup + 60.0)
+    t_pos_back = gcs.t_s
+    gcs.set_mode(MODE_GUIDED, 60.0)
+    gcs.arm(60.0)
+    t_back = gcs.t_s
+    t_resumed = rig.wait_line_after(companion, "resumed towards", t_pos_back, 120.0)
+    rig.wait_s(5.0)
+    logs = rig.logs()
+    sp = rig.read(setpoint_times, logs)
+    evs = rig.read(events, logs)
+    told = first_event(evs, "pilot has control", t_fault)
+    streamed = [t for t in sp if t_no_pos is not None and t_no_pos < t < (t_disarmed or t_pos_back)]
+    after_stop = [t for t in sp if told is not None and told < t < t_back - CYCLE_S]
+    resumed = next(e for t, e in evs if t >= t_resumed - CYCLE_S and "resumed towards" in e)
+    ekf_texts = [f"{t:.1f} s: {x}" for t, x in gcs.texts if t >= t_fault and "selos" not in x]
+    m = result.measured
+    m["GPS off at (s)"] = round(t_fault, 2)
+    m["GPS off to EKF without position (s)"] = (
+        None if t_no_pos is None else round(t_no_pos - t_fault, 2)
+    )
+    m["GPS off to disarmed by the EKF failsafe (s)"] = (
+        None if t_disarmed is None else round(t_disarmed - t_fault, 2)
+    )
+    m["setpoints while the EKF had no position, before the failsafe"] = len(streamed)
+    m["companion stopped after the disarm (s)"] = (
+        None if told is None or t_disarmed is None else round(told - t_disarmed, 2)
+    )
+    m["GPS on to position again (s)"] = round(t_pos_back - (t_disarmed or t_fault), 2)
+    m["GUIDED and armed again to resumed (s)"] = round(t_resumed - t_back, 2)
+    m["resumed towards"] = heading_wp(resumed)
+    m["autopilot said"] = "; ".join(ekf_texts[:6])
+    c = result.checks
+    c["the EKF failsafe disarmed the vehicle"] = t_disarmed is not None
+    c["the companion stopped and said why"] = told is not None
+    c["no setpoint between the stop and GUIDED and armed again"] = not after_stop
+    c["resumed towards waypoint 3"] = heading_wp(resumed) == 3
+    return finish(rig, result)
+
+
 def drill(spec: DrillSpec, out_dir: Path) -> DrillResult:
     out_dir.mkdir(parents=True, exist_ok=True)
     rig = Rig(spec, out_dir)
@@ -339,6 +454,8 @@ DRILL_FUNCTIONS: Final[dict[str, Callable[[Rig], DrillResult]]] = {
     "kill": drill_kill,
     "link": drill_link,
     "signing": drill_signing,
+    "restart": drill_restart,
+    "gps": drill_gps,
 }
 
 
@@ -369,8 +486,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.sitl or not Path(args.sitl).is_file():
         parser.error(f"--sitl (or {ENV_SITL}) must name the ardusub binary, got {args.sitl!r}")
-    if args.drill not in DRILL_FUNCTIONS:
-        parser.error(f"--drill {args.drill}: not written yet")
+    if args.drill == "gps" and args.model != "vectored":
+        parser.error("--drill gps: SITL's GPS is the vectored model's (json: the physics')")
     if not in_own_netns():
         return in_netns(MODULE, sys.argv[1:] if argv is None else list(argv))
     out = Path(args.out).resolve()
