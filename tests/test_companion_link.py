@@ -344,3 +344,51 @@ def test_a_command_given_up_lets_the_next_with_its_id_go() -> None:
     assert [f.command for f in failed] == [a]
     assert [(m.param1, m.confirmation) for m in resent] == [(30, 0)]
     assert tracker.pending(b) and not tracker.pending(a)
+
+
+def test_a_tcp_link_the_autopilot_closes_connects_again_without_raising() -> None:
+    # An autopilot that restarts closes its TCP connection (ArduSub SITL: the companion
+    # ended with "internal error: AttributeError" after pymavlink's reconnect gave up).
+    # GIVEN a listening "autopilot" that accepts the link and heart-beats once
+    server = socket.create_server(("127.0.0.1", 0))
+    server.settimeout(10.0)  # against a hang
+    port = server.getsockname()[1]
+    link = Link(f"tcp:127.0.0.1:{port}", source_system=1, source_component=191)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    beat = mavlink.MAVLink_heartbeat_message(12, 3, 0, 19, 3, 3).pack(mav)
+
+    def heard(deadline_s: float = 10.0) -> bool:
+        deadline = time.monotonic() + deadline_s
+        while time.monotonic() < deadline:
+            if any(m.get_type() == "HEARTBEAT" for m, _ in link.poll(0.05)):
+                return True
+        return False
+
+    try:
+        first, _ = server.accept()
+        first.sendall(beat)
+        assert heard()
+        # WHEN it closes the connection (and keeps listening, as a restarted SITL does)
+        first.close()
+        deadline = time.monotonic() + 10.0
+        while not link.down and time.monotonic() < deadline:
+            list(link.poll(0.05))
+        # THEN the link is down, sending drops without raising, and it connects again
+        assert link.down
+        link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
+        server.settimeout(0.05)
+        second = None
+        deadline = time.monotonic() + 10.0  # against a hang; it tries every second
+        while second is None and time.monotonic() < deadline:
+            list(link.poll(0.05))  # where it connects again
+            try:
+                second, _ = server.accept()
+            except TimeoutError:
+                continue
+        assert second is not None
+        with second:
+            second.sendall(beat)
+            assert heard() and not link.down
+    finally:
+        link.close()
+        server.close()

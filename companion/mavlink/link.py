@@ -39,6 +39,10 @@ _NETWORK_SCHEMES: Final = ("udpin", "udpout", "udp", "tcp", "tcpin")
 _LISTENING_UDP_SCHEMES: Final = ("udpin", "udp")
 
 RawSink = Callable[[bytes, str], None]
+#: tcp: a lost connection is tried again this often (wall s), each try bounded by the
+#: second (a SITL that restarts listens again within a second of starting).
+TCP_RECONNECT_S: Final = 1.0
+TCP_CONNECT_TIMEOUT_S: Final = 0.5
 
 
 def check_url(url: str) -> str:
@@ -75,6 +79,9 @@ class Link:
     `unsigned_frames` (no signature) and `bad_signature_frames` (another key, or a replayed
     timestamp; checked by `companion.mavlink.signing`, not pymavlink). None of them reaches the
     caller. `url` is the URL given, with the port the system chose for `udpin:HOST:0`.
+    Over `tcp:` a connection the autopilot closes or resets (it restarted) sets `down`:
+    `poll` yields nothing and connects again every `TCP_RECONNECT_S`, `send` drops what it
+    is given, until the autopilot listens again.
     """
 
     def __init__(
@@ -108,6 +115,18 @@ class Link:
             # forged frame from the future would lock the autopilot out: companion.mavlink.signing)
             install_checker(conn.mav, signing_key)
         self._on_raw = on_raw
+        #: tcp: the connection is gone (the autopilot restarted); `poll` connects again
+        self.down = False
+        self._tcp_address: tuple[str, int] | None = None
+        self._next_connect_s = 0.0
+        if url.startswith("tcp:"):
+            # pymavlink's own reconnect blocks (six tries a second apart, printing on
+            # stdout) and then leaves a closed port behind; this link connects again itself
+            host, _, number = url[4:].rpartition(":")
+            self._tcp_address = (host, int(number))
+            conn.autoreconnect = False
+            conn.handle_eof = self._tcp_lost
+            conn.handle_disconnect = self._tcp_lost
         self.signed = signing_key is not None
         self.bad_frames = 0
         self.unsigned_frames = 0
@@ -157,8 +176,40 @@ class Link:
         except OSError as exc:  # pymavlink swallows most UDP errors; TCP/serial may raise
             raise LinkError(f"{self.url}: send failed: {exc.strerror or exc}") from None
 
+    def _tcp_lost(self) -> None:
+        """The TCP peer closed or reset the connection: drop it (`poll` connects again)."""
+        port, self._conn.port = self._conn.port, None
+        if port is not None:
+            with contextlib.suppress(OSError):
+                port.close()
+        self._fd = None
+        self.down = True
+
+    def _tcp_connect(self, timeout_s: float) -> None:
+        """One attempt to connect again, at most every `TCP_RECONNECT_S`; else a short nap
+        (within `timeout_s`) so that a caller's loop does not spin."""
+        now = time.monotonic()
+        if now < self._next_connect_s or self._tcp_address is None:
+            time.sleep(min(max(timeout_s, 0.0), 0.05))
+            return
+        self._next_connect_s = now + TCP_RECONNECT_S
+        try:
+            sock = socket.create_connection(self._tcp_address, timeout=TCP_CONNECT_TIMEOUT_S)
+        except OSError:
+            return
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._conn.port = sock
+        self._conn.fd = sock.fileno()
+        self._fd = sock.fileno()
+        self.down = False
+
     def poll(self, timeout_s: float) -> Iterator[tuple[Any, float]]:
         """Messages received within `timeout_s` (see the class docstring)."""
+        if self.down:
+            self._tcp_connect(timeout_s)
+            if self.down:
+                return
         if self._fd is not None:
             try:
                 ready, _, _ = select.select([self._fd], [], [], max(timeout_s, 0.0))
@@ -173,6 +224,8 @@ class Link:
             try:
                 msg = self._conn.recv_msg()
             except OSError as exc:
+                if self.down:  # a reset TCP connection (`_tcp_lost`): connected again later
+                    return
                 raise LinkError(f"{self.url}: receive failed: {exc.strerror or exc}") from None
             if msg is None:
                 return
@@ -200,6 +253,8 @@ class Link:
         return self.unsigned_frames + self.bad_signature_frames
 
     def close(self) -> None:
+        if self.down:
+            return  # a lost TCP connection is closed already
         with contextlib.suppress(OSError):  # closing a socket that is already gone
             self._conn.close()
 
