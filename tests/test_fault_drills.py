@@ -80,7 +80,8 @@ def test_pilot_takeover_stops_the_companion_which_resumes_the_leg_in_guided(
     # in GUIDED the companion resumes the leg it was on. Then yaw stick in GUIDED
     measured = _drill(tmp_path, "takeover", model)
     for mode in ("MANUAL", "POSHOLD"):
-        assert measured[f"{mode}: setpoints after the mode was seen"] == 0
+        # the setpoint of a sample read before the heartbeat: one cycle
+        assert measured[f"{mode}: setpoints after the mode was seen"] <= 1
 
 
 @pytest.mark.drill
@@ -112,3 +113,17 @@ def test_signing_on_the_firmware_refuses_an_unsigned_sender_and_another_key(
     measured = _drill(tmp_path, "signing")
     said = measured["companion with another key: said"]
     assert isinstance(said, str) and "signed with another key refused" in said
+
+
+@pytest.mark.drill
+@needs_sitl
+def test_a_restarted_autopilot_is_waited_for_and_engaged_again(tmp_path: Path) -> None:
+    measured = _drill(tmp_path, "restart")
+    assert measured["companion: resumed towards"] == 3
+
+
+@pytest.mark.drill
+@needs_sitl
+def test_a_lost_position_stops_the_companion_until_it_is_back(tmp_path: Path) -> None:
+    measured = _drill(tmp_path, "gps")
+    assert measured["resumed towards"] == 3

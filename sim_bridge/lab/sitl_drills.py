@@ -31,7 +31,6 @@ import argparse
 import json
 import math
 import os
-import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -66,6 +65,8 @@ from sim_bridge.lab.sitl_rig import (
 from sim_bridge.lab.sitl_start import prepare
 
 MODULE: Final = "sim_bridge.lab.sitl_drills"
+#: How long the GPS drill keeps SITL's GPS off, unless the EKF failsafe acts first (s).
+GPS_OFF_S: Final = 60.0
 DRILLS: Final = ("takeover", "kill", "link", "signing", "restart", "gps")
 
 
@@ -300,10 +301,12 @@ def drill_signing(rig: Rig) -> DrillResult:
             ["--signing-key", WRONG_KEY_HEX, "--connect-timeout", "10"],
         )
     )
-    try:
-        wrong.proc.wait(60.0)
-    except subprocess.TimeoutExpired:
+    deadline = time.monotonic() + 60.0  # against a hang; pumping, or the GCS failsafe acts
+    while wrong.proc.poll() is None and time.monotonic() < deadline:
+        gcs.pump(0.2)
+    if wrong.proc.poll() is None:
         wrong.proc.kill()
+        wrong.proc.wait()
     wrong.reader.join(10.0)
     told = [line for line in wrong.lines() if "signing" in line or "key" in line]
     m = result.measured
@@ -374,9 +377,12 @@ def drill_restart(rig: Rig) -> DrillResult:
 
 
 def drill_gps(rig: Rig) -> DrillResult:
-    """Vectored: SIM_GPS1_ENABLE 0 mid-leg with FS_EKF_ACTION 2 (disarm) until the EKF
-    failsafe acts (at most 120 s), then 1; the ground station asks for GUIDED and arms once
-    the EKF has a position again (the companion, having engaged on this boot, does not)."""
+    """Vectored: SIM_GPS1_ENABLE 0 mid-leg with FS_EKF_ACTION 2 (disarm) for `GPS_OFF_S`
+    of vehicle time or until the EKF failsafe disarms, then 1. ArduSub stops sending
+    LOCAL_POSITION_NED once its EKF has no position, so the companion's samples stop: it
+    says the telemetry is stale and sends nothing. With the position back, the ground
+    station asks for GUIDED and arms if the failsafe disarmed (the companion, having engaged
+    on this boot, does not)."""
     result = rig.result
     rig.hold_and_upload()
     gcs = rig.gcs
@@ -387,49 +393,55 @@ def drill_gps(rig: Rig) -> DrillResult:
     rig.wait_s(5.0)
     t_fault = gcs.t_s
     gcs.set_param("SIM_GPS1_ENABLE", 0.0)
-    deadline = time.monotonic() + 120.0 / rig.spec.speedup + 60.0
+    deadline = time.monotonic() + GPS_OFF_S / rig.spec.speedup * 3 + 60.0  # against a hang
     t_no_pos: float | None = None
-    while gcs.armed and time.monotonic() < deadline:
+    while gcs.armed and gcs.t_s < t_fault + GPS_OFF_S and time.monotonic() < deadline:
         gcs.pump(0.1)
         if t_no_pos is None and not gcs.position_ok():
             t_no_pos = gcs.t_s
     t_disarmed = None if gcs.armed else gcs.t_s
+    t_gps_on = gcs.t_s
     gcs.set_param("SIM_GPS1_ENABLE", 1.0)
     gcs.wait("the EKF's position again", gcs.position_ok, 300.0 / rig.spec.speedup + 60.0)
     t_pos_back = gcs.t_s
-    gcs.set_mode(MODE_GUIDED, 60.0)
-    gcs.arm(60.0)
+    if t_disarmed is not None:
+        gcs.set_mode(MODE_GUIDED, 60.0)
+        gcs.arm(60.0)
     t_back = gcs.t_s
-    t_resumed = rig.wait_line_after(companion, "resumed towards", t_pos_back, 120.0)
+    t_resumed = rig.wait_line_after(companion, "resumed towards", t_gps_on, 120.0)
     rig.wait_s(5.0)
     logs = rig.logs()
     sp = rig.read(setpoint_times, logs)
     evs = rig.read(events, logs)
-    told = first_event(evs, "pilot has control", t_fault)
-    streamed = [t for t in sp if t_no_pos is not None and t_no_pos < t < (t_disarmed or t_pos_back)]
-    after_stop = [t for t in sp if told is not None and told < t < t_back - CYCLE_S]
+    t_stale = first_event(evs, "telemetry stale", t_fault)
+    t_told = first_event(evs, "pilot has control", t_fault)
+    stops = [t for t in (t_stale, t_told) if t is not None]
+    t_stop = min(stops) if stops else None
+    no_pos_sp = [t for t in sp if t_no_pos is not None and t_no_pos < t < t_gps_on]
+    stopped_sp = [t for t in sp if t_stop is not None and t_stop < t < t_pos_back]
     resumed = next(e for t, e in evs if t >= t_resumed - CYCLE_S and "resumed towards" in e)
-    ekf_texts = [f"{t:.1f} s: {x}" for t, x in gcs.texts if t >= t_fault and "selos" not in x]
+    texts = [f"{t:.1f} s: {x}" for t, x in gcs.texts if t >= t_fault and "EKF" in x]
     m = result.measured
     m["GPS off at (s)"] = round(t_fault, 2)
-    m["GPS off to EKF without position (s)"] = (
+    m["GPS off to the EKF without a position (s)"] = (
         None if t_no_pos is None else round(t_no_pos - t_fault, 2)
     )
     m["GPS off to disarmed by the EKF failsafe (s)"] = (
         None if t_disarmed is None else round(t_disarmed - t_fault, 2)
     )
-    m["setpoints while the EKF had no position, before the failsafe"] = len(streamed)
-    m["companion stopped after the disarm (s)"] = (
-        None if told is None or t_disarmed is None else round(told - t_disarmed, 2)
+    m["GPS off to the companion's stop (s)"] = (
+        None if t_stop is None else round(t_stop - t_fault, 2)
     )
-    m["GPS on to position again (s)"] = round(t_pos_back - (t_disarmed or t_fault), 2)
-    m["GUIDED and armed again to resumed (s)"] = round(t_resumed - t_back, 2)
+    m["the companion's stop said"] = next((e for t, e in evs if t == t_stop), None)
+    m["setpoints with the EKF without a position"] = len(no_pos_sp)
+    m["GPS on to a position again (s)"] = round(t_pos_back - t_gps_on, 2)
+    m["position again (and GUIDED, armed) to resumed (s)"] = round(t_resumed - t_back, 2)
     m["resumed towards"] = heading_wp(resumed)
-    m["autopilot said"] = "; ".join(ekf_texts[:6])
+    m["autopilot said"] = "; ".join(texts[:6])
     c = result.checks
-    c["the EKF failsafe disarmed the vehicle"] = t_disarmed is not None
-    c["the companion stopped and said why"] = told is not None
-    c["no setpoint between the stop and GUIDED and armed again"] = not after_stop
+    c["the EKF lost its position"] = t_no_pos is not None
+    c["the companion stopped and said why"] = t_stop is not None
+    c["no setpoint between the stop and the position back"] = not stopped_sp
     c["resumed towards waypoint 3"] = heading_wp(resumed) == 3
     return finish(rig, result)
 

@@ -30,7 +30,7 @@ COMPANION_PORT: Final = 5762
 SECOND_PORT: Final = 5763
 MODE_MANUAL: Final = 19
 MODE_POSHOLD: Final = 16
-#: Setpoints per second (the companion sends one per LOCAL_POSITION_NED at 10 Hz): one cycle.
+#: One cycle: the ground station's telemetry period (the companion's, at 20 Hz, is shorter).
 CYCLE_S: Final = 0.1
 #: The vehicle holds (the firmware's 3 s timeout zeroed its velocity target) below [m/s].
 STILL_M_S: Final = 0.15
@@ -54,8 +54,18 @@ class DrillStation(GroundStation):
         self.speeds: list[tuple[float, float]] = []  # (t_s, horizontal speed m/s)
         self.east_m: list[tuple[float, float]] = []  # (t_s, east_m)
         self.yaws: list[tuple[float, float]] = []
+        self._boot_s = 0.0
+
+    @property
+    def t_s(self) -> float:
+        """The vehicle clock: the newest `time_boot_ms` of any message (ArduSub stops
+        LOCAL_POSITION_NED while its EKF has no position; ATTITUDE goes on)."""
+        return self._boot_s
 
     def _handle(self, msg: Any) -> None:
+        boot_ms = getattr(msg, "time_boot_ms", None)
+        if isinstance(boot_ms, int) and msg.get_srcComponent() == 1:
+            self._boot_s = max(self._boot_s, boot_ms / 1000.0)
         super()._handle(msg)
         kind = msg.get_type()
         if kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != 6:
