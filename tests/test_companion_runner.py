@@ -596,3 +596,31 @@ def test_over_a_slow_radio_steering_ahead_of_the_delay_keeps_the_vehicle_on_the_
     # over a perfect link 0.092 m) and finishes sooner (the detours the delay caused)
     assert rms_on < 0.8 * rms_off, (rms_on, rms_off)
     assert time_on < time_off
+
+
+def test_no_setpoints_while_the_autopilots_ekf_has_no_position(paper_scenario) -> None:
+    # Against the real ArduSub SITL with its GPS off, the EKF lost its absolute position
+    # 7 s before LOCAL_POSITION_NED stopped, and the companion streamed on a dead-reckoned
+    # position in the meantime (docs/FAULT_DRILLS.md). The bridge's vehicle has no EKF:
+    # its EKF_STATUS_REPORT is injected (flags as ArduSub's SITL sent them).
+    w = World(paper_scenario)
+    w.run(6.0)
+    assert w.phase is Phase.ENGAGED
+    w.link.inject(mavlink.MAVLink_ekf_status_report_message(831, 0.01, 0.01, 0.01, 0.01, 0.0))
+    w.run(0.5)
+    assert not w.saw("EKF has")  # a position, as before: nothing to say
+    # WHEN the EKF loses its position (flags 39: no EKF_POS_HORIZ_ABS)
+    w.link.inject(mavlink.MAVLink_ekf_status_report_message(39, 0.5, 0.5, 0.01, 0.01, 0.0))
+    w.run(0.1)
+    lost_s = w.vehicle.t_s
+    w.run(2.0)
+    # THEN no setpoint, said once, and GUIDED is left alone
+    assert not [t for t, _ in w.setpoints() if t > lost_s]
+    assert sum("EKF has no position" in line for line in w.said) == 1
+    assert (w.vehicle.mode, w.vehicle.armed) == (SubMode.GUIDED, True)
+    # WHEN it has one again: setpoints again, on the same leg
+    w.link.inject(mavlink.MAVLink_ekf_status_report_message(831, 0.01, 0.01, 0.01, 0.01, 0.0))
+    w.run(0.5)
+    assert w.saw("the autopilot's EKF has a position again")
+    assert [t for t, _ in w.setpoints() if t > w.vehicle.t_s - 0.4]
+    assert w.phase is Phase.ENGAGED

@@ -26,6 +26,10 @@ MAV_MODE_FLAG_GUIDED_ENABLED: Final = 8
 MAV_MODE_FLAG_STABILIZE_ENABLED: Final = 16
 MAV_MODE_FLAG_MANUAL_INPUT_ENABLED: Final = 64
 MAV_MODE_FLAG_SAFETY_ARMED: Final = 128
+#: EKF_STATUS_REPORT flags: an absolute horizontal position, and the constant-position
+#: mode an ArduPilot EKF falls back to without one.
+EKF_POS_HORIZ_ABS: Final = 16
+EKF_CONST_POS_MODE: Final = 128
 
 
 class SubMode(enum.IntEnum):

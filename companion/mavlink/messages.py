@@ -37,6 +37,8 @@ from typing import Any, Final
 
 from companion.errors import MissionError, SelosError
 from companion.mavlink.enums import (
+    EKF_CONST_POS_MODE,
+    EKF_POS_HORIZ_ABS,
     MAV_MODE_FLAG_SAFETY_ARMED,
     SubMode,
 )
@@ -243,6 +245,13 @@ def decode_vfr_hud_speeds(msg: Any) -> tuple[float, float]:
         raise PeerMessageError(f"VFR_HUD airspeed {air!r} or groundspeed {ground!r} < 0")
     return air, ground
 
+
+
+def decode_ekf_position_ok(msg: Any) -> bool:
+    """EKF_STATUS_REPORT: whether the EKF has an absolute horizontal position and is not in
+    its constant-position mode (what ArduSub's GUIDED needs to be entered, `Sub::position_ok`)."""
+    flags = int(msg.flags)
+    return bool(flags & EKF_POS_HORIZ_ABS) and not flags & EKF_CONST_POS_MODE
 
 
 def _extension_uint32(msg: Any, offset: int) -> int:

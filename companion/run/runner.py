@@ -89,6 +89,7 @@ from companion.mavlink.messages import (
     PeerMessageError,
     decode_attitude,
     decode_command_ack,
+    decode_ekf_position_ok,
     decode_heartbeat,
     decode_local_position,
     decode_mission_current,
@@ -179,6 +180,8 @@ class Runner:
         )
         self.turns = TurnSetup(config.from_autopilot, r_min_m=config.guidance.r_min_m)
         self._heading_cmd_rad: float | None = None  # the last setpoint's, while steering
+        #: EKF_STATUS_REPORT: whether the autopilot's EKF has a position (None: none seen)
+        self.ekf_position_ok: bool | None = None
         self.delay = LinkDelay(lc.max_lead_s, send=send)
         # one current estimate for the guidance's crab angle, the supervisor, the progress
         # and the plans, and the ground station
@@ -281,6 +284,8 @@ class Runner:
                 self.navigation.on_vfr_hud(*decode_vfr_hud_speeds(msg), self.t_s)
             elif kind == "MISSION_CURRENT":
                 self.missions.on_mission_current(decode_mission_current(msg), now)
+            elif kind == "EKF_STATUS_REPORT":
+                self._on_ekf_status(decode_ekf_position_ok(msg))
             elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
                 self.missions.on_origin(decode_origin(msg))
             elif kind == "COMMAND_ACK":
@@ -343,6 +348,21 @@ class Runner:
         if self.missions.download is None:
             self.missions.start_download(now)
 
+    def _on_ekf_status(self, position_ok: bool) -> None:
+        """The EKF lost or regained its position: without one, no setpoints (ArduSub keeps
+        GUIDED on a dead-reckoned estimate, then stops LOCAL_POSITION_NED; measured in
+        docs/FAULT_DRILLS.md), whatever the mode; a change is said once."""
+        was, self.ekf_position_ok = self.ekf_position_ok, position_ok
+        if was is None or was == position_ok:
+            return
+        if position_ok:
+            self._say(Level.NOTICE, "the autopilot's EKF has a position again")
+        else:
+            self._say(
+                Level.WARNING,
+                "the autopilot's EKF has no position (EKF_STATUS_REPORT): setpoints stopped",
+            )
+
     def _vehicle_time(self, time_boot_ms: int, now: float) -> float:
         """The companion's clock for a `time_boot_ms`; reacts to an autopilot restart."""
         t_s, restarted = self.vclock.convert(time_boot_ms)
@@ -350,6 +370,7 @@ class Runner:
             self.navigation.reset()
             self.delay.forget()
             self._say(Level.WARNING, "autopilot restarted (its clock went back)", send=False)
+            self.ekf_position_ok = None  # a new EKF: said again only once it had a position
             self.connection.on_restart()
             self._events(self.follower.on_restart())
             self.missions.forget()
@@ -451,7 +472,11 @@ class Runner:
         lead_s = self.delay.lead_s(pos.time_boot_ms, now)
         step = self.follower.on_sample(
             predict(sample, att.yaw_rate_rad_s, lead_s),
-            guided_and_armed=ap.guided_and_armed and self.setup.result is not None,
+            guided_and_armed=(
+                ap.guided_and_armed
+                and self.setup.result is not None
+                and self.ekf_position_ok is not False
+            ),
             current_ned_m_s=(est.north_m_s, est.east_m_s) if est.valid else None,
             depth_m=pos.down_m,
         )
