@@ -140,6 +140,46 @@ def outgoing_setpoint(step: Step, ap: Heartbeat, time_boot_ms: int, hold_down_m:
     )
 
 
+def why_unheard(link: Link) -> str:
+    """The likely reason no heartbeat was heard: frames refused for their signature
+    (another key, or none while this side signs), else the usual two."""
+    if link.bad_signature_frames:
+        return (
+            f"{link.bad_signature_frames} frames signed with another key refused: "
+            "is --signing-key the autopilot's?"
+        )
+    if link.unsigned_frames:
+        return (
+            f"{link.unsigned_frames} unsigned frames refused: is signing set up on the autopilot?"
+        )
+    return "is the autopilot running, and is the URL right?"
+
+
+class EkfWatch:
+    """EKF_STATUS_REPORT: whether the autopilot's EKF has a position (None: no report yet).
+    Without one, no setpoints (`ok`), whatever the mode: ArduSub keeps GUIDED on a
+    dead-reckoned estimate, then stops LOCAL_POSITION_NED (docs/FAULT_DRILLS.md). A change
+    is said once."""
+
+    def __init__(self, *, say: Callable[..., None]) -> None:
+        self.say = say
+        self.position_ok: bool | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.position_ok is not False
+
+    def on_status(self, position_ok: bool) -> None:
+        was, self.position_ok = self.position_ok, position_ok
+        if was is None or was == position_ok:
+            return
+        if position_ok:
+            self.say(Level.NOTICE, "the autopilot's EKF has a position again")
+        else:
+            text = "the autopilot's EKF has no position (EKF_STATUS_REPORT): setpoints stopped"
+            self.say(Level.WARNING, text)
+
+
 class Runner:
     """The companion process's loop (module docstring). `run()` returns when `should_stop()`
     says so; it raises LinkError if no autopilot answers within `connect_timeout_s`."""
@@ -180,16 +220,12 @@ class Runner:
         )
         self.turns = TurnSetup(config.from_autopilot, r_min_m=config.guidance.r_min_m)
         self._heading_cmd_rad: float | None = None  # the last setpoint's, while steering
-        #: EKF_STATUS_REPORT: whether the autopilot's EKF has a position (None: none seen)
-        self.ekf_position_ok: bool | None = None
+        self.ekf = EkfWatch(say=self._say)
         self.delay = LinkDelay(lc.max_lead_s, send=send)
         # one current estimate for the guidance's crab angle, the supervisor, the progress
         # and the plans, and the ground station
         self.currents = CurrentWatch(
-            config.currents,
-            config.guidance.water_speed_max_m_s,
-            say=self._say,
-            log=self.runlog,
+            config.currents, config.guidance.water_speed_max_m_s, say=self._say, log=self.runlog
         )
         self.missions = MissionSync(
             config.mission,
@@ -224,7 +260,7 @@ class Runner:
                 if self.connection.autopilot is None and self.clock() >= deadline:
                     raise LinkError(
                         f"no autopilot heartbeat on {self.link.url} within "
-                        f"{self.config.link.connect_timeout_s:g} s ({self._why_unheard()})"
+                        f"{self.config.link.connect_timeout_s:g} s ({why_unheard(self.link)})"
                     )
         finally:
             self._flush_raw()
@@ -237,22 +273,6 @@ class Runner:
             if self.runlog is not None:
                 self.runlog.stats(self.t_s, self.stats)
         return self.stats
-
-    def _why_unheard(self) -> str:
-        """The likely reason no heartbeat was heard: frames refused for their signature
-        (another key, or none while this side signs), else the usual two."""
-        link = self.link
-        if link.bad_signature_frames:
-            return (
-                f"{link.bad_signature_frames} frames signed with another key refused: "
-                "is --signing-key the autopilot's?"
-            )
-        if link.unsigned_frames:
-            return (
-                f"{link.unsigned_frames} unsigned frames refused: "
-                "is signing set up on the autopilot?"
-            )
-        return "is the autopilot running, and is the URL right?"
 
     def step(self, timeout_s: float) -> None:
         """One pass: what arrives within `timeout_s`, then the timers."""
@@ -285,7 +305,7 @@ class Runner:
             elif kind == "MISSION_CURRENT":
                 self.missions.on_mission_current(decode_mission_current(msg), now)
             elif kind == "EKF_STATUS_REPORT":
-                self._on_ekf_status(decode_ekf_position_ok(msg))
+                self.ekf.on_status(decode_ekf_position_ok(msg))
             elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
                 self.missions.on_origin(decode_origin(msg))
             elif kind == "COMMAND_ACK":
@@ -348,21 +368,6 @@ class Runner:
         if self.missions.download is None:
             self.missions.start_download(now)
 
-    def _on_ekf_status(self, position_ok: bool) -> None:
-        """The EKF lost or regained its position: without one, no setpoints (ArduSub keeps
-        GUIDED on a dead-reckoned estimate, then stops LOCAL_POSITION_NED; measured in
-        docs/FAULT_DRILLS.md), whatever the mode; a change is said once."""
-        was, self.ekf_position_ok = self.ekf_position_ok, position_ok
-        if was is None or was == position_ok:
-            return
-        if position_ok:
-            self._say(Level.NOTICE, "the autopilot's EKF has a position again")
-        else:
-            self._say(
-                Level.WARNING,
-                "the autopilot's EKF has no position (EKF_STATUS_REPORT): setpoints stopped",
-            )
-
     def _vehicle_time(self, time_boot_ms: int, now: float) -> float:
         """The companion's clock for a `time_boot_ms`; reacts to an autopilot restart."""
         t_s, restarted = self.vclock.convert(time_boot_ms)
@@ -370,7 +375,7 @@ class Runner:
             self.navigation.reset()
             self.delay.forget()
             self._say(Level.WARNING, "autopilot restarted (its clock went back)", send=False)
-            self.ekf_position_ok = None  # a new EKF: said again only once it had a position
+            self.ekf.position_ok = None  # a new EKF
             self.connection.on_restart()
             self._events(self.follower.on_restart())
             self.missions.forget()
@@ -472,11 +477,7 @@ class Runner:
         lead_s = self.delay.lead_s(pos.time_boot_ms, now)
         step = self.follower.on_sample(
             predict(sample, att.yaw_rate_rad_s, lead_s),
-            guided_and_armed=(
-                ap.guided_and_armed
-                and self.setup.result is not None
-                and self.ekf_position_ok is not False
-            ),
+            guided_and_armed=ap.guided_and_armed and self.setup.result is not None and self.ekf.ok,
             current_ned_m_s=(est.north_m_s, est.east_m_s) if est.valid else None,
             depth_m=pos.down_m,
         )

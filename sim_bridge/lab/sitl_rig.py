@@ -305,6 +305,33 @@ def events(logs: Sequence[Path]) -> list[tuple[float, str]]:
     return sorted(out)
 
 
+def setpoints_outside_guided(logs: Sequence[Path]) -> tuple[int, int]:
+    """(setpoints sent, those sent while the autopilot's last HEARTBEAT the companion had
+    received said it was not GUIDED and armed, with no accepted COMMAND_ACK since): from
+    the companion's raw MAVLink frames, in the order it logged them."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from companion.logs.reader import read_log
+
+    sent = outside = 0
+    for log in logs:
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        ok: bool | None = None
+        for frame in read_log(log).mavlink:
+            for msg in parser.parse_buffer(bytearray(frame.data)) or []:
+                kind = msg.get_type()
+                if frame.direction == "in" and msg.get_srcComponent() == 1:
+                    if kind == "HEARTBEAT" and msg.type not in (6, 18):
+                        ok = msg.custom_mode == MODE_GUIDED and bool(msg.base_mode & 128)
+                    elif kind == "COMMAND_ACK" and msg.result == 0 and msg.command in (176, 400):
+                        ok = True  # ArduPilot acks a mode change or arming after it acted
+                elif frame.direction == "out" and kind == "SET_POSITION_TARGET_LOCAL_NED":
+                    sent += 1
+                    outside += ok is not True
+    return sent, outside
+
+
 def first_event(evs: Sequence[tuple[float, str]], text: str, after_s: float) -> float | None:
     return next((t for t, e in evs if t >= after_s and text in e), None)
 
@@ -350,6 +377,9 @@ def finish(rig: Rig, result: DrillResult) -> DrillResult:
     logs = rig.logs()
     text = "\n".join(line for c in rig.companions for line in c.lines())
     result.checks["no traceback in the companion's output"] = "Traceback" not in text
+    sent, outside = setpoints_outside_guided(logs)
+    result.measured["setpoints sent, outside GUIDED and armed"] = f"{sent}, {outside}"
+    result.checks["no setpoint into a vehicle not GUIDED and armed"] = sent > 0 and outside == 0
     ok, problem = report_reads(logs, rig.out)
     result.checks[f"report reads all {len(logs)} logs"] = ok and bool(logs)
     if problem:
