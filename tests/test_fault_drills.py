@@ -117,8 +117,9 @@ def test_signing_on_the_firmware_refuses_an_unsigned_sender_and_another_key(
 
 @pytest.mark.drill
 @needs_sitl
-def test_a_restarted_autopilot_is_waited_for_and_engaged_again(tmp_path: Path) -> None:
-    measured = _drill(tmp_path, "restart")
+@pytest.mark.parametrize("model", ["vectored", "json"])
+def test_a_restarted_autopilot_is_waited_for_and_engaged_again(tmp_path: Path, model: str) -> None:
+    measured = _drill(tmp_path, "restart", model)
     assert measured["companion: resumed towards"] == 3
 
 

@@ -412,9 +412,8 @@ def drill_gps(rig: Rig) -> DrillResult:
     logs = rig.logs()
     sp = rig.read(setpoint_times, logs)
     evs = rig.read(events, logs)
-    t_stale = first_event(evs, "telemetry stale", t_fault)
-    t_told = first_event(evs, "pilot has control", t_fault)
-    stops = [t for t in (t_stale, t_told) if t is not None]
+    said = ("EKF has no position", "telemetry stale", "pilot has control")
+    stops = [t for t in (first_event(evs, text, t_fault) for text in said) if t is not None]
     t_stop = min(stops) if stops else None
     no_pos_sp = [t for t in sp if t_no_pos is not None and t_no_pos < t < t_gps_on]
     stopped_sp = [t for t in sp if t_stop is not None and t_stop < t < t_pos_back]
