@@ -350,11 +350,8 @@ def drill_restart(rig: Rig) -> DrillResult:
     t_restart_c = companion.find("autopilot restarted")
     guided = [t for t, mo, armed in gcs.modes if mo == MODE_GUIDED and armed]
     rig.wait_line_after(companion, WP_LINE.format(4), t_resumed_c, 200.0)
-    logs = rig.logs()
-    sp = rig.read(setpoint_times, logs)
-    evs = rig.read(events, logs)
+    evs = rig.read(events, rig.logs())
     resumed = next(e for t, e in evs if t >= t_resumed_c - CYCLE_S and "resumed towards" in e)
-    first_sp = next((t for t in sp if t_restart_c is not None and t > t_restart_c), None)
     m = result.measured
     m["killed at (s, first boot)"] = round(t_kill, 2)
     m["modes after the restart (s, mode, armed)"] = str(gcs.modes[:4])
@@ -367,9 +364,6 @@ def drill_restart(rig: Rig) -> DrillResult:
     c = result.checks
     c["the companion saw the restart"] = t_restart_c is not None
     c["resumed towards waypoint 3"] = heading_wp(resumed) == 3
-    m["companion: restart seen to first setpoint (s)"] = (
-        None if first_sp is None or t_restart_c is None else round(first_sp - t_restart_c, 2)
-    )
     c["engaged again (GUIDED and armed on the new boot)"] = bool(guided)
     c["the companion kept running"] = companion.proc.poll() is None
     return finish(rig, result)
