@@ -623,4 +623,16 @@ def test_no_setpoints_while_the_autopilots_ekf_has_no_position(paper_scenario) -
     w.run(0.5)
     assert w.saw("the autopilot's EKF has a position again")
     assert [t for t, _ in w.setpoints() if t > w.vehicle.t_s - 0.4]
-    assert w.phase is Phase.ENGAGED
+    assert w.phase is Phase.ENGAGED and not w.saw("resumed towards")  # 2 s: the same route
+    # WHEN it is lost for longer than the autopilot's 3 s setpoint timeout, while the
+    # positions go on (dead-reckoned, as ArduSub's did), and then comes back
+    w.link.inject(mavlink.MAVLink_ekf_status_report_message(39, 0.5, 0.5, 0.01, 0.01, 0.0))
+    w.run(5.0)
+    w.link.inject(mavlink.MAVLink_ekf_status_report_message(831, 0.01, 0.01, 0.01, 0.01, 0.0))
+    w.run(0.5)
+    # THEN the leg is re-planned from where the vehicle is, as after a takeover
+    assert w.saw("past the autopilot's 3 s setpoint timeout") and w.saw("resumed towards")
+    route = w.runner.follower.route
+    assert route is not None and route.path.waypoints_ne_m[0] == pytest.approx(
+        (w.vehicle.state.north_m, w.vehicle.state.east_m), abs=1.0
+    )

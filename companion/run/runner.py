@@ -140,26 +140,27 @@ def outgoing_setpoint(step: Step, ap: Heartbeat, time_boot_ms: int, hold_down_m:
     )
 
 
-def why_unheard(link: Link) -> str:
-    """The likely reason no heartbeat was heard: frames refused for their signature
-    (another key, or none while this side signs), else the usual two."""
+def unheard(link: Link, timeout_s: float) -> str:
+    """No autopilot heard within `timeout_s`, and the likely reason: frames refused for their
+    signature (another key, or none while this side signs), else the usual two."""
     if link.bad_signature_frames:
-        return (
+        why = (
             f"{link.bad_signature_frames} frames signed with another key refused: "
             "is --signing-key the autopilot's?"
         )
-    if link.unsigned_frames:
-        return (
-            f"{link.unsigned_frames} unsigned frames refused: is signing set up on the autopilot?"
-        )
-    return "is the autopilot running, and is the URL right?"
+    elif link.unsigned_frames:
+        why = f"{link.unsigned_frames} unsigned frames refused: is signing set up on the autopilot?"
+    else:
+        why = "is the autopilot running, and is the URL right?"
+    return f"no autopilot heartbeat on {link.url} within {timeout_s:g} s ({why})"
 
 
 class EkfWatch:
     """EKF_STATUS_REPORT: whether the autopilot's EKF has a position (None: no report yet).
-    Without one, no setpoints (`ok`), whatever the mode: ArduSub keeps GUIDED on a
-    dead-reckoned estimate, then stops LOCAL_POSITION_NED (docs/FAULT_DRILLS.md). A change
-    is said once."""
+    Without one (`ok` False) the runner takes no sample, so no setpoint, whatever the mode:
+    ArduSub keeps GUIDED on a dead-reckoned estimate, then stops LOCAL_POSITION_NED
+    (docs/FAULT_DRILLS.md). With one again after more than the autopilot's setpoint
+    timeout, the follower re-plans from where the vehicle is. A change is said once."""
 
     def __init__(self, *, say: Callable[..., None]) -> None:
         self.say = say
@@ -258,10 +259,7 @@ class Runner:
             while not should_stop():
                 self.step(TICK_S)
                 if self.connection.autopilot is None and self.clock() >= deadline:
-                    raise LinkError(
-                        f"no autopilot heartbeat on {self.link.url} within "
-                        f"{self.config.link.connect_timeout_s:g} s ({why_unheard(self.link)})"
-                    )
+                    raise LinkError(unheard(self.link, self.config.link.connect_timeout_s))
         finally:
             self._flush_raw()
             self.stats.wall_s = time.monotonic() - start_wall
@@ -468,6 +466,8 @@ class Runner:
         if sample is None:
             self.stats.dropped_samples += 1
             return
+        if not self.ekf.ok:  # dead-reckoned: no sample (back from a gap, re-planned: engage)
+            return
         est = self.currents.observe(sample)
         ap = self.connection.autopilot
         att = self.navigation.attitude
@@ -477,7 +477,7 @@ class Runner:
         lead_s = self.delay.lead_s(pos.time_boot_ms, now)
         step = self.follower.on_sample(
             predict(sample, att.yaw_rate_rad_s, lead_s),
-            guided_and_armed=ap.guided_and_armed and self.setup.result is not None and self.ekf.ok,
+            guided_and_armed=ap.guided_and_armed and self.setup.result is not None,
             current_ned_m_s=(est.north_m_s, est.east_m_s) if est.valid else None,
             depth_m=pos.down_m,
         )
