@@ -90,6 +90,7 @@ from companion.mavlink.messages import (
     PeerMessageError,
     decode_attitude,
     decode_command_ack,
+    decode_ekf_position_ok,
     decode_heartbeat,
     decode_local_position,
     decode_mission_current,
@@ -141,6 +142,47 @@ def outgoing_setpoint(step: Step, ap: Heartbeat, time_boot_ms: int, hold_down_m:
     )
 
 
+def unheard(link: Link, timeout_s: float) -> str:
+    """No autopilot heard within `timeout_s`, and the likely reason: frames refused for their
+    signature (another key, or none while this side signs), else the usual two."""
+    if link.bad_signature_frames:
+        why = (
+            f"{link.bad_signature_frames} frames signed with another key refused: "
+            "is --signing-key the autopilot's?"
+        )
+    elif link.unsigned_frames:
+        why = f"{link.unsigned_frames} unsigned frames refused: is signing set up on the autopilot?"
+    else:
+        why = "is the autopilot running, and is the URL right?"
+    return f"no autopilot heartbeat on {link.url} within {timeout_s:g} s ({why})"
+
+
+class EkfWatch:
+    """EKF_STATUS_REPORT: whether the autopilot's EKF has a position (None: no report yet).
+    Without one (`ok` False) the runner takes no sample, so no setpoint, whatever the mode:
+    ArduSub keeps GUIDED on a dead-reckoned estimate, then stops LOCAL_POSITION_NED
+    (docs/FAULT_DRILLS.md). With one again after more than the autopilot's setpoint
+    timeout, the follower re-plans from where the vehicle is. A change is said once."""
+
+    def __init__(self, *, say: Callable[..., None]) -> None:
+        self.say = say
+        self.position_ok: bool | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.position_ok is not False
+
+    def on_status(self, position_ok: bool) -> None:
+        was, self.position_ok = self.position_ok, position_ok
+        if was is None or was == position_ok:
+            return
+        if position_ok:
+            self.say(Level.NOTICE, "the autopilot's EKF has a position again")
+        else:
+            text = "the autopilot's EKF has no position (EKF_STATUS_REPORT): setpoints stopped"
+            self.say(Level.WARNING, text)
+
+
 class Runner:
     """The companion process's loop (module docstring). `run()` returns when `should_stop()`
     says so; it raises LinkError if no autopilot answers within `connect_timeout_s`."""
@@ -183,14 +225,12 @@ class Runner:
         )
         self.turns = TurnSetup(config.from_autopilot, r_min_m=config.guidance.r_min_m)
         self._heading_cmd_rad: float | None = None  # the last setpoint's, while steering
+        self.ekf = EkfWatch(say=self._say)
         self.delay = LinkDelay(lc.max_lead_s, send=send)
         # one current estimate for the guidance's crab angle, the supervisor, the progress
         # and the plans, and the ground station
         self.currents = CurrentWatch(
-            config.currents,
-            config.guidance.water_speed_max_m_s,
-            say=self._say,
-            log=self.runlog,
+            config.currents, config.guidance.water_speed_max_m_s, say=self._say, log=self.runlog
         )
         self.missions = MissionSync(
             config.mission,
@@ -221,11 +261,7 @@ class Runner:
             while not should_stop():
                 self.step(TICK_S)
                 if self.connection.autopilot is None and self.clock() >= deadline:
-                    raise LinkError(
-                        f"no autopilot heartbeat on {self.link.url} within "
-                        f"{self.config.link.connect_timeout_s:g} s (is the autopilot running, "
-                        "and is the URL right?)"
-                    )
+                    raise LinkError(unheard(self.link, self.config.link.connect_timeout_s))
         finally:
             self._flush_raw()
             self.stats.wall_s = time.monotonic() - start_wall
@@ -265,6 +301,8 @@ class Runner:
                 self.navigation.on_vfr_hud(*decode_vfr_hud_speeds(msg), self.t_s)
             elif kind == "MISSION_CURRENT":
                 self.missions.on_mission_current(decode_mission_current(msg), now)
+            elif kind == "EKF_STATUS_REPORT":
+                self.ekf.on_status(decode_ekf_position_ok(msg))
             elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
                 self.missions.on_origin(decode_origin(msg))
             elif kind == "COMMAND_ACK":
@@ -336,6 +374,7 @@ class Runner:
             self.navigation.reset()
             self.delay.forget()
             self._say(Level.WARNING, "autopilot restarted (its clock went back)", send=False)
+            self.ekf.position_ok = None  # a new EKF
             self.connection.on_restart()
             self._events(self.follower.on_restart())
             self.missions.forget()
@@ -428,6 +467,8 @@ class Runner:
         sample = self.navigation.sample(pos, t_s, now, clock_t_s=self.t_s)
         if sample is None:
             self.stats.dropped_samples += 1
+            return
+        if not self.ekf.ok:  # dead-reckoned: no sample (back from a gap, re-planned: engage)
             return
         est = self.currents.observe(sample)
         ap = self.connection.autopilot
