@@ -40,7 +40,8 @@ script whatever flies the mission:
    --connect tcp:127.0.0.1:5762 --engage` (with `--config`) engages from GUIDED (drift: it
    runs from step 3 on, as on a vehicle whose companion starts at boot, sees the drift,
    and asks for GUIDED and arming itself once the mission is there), and the run ends when
-   it says "mission complete";
+   it says "mission complete"; either way a run that cannot finish ends at its budget of
+   vehicle time from the upload (`--budget`, `sitl_fly`);
 6. LOCAL_POSITION_NED at 10 Hz on the ground station's link throughout.
 
 Metrics (`sitl_missions.track_metrics`), over engagement to completion, the same for every
@@ -58,7 +59,8 @@ physics' 50 Hz ground truth (`physics.mcap`). A json companion run's folder is a
 `selos-companion report companion.mcap physics.mcap` measures (`report/`).
 
 `table` runs a comparison matrix (AUTO and companion variants, currents) and prints it as
-Markdown.
+Markdown; `campaign GRID.yaml --out DIR` a grid of runs, one CSV row each, resumable, on a
+pool or Dask (`sim_bridge.lab.sitl_campaign`, docs/CAMPAIGNS.md).
 """
 
 from __future__ import annotations
@@ -71,7 +73,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
@@ -80,13 +81,8 @@ from typing import Any, Final
 
 import numpy as np
 
-from sim_bridge.lab.sitl_gcs import (
-    MODE_AUTO,
-    GroundStation,
-    LineReader,
-    SitlError,
-    stop_process,
-)
+from sim_bridge.lab.sitl_fly import Flight, fly_auto, fly_companion, start_companion
+from sim_bridge.lab.sitl_gcs import GroundStation, LineReader, SitlError, stop_process
 from sim_bridge.lab.sitl_json import (
     GIRONA500_PARM,
     HOME_LAT_DEG,
@@ -106,7 +102,6 @@ from sim_bridge.lab.sitl_start import STARTS, drift_start, hold_start, progress,
 
 ENV_SITL: Final = "SELOS_ARDUSUB_SITL"
 _ENV_IN_NETNS: Final = "SELOS_SITL_IN_NETNS"
-COMPANION_URL: Final = "tcp:127.0.0.1:5762"
 MODELS: Final = ("vectored", "json")
 MODULE: Final = "sim_bridge.lab.sitl_ardusub"
 #: The autopilot's STATUSTEXTs a run reports as warnings (EKF and failsafe trouble).
@@ -131,6 +126,9 @@ class RunSpec:
     #: ArduPilot parameters set over MAVLink after the parameter files (tuning experiments)
     params: tuple[tuple[str, float], ...] = ()
     start: str = "hold"  # hold | drift (sitl_start)
+    #: vehicle seconds from the upload before a run that cannot finish ends (None: 3 x the
+    #: mission's length at 1 m/s, plus 60 s)
+    budget_s: float | None = None
 
 
 @dataclass(slots=True)
@@ -169,65 +167,6 @@ def sitl_command(spec: RunSpec) -> list[str]:
     ]  # fmt: skip
 
 
-def _fly_auto(
-    gcs: GroundStation, mission: SitlMission, budget_s: float
-) -> tuple[float, float, bool, float | None]:
-    gcs.arm(60.0)  # the drifting start: disarmed until now (hold: armed already)
-    t_start = gcs.set_mode(MODE_AUTO, 10.0)
-    last = len(mission.waypoints_ne_m)
-    deadline = time.monotonic() + budget_s
-    while not any(seq == last for _, seq in gcs.reached):
-        if time.monotonic() > deadline:
-            break
-        gcs.pump(0.2)
-    done = [t for t, seq in gcs.reached if seq == last]
-    wp1 = [t for t, seq in gcs.reached if seq == 1]  # its own WPNAV_RADIUS
-    return t_start, done[0] if done else gcs.t_s, bool(done), wp1[0] if wp1 else None
-
-
-def _start_companion(spec: RunSpec, out_dir: Path) -> tuple[subprocess.Popen[str], LineReader]:
-    """`selos-companion run --engage` on the companion's port, its stderr read into
-    companion.log."""
-    cmd = [sys.executable, "-m", "companion.cli", "run", "--connect", COMPANION_URL]
-    cmd += ["--engage", "--log", str(out_dir / "companion.mcap")]
-    if spec.config:
-        cmd += ["--config", spec.config]
-    companion = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=out_dir
-    )
-    reader = LineReader(companion.stderr, out_dir / "companion.log")
-    reader.start()
-    return companion, reader
-
-
-def _fly_companion(
-    gcs: GroundStation,
-    spec: RunSpec,
-    out_dir: Path,
-    budget_s: float,
-    started: tuple[subprocess.Popen[str], LineReader] | None = None,
-) -> tuple[float, float, bool, float | None]:
-    """The companion flies the uploaded mission (`started`: already running, since the
-    drift began, as on a vehicle whose companion runs from its boot)."""
-    companion, reader = started if started is not None else _start_companion(spec, out_dir)
-    try:
-        deadline = time.monotonic() + budget_s
-        while reader.find("mission complete") is None:
-            if time.monotonic() > deadline or companion.poll() is not None:
-                break
-            gcs.pump(0.2)
-        engaged = reader.find("engaged:")
-        finished = reader.find("mission complete")
-        if engaged is None:
-            raise SitlError("the companion never engaged (see companion.log)")
-        t_end = finished if finished is not None else gcs.t_s
-        # it heads for waypoint 2: waypoint 1 is behind it by its own acceptance
-        return engaged, t_end, finished is not None, reader.find("waypoint 2/")
-    finally:
-        stop_process(companion)
-        reader.join(10.0)
-
-
 def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
     """One run in the current network namespace (module docstring)."""
     mission = start_mission(spec.mission, spec.start)
@@ -257,7 +196,7 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
         gcs.pump(1.0)
         if spec.start == "drift":
             if spec.mode == "companion":  # on board from the start: it sees the drift
-                early = _start_companion(spec, out_dir)
+                early = start_companion(spec, out_dir)
             start_ne = drift_start(gcs, spec, out_dir)
         else:
             set_up(gcs, spec, out_dir)
@@ -267,12 +206,13 @@ def run_once(spec: RunSpec, out_dir: Path) -> RunResult:
         assert gcs.origin is not None
         gcs.upload(mission_items(mission, gcs.origin))
         progress(out_dir, "mission uploaded")
-        budget_s = 3.0 * _nominal_time_s(mission, start_ne) / spec.speedup + 60.0
+        budget_s = spec.budget_s or 3.0 * _nominal_time_s(mission, start_ne) + 60.0
+        flight = Flight(gcs, budget_s, spec.speedup)
         if spec.mode == "auto":
-            t_start, t_end, completed, said_wp1 = _fly_auto(gcs, mission, budget_s)
+            t_start, t_end, completed, said_wp1 = fly_auto(gcs, mission, flight)
         else:
-            t_start, t_end, completed, said_wp1 = _fly_companion(
-                gcs, spec, out_dir, budget_s, early
+            t_start, t_end, completed, said_wp1 = fly_companion(
+                gcs, spec, out_dir, flight, early
             )
             early = None
         progress(out_dir, f"{'completed' if completed else 'NOT completed'} at {t_end:.1f} s")
@@ -422,8 +362,9 @@ def in_own_netns() -> bool:
     return os.environ.get(_ENV_IN_NETNS) == "1"
 
 
-def in_netns(module: str, argv: Sequence[str]) -> int:
-    """Run `module` again with `argv` in a new network namespace with loopback up."""
+def in_netns(module: str, argv: Sequence[str], *, quiet: bool = False) -> int:
+    """Run `module` again with `argv` in a new network namespace with loopback up (`quiet`:
+    its stdout discarded)."""
     if in_own_netns():
         raise SitlError("already in a network namespace")
     if shutil.which("unshare") is None:
@@ -440,12 +381,13 @@ def in_netns(module: str, argv: Sequence[str]) -> int:
         module,
         *argv,
     ]
-    return subprocess.run(cmd, env=env, check=False).returncode
+    out = subprocess.DEVNULL if quiet else None
+    return subprocess.run(cmd, env=env, stdout=out, check=False).returncode
 
 
-def run_isolated(spec: RunSpec, out_dir: Path) -> RunResult:
+def run_isolated(spec: RunSpec, out_dir: Path, *, quiet: bool = False) -> RunResult:
     """`run_once` in its own network namespace (so that runs can overlap); the result is
-    read back from the run's `result.json`."""
+    read back from the run's `result.json` (`quiet`: not printed as well)."""
     argv = [
         "run", "--sitl", spec.sitl, "--mode", spec.mode, "--current", f"{spec.current_m_s:g}",
         "--current-from", f"{spec.current_from_deg:g}", "--mission", spec.mission,
@@ -458,9 +400,11 @@ def run_isolated(spec: RunSpec, out_dir: Path) -> RunResult:
         argv += ["--defaults", spec.defaults]
     if spec.water_speed:
         argv.append("--water-speed")
+    if spec.budget_s is not None:
+        argv += ["--budget", f"{spec.budget_s!r}"]
     for name, value in spec.params:
         argv += ["--param", f"{name}={value!r}"]
-    rc = in_netns(MODULE, argv)
+    rc = in_netns(MODULE, argv, quiet=True) if quiet else in_netns(MODULE, argv)
     result_file = out_dir / "result.json"
     if not result_file.exists():
         return RunResult(
@@ -611,6 +555,7 @@ def _parser() -> argparse.ArgumentParser:
     one.add_argument("--defaults", default=None, help="ArduPilot parameter file")
     one.add_argument("--label", default="")
     one.add_argument("--out", required=True)
+    one.add_argument("--budget", type=float, default=None, help="vehicle s (sitl_fly)")
     table = sub.add_parser("table", help="the comparison matrix")
     table.add_argument("--out", required=True)
     table.add_argument(
@@ -642,12 +587,19 @@ def _parser() -> argparse.ArgumentParser:
             metavar="NAME=VALUE",
             help="an ArduPilot parameter set after the parameter files (repeatable)",
         )
+    from sim_bridge.lab import sitl_campaign  # it imports this module
+
+    sitl_campaign.add_parser(sub, sitl_default=os.environ.get(ENV_SITL))
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.command == "campaign":
+        from sim_bridge.lab import sitl_campaign
+
+        return sitl_campaign.main(args)
     if not args.sitl or not Path(args.sitl).is_file():
         parser.error(f"--sitl (or {ENV_SITL}) must name the ardusub binary, got {args.sitl!r}")
     if args.command == "run":
@@ -668,6 +620,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             water_speed=args.water_speed,
             params=tuple(args.param),
             start=args.start,
+            budget_s=args.budget,
         )
         try:
             result = run_once(spec, out)

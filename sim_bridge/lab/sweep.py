@@ -36,6 +36,7 @@ plain line at every tenth of the runs and at the end.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -379,8 +380,8 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-def done_run_ids(csv_path: Path) -> set[str]:
-    """Run ids already in a results file (empty if there is none)."""
+def done_run_ids(csv_path: Path, columns: Sequence[str] = COLUMNS) -> set[str]:
+    """Run ids already in a results file with these `columns` (empty if there is none)."""
     if not csv_path.exists():
         return set()
     with csv_path.open(newline="") as fh:
@@ -388,7 +389,7 @@ def done_run_ids(csv_path: Path) -> set[str]:
         header = next(reader, None)
         if header is None:
             return set()
-        if tuple(header) != COLUMNS:
+        if tuple(header) != tuple(columns):
             raise ConfigError(
                 f"{csv_path}: not a results file of this sweep format (header differs)"
             )
@@ -438,6 +439,16 @@ class Progress:
             self._bar.close()
 
 
+class Identified(Protocol):
+    """A run's spec: plain, picklable data with a stable id."""
+
+    @property
+    def run_id(self) -> str: ...
+
+
+Spec = TypeVar("Spec", bound=Identified)
+
+
 def run_sweep(
     grid: Grid,
     out_dir: Path,
@@ -446,27 +457,44 @@ def run_sweep(
     progress: bool = True,
 ) -> tuple[int, int]:
     """Run every spec of the grid not yet in `out_dir/results.csv`; return (ran, skipped)."""
+    return run_rows(
+        grid.specs, out_dir, executor, run=run_spec, columns=COLUMNS, progress=progress
+    )
+
+
+def run_rows(
+    specs: Sequence[Spec],
+    out_dir: Path,
+    executor: Executor,
+    *,
+    run: Callable[[Spec], dict[str, Any]],
+    columns: Sequence[str],
+    progress: bool = True,
+) -> tuple[int, int]:
+    """The row writer and resume of every sweep: `run` each spec whose id is not yet in
+    `out_dir/results.csv` (a file with these `columns`, the first the run id, one named
+    `error`), one row written and flushed as each finishes; return (ran, skipped)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / "results.csv"
-    done = done_run_ids(csv_path)
-    todo = [s for s in grid.specs if s.run_id not in done]
+    done = done_run_ids(csv_path, columns)
+    todo = [s for s in specs if s.run_id not in done]
     new_file = not csv_path.exists() or csv_path.stat().st_size == 0
     bar = Progress(len(todo)) if progress and todo else None
     with csv_path.open("a", newline="") as fh:
         writer = csv.writer(fh)
         if new_file:
-            writer.writerow(COLUMNS)
+            writer.writerow(columns)
             fh.flush()
         try:
-            for row in executor.map_unordered(run_spec, todo):
-                writer.writerow([_cell(row.get(c)) for c in COLUMNS])
+            for row in executor.map_unordered(run, todo):
+                writer.writerow([_cell(row.get(c)) for c in columns])
                 fh.flush()
                 if bar is not None:
                     bar.update(not row["error"])
         finally:
             if bar is not None:
                 bar.close()
-    return len(todo), len(grid.specs) - len(todo)
+    return len(todo), len(specs) - len(todo)
 
 
 def read_results(csv_path: Path) -> list[dict[str, str]]:
@@ -474,26 +502,38 @@ def read_results(csv_path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
-def _cmd_sweep(args: argparse.Namespace) -> int:
-    grid = load_grid(args.grid)
-    out = Path(args.out)
-    if args.scheduler is not None or args.dask_local is not None:
-        if args.workers is not None:
+@contextlib.contextmanager
+def chosen_executor(
+    *, workers: int | None, scheduler: str | None, dask_local: int | None, default_workers: int
+) -> Iterator[tuple[Executor, str]]:
+    """The executor the options `--workers`, `--scheduler` and `--dask-local` name (at most
+    one of them; none: `default_workers` local processes), and how to say where it runs."""
+    if scheduler is not None or dask_local is not None:
+        if workers is not None:
             raise ConfigError("--workers: not with --scheduler or --dask-local")
-        if args.scheduler is not None and args.dask_local is not None:
+        if scheduler is not None and dask_local is not None:
             raise ConfigError("--scheduler and --dask-local: give one of them")
         from sim_bridge.lab.sweep_dask import DaskExecutor
 
-        with DaskExecutor(scheduler=args.scheduler, local_workers=args.dask_local) as dask:
-            where = f"on {dask.description}"
-            t0 = time.monotonic()
-            ran, skipped = run_sweep(grid, out, dask, progress=not args.quiet)
-    else:
-        workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-        if workers < 1:
-            raise ConfigError(f"--workers: expected an integer >= 1, got {workers}")
-        executor: Executor = SerialExecutor() if workers == 1 else ProcessExecutor(workers)
-        where = f"with {workers} workers"
+        with DaskExecutor(scheduler=scheduler, local_workers=dask_local) as dask:
+            yield dask, f"on {dask.description}"
+        return
+    count = workers if workers is not None else default_workers
+    if count < 1:
+        raise ConfigError(f"--workers: expected an integer >= 1, got {count}")
+    executor: Executor = SerialExecutor() if count == 1 else ProcessExecutor(count)
+    yield executor, f"with {count} workers"
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    grid = load_grid(args.grid)
+    out = Path(args.out)
+    with chosen_executor(
+        workers=args.workers,
+        scheduler=args.scheduler,
+        dask_local=args.dask_local,
+        default_workers=os.cpu_count() or 1,
+    ) as (executor, where):
         t0 = time.monotonic()
         ran, skipped = run_sweep(grid, out, executor, progress=not args.quiet)
     wall = time.monotonic() - t0
@@ -515,12 +555,13 @@ def _workers(text: str) -> int:
     return value
 
 
-def add_parser(subparsers: Any) -> None:
-    p = subparsers.add_parser("sweep", help="run a grid of offline scenarios in parallel")
-    p.add_argument("grid", help="grid YAML file")
-    p.add_argument("--out", required=True, metavar="DIR", help="results folder (resumable)")
+def add_engine_options(p: argparse.ArgumentParser, *, default_workers: str) -> None:
+    """`--workers N | --scheduler tcp://HOST:PORT | --dask-local N` (`chosen_executor`)."""
     p.add_argument(
-        "--workers", type=_workers, default=None, help="worker processes (default: cores)"
+        "--workers",
+        type=_workers,
+        default=None,
+        help=f"worker processes (default: {default_workers})",
     )
     p.add_argument(
         "--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster"
@@ -528,5 +569,12 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--dask-local", type=_workers, metavar="N", help="run on a local Dask cluster of N workers"
     )
+
+
+def add_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser("sweep", help="run a grid of offline scenarios in parallel")
+    p.add_argument("grid", help="grid YAML file")
+    p.add_argument("--out", required=True, metavar="DIR", help="results folder (resumable)")
+    add_engine_options(p, default_workers="cores")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_sweep)
