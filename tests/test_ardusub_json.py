@@ -4,8 +4,8 @@ harness's own arithmetic for those runs.
 The firmware tests are opt-in: they run only when `SELOS_ARDUSUB_SITL` names an `ardusub`
 binary built from ArduPilot's source (README, "On a real ArduSub SITL"). They fly at
 `SELOS_ARDUSUB_SPEEDUP` (default 10; the physics runs in lock-step, so ArduSub and the
-vehicle do the same at any speed, and the companion's link-delay lead is off when sped up,
-`sitl_ardusub.SPED_UP`). The other tests always run.
+vehicle do the same at any speed, and the companion steps on the vehicle's clock,
+docs/MODEL.md §12). The other tests always run.
 """
 
 from __future__ import annotations
@@ -84,12 +84,8 @@ def test_currents_are_speeds_from_the_west_unless_said() -> None:
 
 
 def test_the_companion_picks_its_setpoint_mode_itself_on_both_frames() -> None:
-    assert companion_config("companion default") is None
-    assert companion_config("companion default", speedup=1.0) is None  # auto, both frames
-    assert companion_config("companion ilos", speedup=10.0) == {
-        "guidance": {"law": "ilos"},
-        "link": {"max_lead_s": 0.0},
-    }
+    assert companion_config("companion default") is None  # auto, both frames
+    assert companion_config("companion ilos") == {"guidance": {"law": "ilos"}}
 
 
 def test_on_the_json_model_the_companion_reads_its_yaw_from_girona500_parm(tmp_path: Path) -> None:
@@ -104,14 +100,12 @@ def test_on_the_json_model_the_companion_reads_its_yaw_from_girona500_parm(tmp_p
     assert turning.yaw_accel_max_rad_s2 == pytest.approx(math.radians(200.0))
     assert turning.corner_speed_m_s == pytest.approx(0.279, abs=1e-3)
     assert turning.sideslip_turn_rate_rad_s == pytest.approx(math.radians(10.0))
-    body = companion_config("companion ilos", speedup=10.0, model="json")
-    assert body == {"guidance": {"law": "ilos"}, "link": {"max_lead_s": 0.0}}
-    assert companion_config("companion default", speedup=1.0, model="json") is None
-    # the same body on either model; sped up, the default's file holds only the link key
-    assert companion_config("companion ilos", speedup=10.0) == body
+    # the same body on either model and at any speed-up: the default needs no file at all
     specs = variant_specs("/bin/true", tmp_path, currents=[0.5], model="json",
-                          variants=["companion default"], speedup=10.0)  # fmt: skip
-    assert json.loads(Path(specs[0][0].config or "").read_text()) == {"link": {"max_lead_s": 0.0}}
+                          variants=["companion default", "companion ilos"],
+                          speedup=10.0)  # fmt: skip
+    assert specs[0][0].config is None
+    assert json.loads(Path(specs[1][0].config or "").read_text()) == {"guidance": {"law": "ilos"}}
 
 
 @pytest.mark.parametrize(

@@ -106,9 +106,11 @@ class World:
         engage: bool = True,
         config: CompanionConfig | None = None,
         link_class: type[LoopbackLink] = LoopbackLink,
+        speedup: float = 1.0,
         **options,
     ) -> None:
         self.scenario = scenario
+        self.speedup = speedup  # vehicle seconds per wall second (a lock-step simulator)
         self.options = VehicleOptions(**options)
         self.clock = Clock()
         self.link = link_class(VehicleCore(scenario, self.options), wall=self.clock)
@@ -130,7 +132,7 @@ class World:
     def run(self, seconds: float, until=None) -> None:
         for _ in range(round(seconds / STEP_S)):
             self.link.advance(STEP_S)
-            self.clock.t += STEP_S
+            self.clock.t += STEP_S / self.speedup
             self.runner.step(0.0)
             if until is not None and until():
                 return
@@ -527,10 +529,11 @@ def test_the_link_delay_is_measured_with_timesync_and_steered_ahead_of(paper_sce
     # GIVEN the companion behind a radio with 0.1 s each way
     w = World(paper_scenario, link_class=SlowRadio)
     w.run(6.0)
-    # THEN it asks TIMESYNC once a second and learns the 0.2 s round trip from the answers
+    # THEN it asks TIMESYNC once a second and learns from the answers how long after its
+    # sample a setpoint takes effect (below)
     syncs = [m for _, m in w.link.received if m.get_type() == "TIMESYNC"]
     assert 4 <= len(syncs) <= 7 and all(m.tc1 == 0 for m in syncs)
-    assert w.runner.delay.sync.rtt_s == pytest.approx(0.2, abs=STEP_S)
+    assert w.runner.delay.measured_s == pytest.approx(0.15, abs=1e-9)
     # WHEN it steers for a while
     assert w.phase is Phase.ENGAGED
     n_before = w.runner.stats.lead_s.count
@@ -555,6 +558,35 @@ def test_without_compensation_no_timesync_is_sent_and_samples_are_steered_as_mea
     assert w.phase is Phase.ENGAGED and w.runner.stats.setpoints > 0
     assert w.runner.stats.lead_s.count == 0  # every lead was 0: none counted
     assert "link delay" not in w.runner.stats.summary()
+
+
+def _steering_on_a_clock(scenario: Scenario, speedup: float) -> list[tuple[float, ...]]:
+    """Every setpoint the vehicle took over the paper mission, its clock running `speedup`
+    times the wall, behind a radio that holds each message 0.1 s of the vehicle's clock each
+    way (a lock-step simulator's link: its wall-clock delay is the vehicle's over the
+    speed-up): (vehicle time, velocity north and east, yaw)."""
+
+    class Radio(LoopbackLink):
+        def __init__(self, vehicle: VehicleCore, wall) -> None:
+            super().__init__(vehicle, wall=wall, delay_s=0.1 / speedup)
+
+    w = World(scenario, link_class=Radio, speedup=speedup)
+    w.run(200.0, until=lambda: w.phase is Phase.COMPLETE)
+    assert w.phase is Phase.COMPLETE
+    assert w.runner.stats.lead_median_ms == pytest.approx(150.0, rel=0.02)  # compensated
+    return [(t, m.vx, m.vy, m.yaw) for t, m in w.setpoints()]
+
+
+def test_telemetry_ten_times_faster_than_the_wall_gives_the_real_time_setpoints(
+    paper_scenario,
+) -> None:
+    # GIVEN the same run with the vehicle's clock at the wall's rate and at ten times it
+    real, fast = (_steering_on_a_clock(paper_scenario, x) for x in (1.0, 10.0))
+    # THEN the companion steered alike, setpoint for setpoint: everything that shapes the
+    # guidance steps on the vehicle's clock (the lead on TIMESYNC answered on it), and the
+    # wall times only the link's timeouts, which no answer here waited for
+    assert len(real) > 1000
+    assert fast == real
 
 
 class VerySlowRadio(LoopbackLink):

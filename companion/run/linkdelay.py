@@ -1,31 +1,40 @@
-"""The link's delay, measured with TIMESYNC, and how far forward a sample is moved for it.
+"""The link's delay, measured with TIMESYNC on the autopilot's clock alone, and how far
+forward a sample is moved for it (docs/MODEL.md §12).
 
-Once the autopilot is found the companion sends TIMESYNC (`tc1` = 0, `ts1` = its own clock
-in ns) every `PERIOD_S` of wall time; the autopilot answers with `tc1` = its time since boot
-in ns and the same `ts1` (ArduPilot's `handle_timesync`, the bridge's `ardusub`). Answers
-whose `ts1` the companion did not send (another component's, a duplicate) are ignored.
-`companion.core.latency.ClockSync` turns the round trips into the autopilot's clock and the
-uplink's delay, and `lead_s` says, for a sample stamped `time_boot_ms`, how long before its
-setpoint takes effect it was measured (docs/MODEL.md §12). Until an answer arrives, with
-`link.max_lead_s` = 0, or with an autopilot that does not answer, the lead is 0: samples go
-to the guidance as measured.
+Right behind the setpoint of a sample stamped `time_boot_ms` = T (or behind the sample,
+while there is no setpoint), once every `PERIOD_S` of the autopilot's clock, the companion
+sends TIMESYNC with `tc1` = 0 and `ts1` = T in ns (plus a serial number, so that every
+request is its own); the autopilot answers with `tc1` = its time since boot in ns, the clock
+`time_boot_ms` counts, and the same `ts1` (ArduPilot's `handle_timesync`, the bridge's
+`ardusub`). The request arrives right behind the setpoint, so `tc1 - T` is how long before
+that setpoint took effect its sample was measured: the downlink, the companion's own time
+and the uplink, on the vehicle's clock, with no assumption about the two directions and no
+wall clock. The lead of the next samples is the least of the last `WINDOW` such trips (the
+one least delayed by queues), within [0, `max_lead_s`]: 0 until an answer arrives, with
+`link.max_lead_s` = 0, or with an autopilot that does not answer. Answers whose `ts1` the
+companion did not send (another component's, a duplicate) are ignored.
 
-Times arrive as arguments (`now`: the loop's wall clock, s).
+Pure: times arrive as arguments, messages leave through `send`.
 """
 
 from __future__ import annotations
 
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from typing import Any, Final
 
-from companion.core.latency import ClockSync
 from companion.mavlink.encode import timesync_request
 
-#: Wall time between two TIMESYNC requests (s).
+#: Autopilot time between two TIMESYNC requests (s; counted in its milliseconds).
 PERIOD_S: Final = 1.0
+_PERIOD_MS: Final = round(1000 * PERIOD_S)
+#: Trips the lead is the least of (at 1 Hz: the last 8 s).
+WINDOW: Final = 8
 #: Requests remembered while their answers are awaited (older ones count as lost).
 MAX_PENDING: Final = 8
+#: ts1 = T in ns + a serial number below this (requests within one ms stay distinct).
+_SERIALS: Final = 1_000_000
+_NS_PER_MS: Final = 1_000_000
 _NS_PER_S: Final = 1e9
 
 
@@ -35,44 +44,56 @@ class LinkDelay:
     def __init__(self, max_lead_s: float, *, send: Callable[[Any], None]) -> None:
         self.max_lead_s = max_lead_s
         self.send = send
-        self.sync = ClockSync()
-        self._pending: OrderedDict[int, float] = OrderedDict()  # ts1 (ns) -> sent (wall s)
-        self._next_s = -float("inf")
+        self._pending: OrderedDict[int, int] = OrderedDict()  # ts1 (ns) -> T (time_boot_ms)
+        self._trips: deque[float] = deque(maxlen=WINDOW)  # tc1 - T (autopilot s)
+        self._next_ms: int | None = None
+        self._serial = 0
 
     @property
     def enabled(self) -> bool:
         return self.max_lead_s > 0.0
 
-    def tick(self, now: float) -> None:
-        """A TIMESYNC request when one is due."""
-        if not self.enabled or now < self._next_s:
+    @property
+    def measured_s(self) -> float | None:
+        """The least trip of the window (autopilot s, unclipped), None before an answer."""
+        return min(self._trips) if self._trips else None
+
+    def after_sample(self, time_boot_ms: int) -> None:
+        """The sample stamped `time_boot_ms` was answered (its setpoint, if any, is sent):
+        a TIMESYNC request right behind it when one is due."""
+        due = self._next_ms is None or time_boot_ms >= self._next_ms
+        if not self.enabled or not due:
             return
-        ts1 = int(now * _NS_PER_S)
-        while ts1 in self._pending:  # two requests within a nanosecond: keep both distinct
-            ts1 += 1
-        self._pending[ts1] = now
+        self._serial = (self._serial + 1) % _SERIALS
+        ts1 = time_boot_ms * _NS_PER_MS + self._serial
+        self._pending[ts1] = time_boot_ms
         while len(self._pending) > MAX_PENDING:
             self._pending.popitem(last=False)
         self.send(timesync_request(ts1))
-        self._next_s = now + PERIOD_S
+        self._next_ms = time_boot_ms + _PERIOD_MS
 
-    def on_timesync(self, tc1_ns: int, ts1_ns: int, now: float) -> bool:
+    def on_timesync(self, tc1_ns: int, ts1_ns: int) -> bool:
         """An autopilot's TIMESYNC; True if it answered one of ours (and was learnt)."""
         if tc1_ns == 0:
             return False  # a request, not an answer
-        sent = self._pending.pop(ts1_ns, None)
-        if sent is None:
+        sample_ms = self._pending.pop(ts1_ns, None)
+        if sample_ms is None:
             return False
-        return self.sync.add(sent, now, tc1_ns / _NS_PER_S)
+        trip_ns = tc1_ns - sample_ms * _NS_PER_MS  # in integers: exact
+        if trip_ns < 0:
+            return False  # answered from another boot's clock
+        self._trips.append(trip_ns / _NS_PER_S)
+        return True
 
     def forget(self) -> None:
         """The autopilot restarted or was lost: its clock is to be learnt again."""
-        self.sync = ClockSync()
         self._pending.clear()
-        self._next_s = -float("inf")
+        self._trips.clear()
+        self._next_ms = None
 
-    def lead_s(self, time_boot_ms: int, now: float) -> float:
-        """How far forward (autopilot s) to move a sample stamped `time_boot_ms`."""
-        if not self.enabled:
+    def lead_s(self) -> float:
+        """How far forward (autopilot s) to move the next sample."""
+        measured = self.measured_s
+        if not self.enabled or measured is None:
             return 0.0
-        return self.sync.lead_s(time_boot_ms / 1000.0, now, self.max_lead_s)
+        return min(measured, self.max_lead_s)

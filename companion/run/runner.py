@@ -24,8 +24,14 @@ The loop owns the link, the clocks and the order of things; each job is a collab
 
 Clock: the guidance's `t_s` is the vehicle's `time_boot_ms`, continued across autopilot
 restarts (an offset keeps it increasing, `connection.VehicleClock`), so logs stay
-monotonic. Wall time (`time.monotonic`) only drives link timeouts; the loop reads it and
-hands it to the parts as `now`.
+monotonic. Everything that shapes the guidance steps on it: the guidance and its filters,
+the current estimate, the turns, the drift and rest waits, the link-delay lead (TIMESYNC
+answered on the autopilot's clock, `companion.run.linkdelay`), so a run at `--speedup` X
+in lock-step steers as a real-time one (docs/MODEL.md §12). Wall time (`time.monotonic`)
+only drives link timeouts (heartbeats, the autopilot's silence, command resends and
+`--engage`'s requests, the parameter and origin waits, telemetry staleness) and the
+operator's repeat filter and status lines; the loop reads it and hands it to the parts as
+`now`.
 
 Recovery:
 
@@ -43,7 +49,7 @@ Recovery:
 
 Link delay (docs/MODEL.md §12, `companion.run.linkdelay`): the sample the follower steers from
 is moved forward by the time from its measurement to its setpoint's arrival, measured with
-TIMESYNC (0 until an answer arrives, or with `link.max_lead_s: 0`).
+TIMESYNC on the autopilot's clock (0 until an answer arrives, or with `link.max_lead_s: 0`).
 
 Currents (docs/MODEL.md §9, `companion.run.supervision`): every sample also feeds the current
 estimator (with VFR_HUD's airspeed, the speed through the water, when it is fresh); while
@@ -275,7 +281,7 @@ class Runner:
                 self._on_param_value(name, value)
                 self._set_up(self.setup.on_param(name, value))
             elif kind == "TIMESYNC":
-                self.delay.on_timesync(*decode_timesync(msg), now)
+                self.delay.on_timesync(*decode_timesync(msg))
             elif kind.startswith("MISSION_") and self.missions.download is not None:
                 self.missions.on_transfer_message(msg, now)
         except PeerMessageError as exc:
@@ -291,7 +297,6 @@ class Runner:
         self.connection.watch(now)
         self.navigation.watch(now, steering=self.follower.phase is Phase.ENGAGED)
         self.connection.poll_commands(now)
-        self.delay.tick(now)
         self.missions.tick(now)
         if self.navigation.rate_too_low(now, self.t_s):
             self.connection.request_position_streams(now)
@@ -433,7 +438,7 @@ class Runner:
         assert ap is not None and att is not None
         # steer from where the vehicle will be when the setpoint takes effect (the link's
         # delay, companion.run.linkdelay); estimate, supervise and log what was measured
-        lead_s = self.delay.lead_s(pos.time_boot_ms, now)
+        lead_s = self.delay.lead_s()
         step = self.follower.on_sample(
             predict(sample, att.yaw_rate_rad_s, lead_s),
             guided_and_armed=ap.guided_and_armed and self.setup.result is not None,
@@ -457,6 +462,7 @@ class Runner:
             latency_s = time.perf_counter() - t_rx
             latency_ms = 1e3 * latency_s
             self.stats.setpoint_sent(latency_s, lead_s)
+        self.delay.after_sample(pos.time_boot_ms)  # right behind the setpoint (linkdelay)
         if step.target_seq is not None:
             self.link.send(
                 mission_set_current_message(ap.system_id, ap.component_id, step.target_seq)

@@ -332,28 +332,19 @@ DEFAULT_VARIANTS: Final = {
         "companion, no sideslip",
     ),
 }
-#: Sped up, the link-delay compensation is off: its TIMESYNC round trips are on the wall
-#: clock and the SITL's achieved speedup wanders with the machine's load, so its lead of a
-#: sample flips between 0 and its 1 s cap (measured at --speedup 10); at 1 it stays on.
-SPED_UP: Final = {"link": {"max_lead_s": 0.0}}
 
 
-def companion_config(
-    name: str, speedup: float = 1.0, model: str = "vectored"
-) -> dict[str, Any] | None:
-    """The companion's YAML body of a variant (sped up: without the link-delay compensation,
-    `SPED_UP`). The setpoint mode is the companion's own choice from FRAME_CONFIG on every
-    model (`velocity_setpoint: auto`: `surge` on the Girona 500's SimpleROV-3, `path` on
-    the vectored frame), unless the variant names one. The yaw-sized keys are its own too,
-    from ArduSub's ATC_RATE_Y_MAX and ATC_ACCEL_Y_MAX and the vehicle's turns (`auto`,
-    docs/MODEL.md §13.8): no model gets a vehicle file. `model` is kept for callers."""
-    del model
+def companion_config(name: str) -> dict[str, Any] | None:
+    """The companion's YAML body of a variant, the same at any speed-up (the companion steps
+    on the vehicle's clock, docs/MODEL.md §12). The setpoint mode is the companion's own
+    choice from FRAME_CONFIG on every model (`velocity_setpoint: auto`: `surge` on the
+    Girona 500's SimpleROV-3, `path` on the vectored frame), unless the variant names one.
+    The yaw-sized keys are its own too, from ArduSub's ATC_RATE_Y_MAX and ATC_ACCEL_Y_MAX
+    and the vehicle's turns (`auto`, docs/MODEL.md §13.8): no model gets a vehicle file."""
     variant = COMPANION_VARIANTS[name] or {}
     body: dict[str, Any] = {}
     for key, value in variant.items():
         body[key] = {**body.get(key, {}), **value}
-    if speedup != 1.0:
-        body.update(SPED_UP)
     return body or None
 
 
@@ -464,7 +455,7 @@ def variant_specs(
         for name in names:
             config = None
             if name != "auto":
-                body = companion_config(name, speedup, model)
+                body = companion_config(name)
                 if body is not None:
                     slug = name.replace(" ", "_").replace(",", "").replace(":", "")
                     cfg = out / f"{slug}.yaml"
