@@ -15,6 +15,9 @@ Writes into `--out` (default runs/bench): REPORT.md (tables), PNG charts, and CS
 5. The soak (`sim_bridge.lab.bench_soak`): an hour of vehicle time at 20x through bridge
    and companion; the companion's resident memory from 20 % of the run to its end and the
    log's MB per hour. `--only soak` runs this section alone (about 4 minutes).
+6. The real-firmware campaign (`sim_bridge.lab.bench_campaign`): runs per hour of a tiny
+   campaign and the fastest lock-step rate of ArduSub and its physics, when
+   `SELOS_ARDUSUB_SITL` names the binary (said as skipped otherwise). `--only campaign`.
 
 Timings are medians of repeated measurements; ratios are against the stated baseline.
 """
@@ -416,6 +419,13 @@ def _soak_rows(out: Path) -> list[dict[str, Any]]:
     return soak_figures(out / "soak")
 
 
+def _campaign_rows(out: Path) -> list[dict[str, Any]]:
+    from sim_bridge.lab.bench_campaign import campaign_figures
+
+    print("real-firmware campaign rate (with SELOS_ARDUSUB_SITL) ...", flush=True)
+    return campaign_figures(out / "campaign")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from sim_bridge.lab.sweep import ProcessExecutor
 
@@ -425,9 +435,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--skip-udp", action="store_true", help="leave out the UDP figures")
     parser.add_argument(
         "--only",
-        choices=["compute", "soak"],
+        choices=["compute", "soak", "campaign"],
         help="run one section alone (compute: step timings and real-time factors, ~1 min; "
-        "soak: an hour of vehicle time through bridge and companion at 20x, ~4 min)",
+        "soak: an hour of vehicle time through bridge and companion at 20x, ~4 min; "
+        "campaign: the real-firmware campaign's rate, ~1 min, with SELOS_ARDUSUB_SITL)",
     )
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -441,6 +452,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
     ]
 
+    if args.only == "campaign":
+        report += _compute_section(_campaign_rows(out), out)
+        (out / "REPORT.md").write_text("\n".join(report) + "\n")
+        print(f"report: {out / 'REPORT.md'}")
+        return 0
     if args.only == "soak":
         report += _compute_section(_soak_rows(out), out)
         (out / "REPORT.md").write_text("\n".join(report) + "\n")
@@ -459,6 +475,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     figures += _sweep_figures(out, executor, args.workers)
     if not args.skip_udp:
         figures += _link_figures(out)
+    figures += _campaign_rows(out)
     report += _compute_section(figures, out)
     report += _comparison_section(out, executor)
     report += _realistic_section(out, executor)

@@ -31,7 +31,8 @@ run, not the code that ran it, so after a change of the code use a new `--out`.
 
 Rows (`COLUMNS`): the run's keys, then `ended` (`complete`, `budget`: flying when the budget
 ran out, `failed`: no metrics, `error` says why), then the harness's metrics
-(`sitl_missions.track_metrics`, ground truth on the JSON frame), `wall_s`, `error`.
+(`sitl_missions.track_metrics`, ground truth on the JSON frame; `t_wp1_s` and `vehicle_s`,
+the run's end, on the autopilot's clock since its boot), `wall_s`, `error`.
 
 The binary: the worker's own `SELOS_ARDUSUB_SITL` if set, else the path the command was
 given (`--sitl`, or its `SELOS_ARDUSUB_SITL`). A worker with neither refuses the run in one
@@ -76,6 +77,7 @@ SPEC_COLUMNS: Final = (
 METRIC_COLUMNS: Final = (
     "completed", "ended", "first_seconds_max_m", "legs_rms_m", "legs_max_m",
     "horizontal_rms_m", "horizontal_max_m", "depth_rms_m", "mission_time_s", "t_wp1_s",
+    "vehicle_s",
 )  # fmt: skip
 #: One run's row; `wall_s` is the one column that measures the machine.
 COLUMNS: Final = (*SPEC_COLUMNS, *METRIC_COLUMNS, "wall_s", "error")
@@ -251,6 +253,14 @@ def _ended(result: Any) -> str:
     return "complete" if result.completed else "budget"
 
 
+def _vehicle_s(run_dir: Path) -> float | None:
+    """The autopilot's clock at the run's end (s since its boot; `samples.json`)."""
+    try:
+        return float(json.loads((run_dir / "samples.json").read_text())["t_end_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def run_campaign_spec(spec: CampaignSpec) -> dict[str, Any]:
     """Run one spec in its own network namespace and return its row (a failed run is a row
     that says why; a worker without the binary raises NoSitlError)."""
@@ -284,6 +294,7 @@ def run_campaign_spec(spec: CampaignSpec) -> dict[str, Any]:
     row: dict[str, Any] = {c: getattr(spec, c) for c in SPEC_COLUMNS}
     metrics = result.metrics or {}
     row.update({c: metrics.get(c) for c in METRIC_COLUMNS})
+    row["vehicle_s"] = _vehicle_s(run_dir)
     row["completed"] = result.completed
     row["ended"] = _ended(result)
     failed = result.metrics is None
