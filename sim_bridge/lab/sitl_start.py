@@ -127,7 +127,14 @@ def drift_start(gcs: GroundStation, spec: RunSpec, out_dir: Path) -> tuple[float
     `DRIFT_SPAN_S` of telemetry) and depth are said on the way."""
     prepare(gcs, spec, out_dir)
     gcs.wait("the EKF's position (EKF_STATUS_REPORT)", gcs.position_ok, 180.0 / spec.speedup + 60.0)
-    gcs.pump(DRIFT_SPAN_S / spec.speedup + 0.5)  # enough telemetry to measure the drift
+    # enough telemetry to measure the drift, counted on the vehicle's clock: the start is
+    # then the same moment of the vehicle's at any speed-up
+    t_fix = gcs.t_s
+    gcs.wait(
+        "the drift's telemetry",
+        lambda: gcs.t_s >= t_fix + DRIFT_SPAN_S,
+        DRIFT_SPAN_S / spec.speedup + 60.0,
+    )
     gcs.request_origin(60.0)
     if gcs.armed:
         raise SitlError("the vehicle was armed before the start")
