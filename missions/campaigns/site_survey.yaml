@@ -10,5 +10,6 @@ current_from_deg: [0, 45, 90, 135, 180, 225, 270, 315]
 starts: [drift]
 flyers: [auto, default]
 speedup: 10
-# vehicle seconds from the upload: the lawnmower's 190 m take AUTO about 250 s in 1 m/s
-budget_s: 600
+# vehicle seconds from the upload: the lawnmower's 190 m take the companion about 200 s in
+# 1.0 m/s across; twice that ends a run that cannot make its legs good (AUTO in 1.0 m/s)
+budget_s: 400

@@ -427,8 +427,10 @@ class Progress:
         elapsed = time.monotonic() - self.t0
         rate = self.done / elapsed if elapsed > 0 else 0.0
         eta = (self.total - self.done) / rate if rate > 0 else 0.0
+        # a real-firmware campaign's runs take a minute: per minute, not "0.0/s"
+        per = f"{rate:.1f}/s" if rate >= 0.1 else f"{60.0 * rate:.1f}/min"
         line = (
-            f"{self.done}/{self.total} runs  {rate:.1f}/s  {eta:.0f} s left"
+            f"{self.done}/{self.total} runs  {per}  {eta:.0f} s left"
             + (f"  {self.failed} failed" if self.failed else "")
         )
         self.stream.write(line + "\n")
