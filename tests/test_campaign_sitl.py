@@ -1,6 +1,6 @@
 """Campaigns on the real ArduSub firmware (opt-in: `SELOS_ARDUSUB_SITL` names an `ardusub`
-binary built from ArduPilot's source, README): a four-run grid on a Dask `LocalCluster`
-gives the process pool's rows, and the companion's run at ten times real time is the
+binary built from ArduPilot's source, docs/REAL_FIRMWARE.md): a four-run grid on a Dask
+`LocalCluster` gives the process pool's rows, and the companion's run at ten times real time is the
 real-time run's (docs/CAMPAIGNS.md, "Faster than real time").
 
 Each run is the real firmware in lock-step with the JSON Girona 500, flown by AUTO (in

@@ -1,9 +1,9 @@
 """Every file shipped in missions/ loads and validates; the scenario keys and the commands
-no other test reaches do what the README says.
+no other test reaches do what the README and docs/ say.
 
 The shipped-file test globs `missions/**/*.yaml`, so files added later are checked too: a
-file with `scenarios` is a sweep grid, with `origin` a scenario, with `m11` a vehicle,
-anything else a companion configuration.
+file with `scenarios` is a sweep grid, with `flyers` a real-firmware campaign grid, with
+`origin` a scenario, with `m11` a vehicle, anything else a companion configuration.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from companion.missions.waypoints import waypoints_ned_from_mission
 from companion.settings import CompanionConfig, load_companion_config
 from companion.typed_yaml import build, load_yaml
 from sim_bridge.cli import main as bridge_main
+from sim_bridge.lab.sitl_campaign import load_campaign
 from sim_bridge.lab.sweep import load_grid
 from sim_bridge.sim.autopilot import YawMode
 from sim_bridge.sim.offline import simulate
@@ -40,12 +41,16 @@ GRID_RUNS = {
     "paper_1000.yaml": 10 * 100,  # ten r_min_m values x 100 repeats
     "rmin_realistic_yaw.yaml": 8 * 5,  # 8 directions x 5 r_min_m values
 }
+# 8 directions x 2 speeds x 2 missions x AUTO and the companion's defaults
+CAMPAIGN_RUNS = {"site_survey.yaml": 8 * 2 * 2 * 2}
 
 
 def kind_of(path: Path) -> str:
     data = load_yaml(path)
     if "scenarios" in data:
         return "grid"
+    if "flyers" in data:
+        return "campaign"
     if "origin" in data:
         return "scenario"
     if "m11" in data:
@@ -69,6 +74,12 @@ def test_every_shipped_file_loads_validates_and_runs(path: Path) -> None:
         assert grid.specs and len({s.run_id for s in grid.specs}) == len(grid.specs)
         if path.parent.name == "grids" and path.name in GRID_RUNS:
             assert len(grid.specs) == GRID_RUNS[path.name]
+    elif kind == "campaign":
+        # validates every key; the runs need the firmware (tests/test_campaign_sitl.py)
+        campaign = load_campaign(path, out_dir=path.parent, sitl="")
+        assert campaign.specs and len({s.run_id for s in campaign.specs}) == len(campaign.specs)
+        if path.name in CAMPAIGN_RUNS:
+            assert len(campaign.specs) == CAMPAIGN_RUNS[path.name]
     elif kind == "scenario":
         scenario = load_scenario(path)
         assert scenario.waypoints.points_ne_m
@@ -190,7 +201,7 @@ def test_autopilot_yaw_mode_selects_the_inner_yaw_loop(tmp_path: Path) -> None:
         hi = scenario.vehicle.tau_n_max_nm * (1 - 1e-6)
         return sum(1 for a, b in itertools.pairwise(taus) if abs(a) >= hi and b == -a)
 
-    # README: the literal law limit-cycles at 100 N m, the shaped one does not
+    # docs/CHOICES.md: the literal law limit-cycles at 100 N m, the shaped one does not
     assert reversals(shaped) <= 3 and reversals(literal) > 50
 
 

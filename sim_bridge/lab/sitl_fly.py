@@ -91,7 +91,7 @@ def fly_companion(
     started: tuple[subprocess.Popen[str], LineReader] | None = None,
 ) -> tuple[float, float, bool, float | None]:
     """The companion flies the uploaded mission (`started`: already running, since the
-    drift began, as on a vehicle whose companion runs from its boot); done when it says
+    start began, as on a vehicle whose companion runs from its boot); done when it says
     "mission complete"."""
     companion, reader = started if started is not None else start_companion(spec, out_dir)
     try:
