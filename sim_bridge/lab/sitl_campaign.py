@@ -7,7 +7,8 @@ the resume (`done_run_ids`), the progress line and the engines (`--workers N`,
 `--dask-local N`, `--scheduler tcp://HOST:PORT`) are the offline sweep's
 (`sim_bridge.lab.sweep`, `sim_bridge.lab.sweep_dask`); only the grid and the run differ.
 The rows are the same whichever engine runs them: nothing in a row names the engine, the
-worker or the host, except `wall_s` (the run's wall time).
+worker or the host, except `wall_s` (the run's wall time), and the metrics are what two
+runs of one case on the real firmware give (docs/CAMPAIGNS.md, "Engines").
 
 Grid file (every key checked: an unknown key or a bad value is a one-line error, exit 2):
 
