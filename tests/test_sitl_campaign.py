@@ -218,3 +218,18 @@ def test_the_run_without_a_binary_raises_before_it_starts(
     # the worker's own binary first: a cluster's machines need not keep it in one place
     monkeypatch.setenv("SELOS_ARDUSUB_SITL", sys.executable)
     assert sitl_campaign.sitl_binary(spec) == str(Path(sys.executable).resolve())
+
+
+def test_the_bench_says_the_campaign_rate_skipped_without_the_binary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from sim_bridge.lab.bench_campaign import campaign_figures
+
+    monkeypatch.delenv("SELOS_ARDUSUB_SITL", raising=False)
+    rows = campaign_figures(tmp_path)
+    assert [r["figure"] for r in rows] == [
+        "real-firmware campaign rate", "fastest lock-step rate, ArduSub + JSON physics"
+    ]  # fmt: skip
+    assert all(r["unit"] == "skipped: SELOS_ARDUSUB_SITL names no ArduSub SITL binary"
+               for r in rows)  # fmt: skip
+    assert not list(tmp_path.iterdir())  # nothing ran
