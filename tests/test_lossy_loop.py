@@ -73,9 +73,15 @@ def against_a_perfect_link(run, paper_yaml) -> tuple[float, str]:
     )
 
 
-def lead_median_ms(run) -> float:
+def lead_median_ms(run, *, may_be_zero: bool = False) -> float:
+    """The run's median lead (ms). `may_be_zero`: a clean link's lead is the bridge's
+    clock from a sample's stamp to the TIMESYNC answer behind its setpoint, and that clock
+    moves in physics steps: an answer within its sample's step reads 0 (and a lead of 0 is
+    not counted, so the median is None when every one was)."""
     stats = read_log(run.out_dir / "companion.mcap").topic("/companion/stats")
     lead = stats[-1][1]["lead_median_ms"]
+    if lead is None and may_be_zero:
+        return 0.0
     assert lead is not None, "the companion never measured the link's delay"
     return float(lead)
 
@@ -95,7 +101,7 @@ def test_the_paper_mission_over_a_lossy_delayed_link_stays_within_15_percent_of_
     for side in ("in", "out"):
         assert 0.15 < radio[f"{side}_dropped"] / radio[f"{side}_offered"] < 0.25, radio
     # ... the companion measured the delay (50 ms down, 50 ms up) and steered ahead of it ...
-    radio_ms, clean_ms = lead_median_ms(radio_run), lead_median_ms(clean_run)
+    radio_ms, clean_ms = lead_median_ms(radio_run), lead_median_ms(clean_run, may_be_zero=True)
     assert radio_ms >= 2 * RADIO_DELAY_MS - LEAD_MARGIN_MS, (radio_ms, clean_ms)
     assert radio_ms <= 2 * RADIO_DELAY_MS + clean_ms + LEAD_MARGIN_MS, (radio_ms, clean_ms)
     # ... both completed the mission, and the radio's distance-to-path RMS is within 15 %
