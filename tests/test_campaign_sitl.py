@@ -45,15 +45,18 @@ budget_s: 300
 """
 #: Repeat runs of one case at 10 x, made side by side (the same load, STYLE.md), within 2 %
 #: in the legs' RMS (the target; measured on the paper mission in 0.5 m/s across, drifting
-#: start, on a 2-core machine shared with other work: 0.1455 / 0.1463 m and 0.1495 /
-#: 0.1490 m, 0.5 % and 0.3 %). A 10 x run beside the real-time one (a lighter load) flew
-#: 0.1445 and 0.1450 m: 1-3 % from the pairs, so runs are compared with runs of their load.
+#: start, on a 2-core machine shared with other work: 0.1455 / 0.1463 m, 0.1495 / 0.1490 m
+#: and 0.1502 / 0.1472 m, 0.5 %, 0.3 % and 2.0 %: the target, not a margin over what was
+#: measured). A 10 x run beside the real-time one (a lighter load) flew 0.1445, 0.1450 and
+#: 0.1476 m, up to 3 % from the pairs, so runs are compared with runs of their load.
 REPEAT_RMS: float = 0.02
-#: ... and their max within 10 % (measured 0.3003 / 0.2981 m and 0.3018 / 0.2966 m).
+#: ... and their max within 10 % (measured 0.3003 / 0.2981, 0.3018 / 0.2966 and 0.3028 /
+#: 0.2918 m).
 REPEAT_MAX: float = 0.10
-#: Speed-up 1 against the mean of the three runs at 10 x, the target (measured twice: 0.1489
-#: / 0.3047 m against 0.1454 / 0.2980 m, 2.4 % / 2.2 %; 0.1494 / 0.3002 m against 0.1478 /
-#: 0.2934 m, 1.1 % / 2.3 %).
+#: Speed-up 1 against the mean of the three runs at 10 x, the target (measured three times:
+#: 0.1489 / 0.3047 m against 0.1454 / 0.2980 m, 2.4 % / 2.2 %; 0.1494 / 0.3002 m against
+#: 0.1478 / 0.2934 m, 1.1 % / 2.3 %; 0.1492 / 0.2968 m against 0.1483 / 0.2989 m, 0.6 % /
+#: 0.7 %).
 SPEEDUP_RMS: float = 0.03
 SPEEDUP_MAX: float = 0.10
 #: The companion's run on a machine loaded far beyond its cores (load average 14 on 2
