@@ -5,7 +5,6 @@ back from the companion's logs."""
 
 from __future__ import annotations
 
-import json
 import math
 import select
 import signal
@@ -19,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
-from sim_bridge.lab.sitl_ardusub import SPED_UP, RunSpec, sitl_command
+from sim_bridge.lab.sitl_ardusub import RunSpec, sitl_command
 from sim_bridge.lab.sitl_gcs import MODE_GUIDED, GroundStation, LineReader, SitlError, stop_process
 from sim_bridge.lab.sitl_json import scenario_text, start_physics
 from sim_bridge.lab.sitl_missions import mission_items, start_mission
@@ -149,10 +148,6 @@ class Rig:
         self.gcs: DrillStation | None = None
         self.companions: list[Companion] = []
         self.result = DrillResult(spec.drill, spec.model, spec.speedup)
-        self.config: Path | None = None
-        if spec.speedup != 1.0:
-            self.config = out_dir / "companion.yaml"
-            self.config.write_text(json.dumps(SPED_UP) + "\n")
 
     # --- processes ----------------------------------------------------------------------------
 
@@ -187,9 +182,8 @@ class Rig:
 
     def companion_cmd(self, url: str, extra: Sequence[str] = ()) -> list[str]:
         cmd = [sys.executable, "-m", "companion.cli", "run", "--connect", url, "--engage"]
+        # no --config at any speed-up: the link-delay lead is on the autopilot's clock
         cmd += ["--log-dir", str(self.out / "logs"), *extra]
-        if self.config is not None:
-            cmd += ["--config", str(self.config)]
         return cmd
 
     def start_companion(self, cmd: list[str]) -> Companion:
