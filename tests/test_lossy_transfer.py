@@ -165,6 +165,23 @@ def test_a_request_already_answered_is_answered_again_without_going_back() -> No
     assert up.sent_up_to == 2 and up.counters["repeated_requests"] == 1
 
 
+def test_a_late_request_does_not_change_the_item_a_timeout_resends() -> None:
+    # GIVEN every item sent and the vehicle's final ACK lost, then a request for item 1
+    # arriving late (reordered on the radio)
+    up = MissionUpload(mission(3), own=ME, target=AP)
+    up.start(0.0)
+    for seq in (0, 1, 2, 3):
+        up.handle(request(seq), 0.1)
+    assert [(m.get_type(), m.seq) for m in up.handle(request(1), 0.15)] == [
+        ("MISSION_ITEM_INT", 1)
+    ]
+    # THEN the timeout resends the last item, which the vehicle answers with its ACK again
+    resent = up.poll(10.0)
+    assert [(m.get_type(), m.seq) for m in resent] == [("MISSION_ITEM_INT", 3)]
+    up.handle(ack(MissionResult.ACCEPTED), 10.1)
+    assert up.ok
+
+
 def test_a_download_starts_again_when_the_count_or_the_id_changes() -> None:
     m = mission(3)
     dl = MissionDownload(own=ME, target=AP)

@@ -428,6 +428,12 @@ class MissionUpload(_Transfer):
                     self.on_progress(seq + 1, len(self.items))
             else:
                 self.counters["repeated_requests"] += 1
+            if seq < self.sent_up_to:
+                # A late or duplicated request for an item a later one has followed: answered,
+                # but what a timeout resends stays the latest item. A vehicle that took the
+                # last item and whose final ACK was lost re-acknowledges only that item; a
+                # resent earlier one is a late duplicate it ignores, until the deadline.
+                return [mission_item_int_message(*self.target, self.items[seq])]
             return self._send(
                 mission_item_int_message(*self.target, self.items[seq]),
                 now_s,
