@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.lab.campaign_report import main, markdown_table, polar_series
+from sim_bridge.lab.campaign_report import Series, main, markdown_table, polar_series, radial_limit
 from sim_bridge.lab.sitl_campaign import COLUMNS
 from sim_bridge.lab.sweep import read_results
 
@@ -38,10 +38,24 @@ def campaign_csv(tmp_path: Path) -> Path:
     rows = []
     for mission in ("paper", "lawnmower"):
         for deg in (270.0, 0.0, 180.0, 90.0):
-            rows.append(_row(mission, deg, "auto", 0.1 * (1 + deg / 90.0),
-                             "budget" if (mission, deg) == ("paper", 180.0) else "complete"))
-            rows.append(_row(mission, deg, "default", 0.2,
-                             "failed" if (mission, deg) == ("lawnmower", 90.0) else "complete"))
+            rows.append(
+                _row(
+                    mission,
+                    deg,
+                    "auto",
+                    0.1 * (1 + deg / 90.0),
+                    "budget" if (mission, deg) == ("paper", 180.0) else "complete",
+                )
+            )
+            rows.append(
+                _row(
+                    mission,
+                    deg,
+                    "default",
+                    0.2,
+                    "failed" if (mission, deg) == ("lawnmower", 90.0) else "complete",
+                )
+            )
     path = tmp_path / "results.csv"
     with path.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)
@@ -96,3 +110,15 @@ def test_a_missing_or_foreign_csv_is_one_line_and_exit_2(
     other.write_text("run_id,scenario\nabc,paper\n")
     assert main([str(other), "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err.endswith(": no campaign rows\n")
+
+
+def test_the_radius_is_set_by_the_runs_that_finished_by_hand() -> None:
+    done = Series("default", (0.0, 90.0), (0.2, 0.3), (0.8, 1.2), (False, False))
+    lost = Series("auto", (0.0, 90.0), (60.0, 0.5), (140.0, 1.5), (True, False))
+    # 1.15 x 1.5 (AUTO's finished run); AUTO's 140 m at its budget is drawn on the rim
+    assert radial_limit([done, lost]) == pytest.approx(1.725)
+    assert radial_limit([done]) == pytest.approx(1.15 * 1.2)
+    calm = Series("default", (0.0,), (0.05,), (0.1,), (False,))
+    assert radial_limit([calm]) == 0.5  # at least RADIAL_MIN_M
+    all_lost = Series("auto", (0.0,), (60.0,), (float("nan"),), (True,))
+    assert radial_limit([all_lost]) == pytest.approx(69.0)

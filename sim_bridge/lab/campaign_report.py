@@ -7,7 +7,10 @@ speed (and frame and start, when the campaign has more than one), the distance t
 by the direction the current comes from, RMS and max over the mission's own legs
 (`sitl_missions.track_metrics`), one line per who flies. A run that ended at its budget
 is drawn with an open marker (its values cover the flight up to the budget); a failed run
-(no metrics) is left out of the figure and said in the table.
+(no metrics) is left out of the figure and said in the table. Each panel's radius is set by
+the runs that finished (`radial_limit`): a value beyond it (a run carried off its path, tens
+or hundreds of metres) is drawn on the rim with an open marker, so one flyer's failure does
+not flatten the others' lines to the centre.
 
 | file | what |
 |---|---|
@@ -84,6 +87,28 @@ def polar_series(rows: Sequence[dict[str, str]]) -> dict[tuple[str, ...], list[S
     return out
 
 
+#: A panel's radius is this much beyond its finished runs' largest value, and at least
+#: `RADIAL_MIN_M`.
+RADIAL_MARGIN = 1.15
+RADIAL_MIN_M = 0.5
+
+
+def radial_limit(series: Sequence[Series]) -> float:
+    """A panel's radius (m): `RADIAL_MARGIN` x the largest RMS or max of the runs that did
+    not end at their budget, at least `RADIAL_MIN_M`; the largest of all when every run
+    ended there."""
+    values = [
+        v
+        for s in series
+        for vals in (s.rms_m, s.max_m)
+        for v, at_budget in zip(vals, s.budget, strict=True)
+        if math.isfinite(v) and not at_budget
+    ]
+    if not values:
+        values = [v for s in series for v in (*s.rms_m, *s.max_m) if math.isfinite(v)]
+    return max(RADIAL_MIN_M, RADIAL_MARGIN * max(values, default=0.0))
+
+
 def _title(key: tuple[str, ...], varying: set[int]) -> str:
     frame, mission, speed, start = key
     parts = [mission, f"{_number(speed):g} m/s"]
@@ -111,20 +136,27 @@ def polar_figure(rows: Sequence[dict[str, str]], path: Path) -> Path:
         ax: Any = fig.add_subplot(nrows, cols, i + 1, projection="polar")  # PolarAxes
         ax.set_theta_zero_location("N")
         ax.set_theta_direction(-1)
+        rim = radial_limit(series)
         for j, s in enumerate(series):
             color = colors[j % len(colors)]
             theta = [math.radians(d) for d in (*s.from_deg, s.from_deg[0])]
-            for values, style, what in ((s.rms_m, "-", "RMS"), (s.max_m, "--", "max")):
+            for raw, style, what in ((s.rms_m, "-", "RMS"), (s.max_m, "--", "max")):
+                values = tuple(min(v, rim) for v in raw)  # NaN stays NaN: not drawn
                 closed = (*values, values[0])
                 ax.plot(theta, closed, style, color=color, label=f"{s.who} {what}")
-                open_ = [(t, v) for t, v, b in zip(theta, closed, (*s.budget, s.budget[0])) if b]
+                marks = (*(b or v > rim for v, b in zip(raw, s.budget, strict=True)),)
+                open_ = [(t, v) for t, v, m in zip(theta, closed, (*marks, marks[0])) if m]
                 ax.plot(theta[:-1], values, "o", color=color, ms=4)
                 if open_:
                     ax.plot(*zip(*open_), "o", mfc="white", color=color, ms=7)
+        ax.set_rmax(rim)
         ax.set_title(_title(key, varying), pad=14)
         ax.set_rlabel_position(135)
     fig.legend(*fig.axes[0].get_legend_handles_labels(), loc="lower center", ncol=4)
-    fig.suptitle("distance to the path over the legs (m), by where the current comes from")
+    fig.suptitle(
+        "distance to the path over the legs (m), by where the current comes from\n"
+        "open: ended at the budget, or beyond the panel's scale (drawn on its rim)"
+    )
     fig.tight_layout(rect=(0, 0.06, 1, 0.96))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
