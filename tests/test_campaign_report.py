@@ -83,7 +83,10 @@ def test_the_table_has_a_row_per_run_and_says_how_each_ended(campaign_csv: Path)
     table = markdown_table(read_results(campaign_csv)).splitlines()
     assert len(table) == 2 + 16
     assert table[0].startswith("| current (m/s) | from (deg) | mission | who | ended |")
-    budget = "| 0.5 | 180 | paper | auto | budget | 0.600 | 0.300 | 0.900 | 0.400 | 1.000 | 280.0 |"
+    budget = (
+        "| 0.5 | 180 | paper | auto | budget | 0.600 | 0.300 | 0.900 | 0.400 | 1.000 | 0.050 "
+        "| 280.0 |"
+    )
     assert budget in table
     failed = "| 0.5 | 90 | lawnmower | default | failed: no metrics (exit 1) | - | - | - |"
     assert failed in "\n".join(table)

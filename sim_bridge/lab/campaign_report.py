@@ -28,17 +28,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
+from sim_bridge.lab.sitl_ardusub import TABLE_COLUMNS  # the harness's `table`'s, one per metric
 from sim_bridge.lab.sweep import read_results
 
-#: The table's metric columns: (heading, CSV column, format).
-TABLE_COLUMNS: Final = (
-    ("first 15 s max (m)", "first_seconds_max_m", ".3f"),
-    ("legs RMS (m)", "legs_rms_m", ".3f"),
-    ("legs max (m)", "legs_max_m", ".3f"),
-    ("whole RMS (m)", "horizontal_rms_m", ".3f"),
-    ("whole max (m)", "horizontal_max_m", ".3f"),
-    ("mission time (s)", "mission_time_s", ".1f"),
-)
 #: What a panel is: runs that differ only in the current's direction and who flies.
 PANEL_KEYS: Final = ("frame", "mission", "current_m_s", "start")
 
