@@ -580,6 +580,8 @@ class Follower:
     def _turns_on_line(self, out: GuidanceOutput, sample: NavSample) -> bool:
         """`surge`: whether this setpoint is a turn on the line (`TURN_ON_LINE_RAD`), decided
         at the first setpoint of an engagement and kept until the bow is round."""
+        if self._on_line is False:  # round already: nothing to compute on every sample
+            return False
         error = abs(ssa(out.heading_cmd_rad - sample.yaw_rad))
         if self._on_line is None:
             surge = self.running_params.velocity_setpoint is VelocitySetpoint.SURGE

@@ -60,7 +60,7 @@ from companion.errors import ConfigError, SelosError
 from companion.settings import config_from_data
 from companion.typed_yaml import build, load_yaml
 from sim_bridge.lab.sitl_missions import MISSIONS
-from sim_bridge.lab.sweep import add_engine_options, chosen_executor, run_rows
+from sim_bridge.lab.sweep import add_engine_options, chosen_executor, finished_line, run_rows
 
 #: The fastest current a grid may ask for [m/s] (beyond twice the vehicles' speeds).
 MAX_CURRENT_M_S: Final = 3.0
@@ -354,11 +354,6 @@ def main(args: argparse.Namespace) -> int:
     except SelosError as exc:  # a cluster that cannot be reached
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 1
-    wall = time.monotonic() - t0
-    print(
-        f"{campaign.name}: {ran} runs in {wall:.1f} s {where}"
-        + (f" ({skipped} already done)" if skipped else "")
-        + f"; results in {out / 'results.csv'}"
-    )
+    print(finished_line(campaign.name, ran, skipped, time.monotonic() - t0, where, out))
     return 0
 

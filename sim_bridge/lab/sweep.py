@@ -538,13 +538,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     ) as (executor, where):
         t0 = time.monotonic()
         ran, skipped = run_sweep(grid, out, executor, progress=not args.quiet)
-    wall = time.monotonic() - t0
-    print(
-        f"{grid.name}: {ran} runs in {wall:.1f} s {where}"
-        + (f" ({skipped} already done)" if skipped else "")
-        + f"; results in {out / 'results.csv'}"
-    )
+    print(finished_line(grid.name, ran, skipped, time.monotonic() - t0, where, out))
     return 0
+
+
+def finished_line(name: str, ran: int, skipped: int, wall_s: float, where: str, out: Path) -> str:
+    """The last line of a sweep or a campaign: what ran, how long it took, where and where
+    its rows are."""
+    done = f" ({skipped} already done)" if skipped else ""
+    return f"{name}: {ran} runs in {wall_s:.1f} s {where}{done}; results in {out / 'results.csv'}"
 
 
 def _workers(text: str) -> int:
