@@ -356,4 +356,3 @@ def main(args: argparse.Namespace) -> int:
         return 1
     print(finished_line(campaign.name, ran, skipped, time.monotonic() - t0, where, out))
     return 0
-
